@@ -1,0 +1,1 @@
+//! basestation library.
