@@ -1,1 +1,3 @@
-//! rover-fw library.
+//! Rover firmware: device drivers, navigation and the agent side of the link.
+
+pub mod nav;
