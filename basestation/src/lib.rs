@@ -1,1 +1,25 @@
-//! basestation library.
+//! Base station of a mixed astronaut-rover exploration team: the world model, scenario
+//! files and the design-to-time team planner of Ransan (2006), chapter 3.
+//!
+//! - [`scenario`]: the scenario file format (TOML or JSON) and its validation.
+//! - [`builtin`]: the thesis's scenarios and a generator for more of the same kind.
+//! - [`model`]: the compiled model the search works on.
+//! - [`planner`]: the library API, [`Planner::plan`] with a [`Budget`].
+//! - [`plan`]: the plan output format and its score; [`validate`] checks any plan.
+//! - [`plot`]: the map and Gantt chart of a plan as SVG.
+
+mod anytime_search;
+pub mod builtin;
+mod emergency;
+pub mod model;
+pub mod plan;
+pub mod planner;
+pub mod plot;
+pub mod rng;
+pub mod scenario;
+mod search_state;
+pub mod validate;
+
+pub use plan::{Action, Plan, Score, Unassigned};
+pub use planner::{Branching, Budget, CancelToken, PlanError, PlanOutcome, Planner};
+pub use scenario::{Scenario, ScenarioError};

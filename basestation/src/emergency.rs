@@ -1,0 +1,141 @@
+//! Emergency mode: serve the open help requests first, then plan the rest of the work.
+//!
+//! Thesis 4.2.4: the response to an emergency is to redirect the agent with life
+//! support that arrives first. The spec scores an emergency plan by the rescue arrival
+//! before anything else, so the rescuer is fixed at the root of the search: only the
+//! agents that tie for the earliest arrival are alternatives (one root each), and the
+//! rest of the team is planned around them. A rescuer never gets other work, and the
+//! astronaut in need is never scheduled (thesis 3.3.1, safety preconditions).
+
+use crate::model::{Model, Need, members};
+use crate::search_state::{HelpService, Root, TIME_EPS, Timeline};
+
+/// The roots to search from, and a note for every request nobody can serve.
+pub(crate) fn roots(model: &Model) -> (Vec<Root>, Vec<String>) {
+    let timelines: Vec<Timeline> = model
+        .agents
+        .iter()
+        .map(|a| Timeline {
+            pos: a.start,
+            free_at: 0.0,
+            energy_left: a.energy,
+        })
+        .collect();
+    let active = model
+        .agents
+        .iter()
+        .enumerate()
+        .filter(|(_, a)| !a.disabled)
+        .fold(0u64, |s, (i, _)| s | (1 << i));
+    let mut base = Root {
+        timelines,
+        active,
+        services: Vec::new(),
+        rescue_arrival: None,
+        makespan: 0.0,
+    };
+    let mut notes = Vec::new();
+    // Astronauts in an emergency cannot help anyone, including each other.
+    for h in &model.help {
+        if h.need == Need::Emergency {
+            base.active &= !(1 << h.astronaut);
+        }
+    }
+    let mut emergency_roots = None;
+    for h in &model.help {
+        let candidates = arrivals(model, &base, h.astronaut, h.need);
+        let Some(&(first, _)) = candidates.first() else {
+            notes.push(unserved_note(model, h.astronaut, h.need));
+            continue;
+        };
+        let tied: Vec<usize> = candidates
+            .iter()
+            .take_while(|(t, _)| *t <= first + TIME_EPS)
+            .map(|&(_, a)| a)
+            .collect();
+        match h.need {
+            // One root per tied rescuer; the spec allows one emergency at a time.
+            Need::Emergency => {
+                emergency_roots = Some((h.astronaut, tied));
+            }
+            Need::Competence(_) => {
+                serve(model, &mut base, tied[0], h.astronaut, false);
+            }
+        }
+    }
+    let roots = match emergency_roots {
+        None => vec![base],
+        Some((astronaut, tied)) => tied
+            .into_iter()
+            .map(|rescuer| {
+                let mut root = base.clone();
+                serve(model, &mut root, rescuer, astronaut, true);
+                root
+            })
+            .collect(),
+    };
+    (roots, notes)
+}
+
+/// Agents able to answer `need` for `astronaut`, by arrival time then index.
+fn arrivals(model: &Model, root: &Root, astronaut: usize, need: Need) -> Vec<(f64, usize)> {
+    let target = root.timelines[astronaut].pos;
+    let mut out: Vec<(f64, usize)> = members(root.active)
+        .filter(|&a| a != astronaut && !root.services.iter().any(|s| s.helper == a && s.emergency))
+        .filter(|&a| match need {
+            Need::Emergency => model.agents[a].life_support,
+            Need::Competence(c) => model.agents[a].competences & c == c,
+        })
+        .filter_map(|a| {
+            let tl = &root.timelines[a];
+            let agent = &model.agents[a];
+            let d = tl.pos.distance(target);
+            (tl.energy_left >= agent.travel_energy(d)).then(|| (tl.free_at + agent.travel_s(d), a))
+        })
+        .collect();
+    out.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    out
+}
+
+/// Sends `helper` to `astronaut` at the root.
+fn serve(model: &Model, root: &mut Root, helper: usize, astronaut: usize, emergency: bool) {
+    let target = root.timelines[astronaut].pos;
+    let agent = &model.agents[helper];
+    let tl = &mut root.timelines[helper];
+    let d = tl.pos.distance(target);
+    let start = tl.free_at;
+    let arrival = start + agent.travel_s(d);
+    tl.energy_left -= agent.travel_energy(d);
+    tl.pos = target;
+    tl.free_at = arrival;
+    if emergency {
+        // The rescuer stays with the astronaut: neither takes another action.
+        root.active &= !(1 << helper);
+        root.rescue_arrival = Some(arrival);
+    } else {
+        // The astronaut waits for the competence to arrive before going on.
+        let asked = &mut root.timelines[astronaut];
+        asked.free_at = asked.free_at.max(arrival);
+    }
+    root.makespan = root.makespan.max(arrival);
+    root.services.push(HelpService {
+        helper,
+        astronaut,
+        emergency,
+        start,
+        arrival,
+    });
+}
+
+fn unserved_note(model: &Model, astronaut: usize, need: Need) -> String {
+    let who = &model.agents[astronaut].id;
+    match need {
+        Need::Emergency => format!(
+            "emergency of {who} cannot be served: no enabled agent with life support has the energy to reach it - send help by other means"
+        ),
+        Need::Competence(c) => format!(
+            "help request of {who} for {} cannot be served: no enabled agent with it has the energy to reach it",
+            model.competence_list(c)
+        ),
+    }
+}

@@ -1,0 +1,369 @@
+//! The world model the planner searches over, compiled from a validated scenario.
+//!
+//! Ids become indices, competence names become bit masks and the minimal coalitions
+//! of every task are enumerated once, so the search never touches a string.
+
+use std::collections::HashMap;
+
+use crate::scenario::{AgentKind, Scenario};
+
+/// Most agents a scenario may hold: coalitions and agent sets are `u64` masks.
+pub const MAX_AGENTS: usize = 64;
+
+/// A point of the map, metres.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Point {
+    /// East, m.
+    pub x: f64,
+    /// North, m.
+    pub y: f64,
+}
+
+impl Point {
+    /// Euclidean distance, the spec's traverse metric.
+    pub fn distance(self, other: Point) -> f64 {
+        (self.x - other.x).hypot(self.y - other.y)
+    }
+}
+
+impl From<[f64; 2]> for Point {
+    fn from(p: [f64; 2]) -> Self {
+        Point { x: p[0], y: p[1] }
+    }
+}
+
+/// A set of agents as a bit mask over agent indices.
+pub type AgentSet = u64;
+
+/// A set of competences as a bit mask over [`Model::competence_names`].
+pub type Competences = u64;
+
+/// An agent of the model.
+#[derive(Debug, Clone)]
+pub struct Agent {
+    /// Scenario id.
+    pub id: String,
+    /// Rover or astronaut.
+    pub kind: AgentKind,
+    /// Position at plan time 0.
+    pub start: Point,
+    /// Expected speed, m/s.
+    pub speed_mps: f64,
+    /// Energy available at plan time 0.
+    pub energy: f64,
+    /// Traverse cost per metre.
+    pub energy_per_meter: f64,
+    /// Competence mask.
+    pub competences: Competences,
+    /// Can rescue an astronaut.
+    pub life_support: bool,
+    /// Listed in `state.disabled`: never acts.
+    pub disabled: bool,
+}
+
+impl Agent {
+    /// Seconds to traverse `d` metres.
+    pub fn travel_s(&self, d: f64) -> f64 {
+        d / self.speed_mps
+    }
+
+    /// Energy to traverse `d` metres.
+    pub fn travel_energy(&self, d: f64) -> f64 {
+        d * self.energy_per_meter
+    }
+}
+
+/// A task of the model.
+#[derive(Debug, Clone)]
+pub struct Task {
+    /// Scenario id.
+    pub id: String,
+    /// Task type name.
+    pub kind: String,
+    /// Where it is done.
+    pub position: Point,
+    /// Required competence mask.
+    pub competences: Competences,
+    /// Expected duration, s.
+    pub duration_s: f64,
+    /// Energy charged to each member.
+    pub energy: f64,
+    /// Indices of the tasks that must end before it starts.
+    pub after: Vec<usize>,
+    /// Science value.
+    pub value: f64,
+    /// Listed in `state.done`.
+    pub already_done: bool,
+    /// Every minimal coalition of enabled agents that covers the competences.
+    pub coalitions: Vec<AgentSet>,
+}
+
+/// What an open help request asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Need {
+    /// A life-support rescue: the rescuer and the astronaut then stop.
+    Emergency,
+    /// An agent holding this competence must come to the astronaut.
+    Competence(Competences),
+}
+
+/// An open request for help, by index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Help {
+    /// The astronaut asking.
+    pub astronaut: usize,
+    /// What is needed.
+    pub need: Need,
+}
+
+/// The compiled model of one scenario.
+#[derive(Debug, Clone)]
+pub struct Model {
+    /// Scenario name.
+    pub name: String,
+    /// Agents by index.
+    pub agents: Vec<Agent>,
+    /// Tasks by index.
+    pub tasks: Vec<Task>,
+    /// Competence names by bit.
+    pub competence_names: Vec<String>,
+    /// Open help requests.
+    pub help: Vec<Help>,
+}
+
+/// A scenario whose names do not fit the model's masks.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ModelError {
+    /// More than 64 distinct competence names.
+    #[error("scenario uses more than 64 distinct competences - merge some names")]
+    TooManyCompetences,
+    /// More than 64 agents.
+    #[error("scenario has more than 64 agents - split the team")]
+    TooManyAgents,
+    /// An id that validation should have caught.
+    #[error("scenario names unknown {what} \"{id}\" - validate it first")]
+    UnknownId {
+        /// `agent` or `task`.
+        what: &'static str,
+        /// The id.
+        id: String,
+    },
+}
+
+impl Model {
+    /// Compiles a validated scenario.
+    pub fn new(scenario: &Scenario) -> Result<Self, ModelError> {
+        if scenario.agents.len() > MAX_AGENTS {
+            return Err(ModelError::TooManyAgents);
+        }
+        let mut names: Vec<String> = Vec::new();
+        let mut bit = |name: &str| -> Result<Competences, ModelError> {
+            let i = match names.iter().position(|n| n == name) {
+                Some(i) => i,
+                None => {
+                    names.push(name.to_string());
+                    names.len() - 1
+                }
+            };
+            if i >= 64 {
+                return Err(ModelError::TooManyCompetences);
+            }
+            Ok(1 << i)
+        };
+        let mut mask_of = |list: &[String]| -> Result<Competences, ModelError> {
+            list.iter().try_fold(0, |m, c| Ok(m | bit(c)?))
+        };
+        let mut agents = Vec::with_capacity(scenario.agents.len());
+        for a in &scenario.agents {
+            agents.push(Agent {
+                id: a.id.clone(),
+                kind: a.kind,
+                start: a.position.into(),
+                speed_mps: a.speed,
+                energy: a.energy,
+                energy_per_meter: a.energy_per_meter,
+                competences: mask_of(&a.competences)?,
+                life_support: a.life_support,
+                disabled: scenario.state.disabled.contains(&a.id),
+            });
+        }
+        let task_ix: HashMap<&str, usize> =
+            scenario.tasks.iter().enumerate().map(|(i, t)| (t.id.as_str(), i)).collect();
+        let mut tasks = Vec::with_capacity(scenario.tasks.len());
+        for t in &scenario.tasks {
+            let after = t
+                .after
+                .iter()
+                .map(|d| {
+                    task_ix.get(d.as_str()).copied().ok_or_else(|| ModelError::UnknownId {
+                        what: "task",
+                        id: d.clone(),
+                    })
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            tasks.push(Task {
+                id: t.id.clone(),
+                kind: t.kind.clone(),
+                position: t.position.into(),
+                competences: mask_of(&t.competences)?,
+                duration_s: t.duration,
+                energy: t.energy,
+                after,
+                value: t.value,
+                already_done: scenario.state.done.contains(&t.id),
+                coalitions: Vec::new(),
+            });
+        }
+        let mut help = Vec::new();
+        for h in &scenario.state.help {
+            let astronaut = agents.iter().position(|a| a.id == h.astronaut).ok_or_else(|| {
+                ModelError::UnknownId {
+                    what: "agent",
+                    id: h.astronaut.clone(),
+                }
+            })?;
+            let need = if h.is_emergency() {
+                Need::Emergency
+            } else {
+                Need::Competence(bit(&h.kind)?)
+            };
+            help.push(Help { astronaut, need });
+        }
+        let enabled: Vec<(usize, Competences)> = agents
+            .iter()
+            .enumerate()
+            .filter(|(_, a)| !a.disabled)
+            .map(|(i, a)| (i, a.competences))
+            .collect();
+        for task in &mut tasks {
+            task.coalitions = minimal_coalitions(task.competences, &enabled);
+        }
+        Ok(Model {
+            name: scenario.name.clone(),
+            agents,
+            tasks,
+            competence_names: names,
+            help,
+        })
+    }
+
+    /// Whether an emergency is open.
+    pub fn has_emergency(&self) -> bool {
+        self.help.iter().any(|h| h.need == Need::Emergency)
+    }
+
+    /// The names in a competence mask, comma separated.
+    pub fn competence_list(&self, mask: Competences) -> String {
+        self.competence_names
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| mask & (1 << i) != 0)
+            .map(|(_, n)| n.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    /// Agent index by id.
+    pub fn agent_index(&self, id: &str) -> Option<usize> {
+        self.agents.iter().position(|a| a.id == id)
+    }
+
+    /// Task index by id.
+    pub fn task_index(&self, id: &str) -> Option<usize> {
+        self.tasks.iter().position(|t| t.id == id)
+    }
+
+    /// Union of the competences of a set of agents.
+    pub fn competences_of(&self, set: AgentSet) -> Competences {
+        members(set).fold(0, |m, a| m | self.agents[a].competences)
+    }
+}
+
+/// Agent indices in a set, lowest first.
+pub fn members(set: AgentSet) -> impl Iterator<Item = usize> {
+    let mut rest = set;
+    std::iter::from_fn(move || {
+        if rest == 0 {
+            return None;
+        }
+        let i = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        Some(i)
+    })
+}
+
+/// Every minimal covering set of `agents` for `required`, smallest first.
+///
+/// The spec lets a planner restrict itself to minimal coalitions: a member that can be
+/// dropped only adds travel and energy. A minimal coalition has at most one member per
+/// required competence, so sizes above that are never enumerated.
+fn minimal_coalitions(required: Competences, agents: &[(usize, Competences)]) -> Vec<AgentSet> {
+    if required == 0 {
+        return agents.iter().map(|&(i, _)| 1 << i).collect();
+    }
+    let useful: Vec<(usize, Competences)> =
+        agents.iter().copied().filter(|&(_, c)| c & required != 0).collect();
+    let max_size = (required.count_ones() as usize).min(useful.len());
+    let mut found: Vec<AgentSet> = Vec::new();
+    let mut pick = Vec::with_capacity(max_size);
+    for size in 1..=max_size {
+        combinations(&useful, size, 0, &mut pick, &mut |combo| {
+            let cover = combo.iter().fold(0, |m, &(_, c)| m | c);
+            if cover & required != required {
+                return;
+            }
+            let set = combo.iter().fold(0u64, |s, &(i, _)| s | (1 << i));
+            if !found.iter().any(|&f| f & set == f) {
+                found.push(set);
+            }
+        });
+    }
+    found
+}
+
+fn combinations<'a>(
+    items: &'a [(usize, Competences)],
+    size: usize,
+    from: usize,
+    pick: &mut Vec<(usize, Competences)>,
+    visit: &mut impl FnMut(&[(usize, Competences)]),
+) {
+    if pick.len() == size {
+        visit(pick);
+        return;
+    }
+    for i in from..items.len() {
+        if items.len() - i < size - pick.len() {
+            break;
+        }
+        pick.push(items[i]);
+        combinations(items, size, i + 1, pick, visit);
+        pick.pop();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn minimal_coalitions_skip_supersets_and_useless_members() {
+        // a0 {A}, a1 {B}, a2 {A,B}, a3 {C}: for {A,B} the minimal ones are {a2}, {a0,a1}.
+        let agents = [(0, 0b001), (1, 0b010), (2, 0b011), (3, 0b100)];
+        let mut got = minimal_coalitions(0b011, &agents);
+        got.sort_unstable();
+        assert_eq!(got, vec![0b0011, 0b0100]);
+    }
+
+    #[test]
+    fn a_task_without_competences_can_be_done_by_any_single_agent() {
+        let agents = [(0, 0b1), (2, 0b0)];
+        assert_eq!(minimal_coalitions(0, &agents), vec![0b001, 0b100]);
+    }
+
+    #[test]
+    fn members_lists_set_bits_in_order() {
+        assert_eq!(members(0b1010_0001).collect::<Vec<_>>(), vec![0, 5, 7]);
+    }
+}

@@ -1,0 +1,250 @@
+//! The planner's library API: plan a scenario (with its mission state) within a budget.
+//!
+//! Synchronous on purpose: the executive runs it on a blocking task. The calling thread
+//! only waits and reports improvements; the search runs on `threads` worker threads.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use crate::anytime_search::{Incumbent, Shared, Worker};
+use crate::emergency;
+use crate::model::{Model, ModelError};
+use crate::plan::{Plan, SearchStats, build_plan};
+use crate::scenario::{Scenario, ScenarioError};
+use crate::search_state::Root;
+
+/// How wide the search may branch (thesis 3.3.2, branching factor control).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Branching {
+    /// Only the B closest applicable tasks per agent, as in the thesis.
+    Fixed(usize),
+    /// Start at 1 and widen as time allows, up to `max` (thesis 3.3.2, future work).
+    Widening {
+        /// Widest branching factor; `usize::MAX` means every task.
+        max: usize,
+    },
+}
+
+/// What a planning call may spend.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Budget {
+    /// Wall time; the best plan so far is returned when it is up.
+    pub time_limit: Duration,
+    /// Branching factor control.
+    pub branching: Branching,
+    /// Seed of the randomised dives.
+    pub seed: u64,
+    /// Worker threads (0 counts as 1).
+    pub threads: usize,
+    /// Optional cap on expansions: with one thread the result is then reproducible
+    /// bit for bit whatever the machine's speed.
+    pub max_expansions: Option<u64>,
+}
+
+impl Default for Budget {
+    fn default() -> Self {
+        Budget {
+            time_limit: Duration::from_secs(1),
+            branching: Branching::Widening { max: usize::MAX },
+            seed: 0,
+            threads: 2,
+            max_expansions: None,
+        }
+    }
+}
+
+/// Cancels a planning call from another thread; the best plan so far is returned.
+#[derive(Debug, Clone, Default)]
+pub struct CancelToken(Arc<AtomicBool>);
+
+impl CancelToken {
+    /// A token that is not cancelled.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Asks the search to stop.
+    pub fn cancel(&self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+
+    /// Whether [`Self::cancel`] was called.
+    pub fn is_cancelled(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+}
+
+/// The result of a planning call.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanOutcome {
+    /// The best plan found.
+    pub plan: Plan,
+    /// Help requests nobody can serve, as messages for the operator.
+    pub warnings: Vec<String>,
+}
+
+/// Why planning could not start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlanError {
+    /// The scenario breaks the model's rules.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The scenario does not fit the model.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// A budget value is unusable.
+    #[error("invalid planning budget: {0}")]
+    Budget(&'static str),
+}
+
+/// The team planner.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Planner;
+
+impl Planner {
+    /// Plans `scenario` from its `[state]` within `budget`, calling `on_improve` on the
+    /// calling thread each time a better plan is found.
+    pub fn plan(
+        scenario: &Scenario,
+        budget: &Budget,
+        cancel: &CancelToken,
+        on_improve: impl FnMut(&Plan),
+    ) -> Result<PlanOutcome, PlanError> {
+        scenario.validate(&format!("scenario \"{}\"", scenario.name))?;
+        let model = Model::new(scenario)?;
+        Self::plan_model(&model, budget, cancel, on_improve)
+    }
+
+    /// Plans an already compiled model.
+    pub fn plan_model(
+        model: &Model,
+        budget: &Budget,
+        cancel: &CancelToken,
+        mut on_improve: impl FnMut(&Plan),
+    ) -> Result<PlanOutcome, PlanError> {
+        let widths = widths(budget.branching, model.tasks.len())?;
+        let started = Instant::now();
+        let (roots, warnings) = emergency::roots(model);
+        let threads = budget.threads.max(1);
+        let shared = Shared {
+            model,
+            roots: &roots,
+            deadline: started + budget.time_limit,
+            cancel,
+            max_expansions: budget.max_expansions,
+            stop: AtomicBool::new(false),
+            expansions: AtomicU64::new(0),
+            partial_plans: AtomicU64::new(0),
+            best: Mutex::new(None),
+            improved: Condvar::new(),
+            widest_done: AtomicUsize::new(0),
+            width_now: AtomicUsize::new(widths[0]),
+            exhausted: AtomicBool::new(false),
+            running: AtomicUsize::new(threads),
+        };
+        let max_width = widths.last().copied().unwrap_or(1);
+        let stats = |shared: &Shared<'_>| SearchStats {
+            elapsed_ms: started.elapsed().as_secs_f64() * 1e3,
+            expansions: shared.expansions.load(Ordering::Relaxed),
+            partial_plans: shared.partial_plans.load(Ordering::Relaxed),
+            exhausted: shared.exhausted.load(Ordering::Relaxed),
+            width: shared
+                .widest_done
+                .load(Ordering::Relaxed)
+                .max(shared.width_now.load(Ordering::Relaxed)),
+        };
+        std::thread::scope(|scope| {
+            let shared = &shared;
+            let widths = &widths;
+            scope.spawn(move || Worker::new(shared, budget.seed, threads == 1).run_walk(widths));
+            for i in 1..threads {
+                let seed = budget.seed.wrapping_add(i as u64);
+                scope.spawn(move || Worker::new(shared, seed, false).run_dives(max_width));
+            }
+            report_improvements(shared, &roots, &stats, &mut on_improve);
+        });
+        let best = shared.best.into_inner().ok().flatten().unwrap_or_default();
+        let final_stats = SearchStats {
+            elapsed_ms: started.elapsed().as_secs_f64() * 1e3,
+            expansions: shared.expansions.load(Ordering::Relaxed),
+            partial_plans: shared.partial_plans.load(Ordering::Relaxed),
+            exhausted: shared.exhausted.load(Ordering::Relaxed),
+            width: shared
+                .widest_done
+                .load(Ordering::Relaxed)
+                .max(shared.width_now.load(Ordering::Relaxed)),
+        };
+        let plan = build_plan(model, &roots[best.root.min(roots.len() - 1)], &best.steps, final_stats);
+        Ok(PlanOutcome { plan, warnings })
+    }
+}
+
+/// Waits for the workers, handing every new best plan to `on_improve`.
+fn report_improvements(
+    shared: &Shared<'_>,
+    roots: &[Root],
+    stats: &dyn Fn(&Shared<'_>) -> SearchStats,
+    on_improve: &mut impl FnMut(&Plan),
+) {
+    let mut seen = 0u64;
+    loop {
+        let Ok(guard) = shared.best.lock() else { return };
+        let (guard, _) = match shared
+            .improved
+            .wait_timeout_while(guard, Duration::from_millis(50), |b| {
+                b.as_ref().is_none_or(|b| b.version == seen)
+                    && shared.running.load(Ordering::Acquire) > 0
+            }) {
+            Ok(r) => r,
+            Err(_) => return,
+        };
+        let fresh: Option<Incumbent> = guard.as_ref().filter(|b| b.version != seen).cloned();
+        drop(guard);
+        if let Some(best) = fresh {
+            seen = best.version;
+            on_improve(&build_plan(shared.model, &roots[best.root], &best.steps, stats(shared)));
+        }
+        if shared.running.load(Ordering::Acquire) == 0 {
+            return;
+        }
+    }
+}
+
+/// The branching factors the walk goes through.
+fn widths(branching: Branching, tasks: usize) -> Result<Vec<usize>, PlanError> {
+    // A width at or above the number of tasks keeps every child: nothing wider exists.
+    let full = tasks.max(1);
+    match branching {
+        Branching::Fixed(0) => Err(PlanError::Budget("the branching factor must be at least 1")),
+        Branching::Fixed(b) => Ok(vec![b.min(full)]),
+        Branching::Widening { max: 0 } => {
+            Err(PlanError::Budget("the widest branching factor must be at least 1"))
+        }
+        Branching::Widening { max } => {
+            let top = max.min(full);
+            let mut out = vec![1];
+            let mut w = 1;
+            while w < top {
+                // 1, 2, 3, 4, 6, 8, 12, 16, ...: each step about 1.4x wider.
+                w = if w < 4 { w + 1 } else { w + w / 2 }.min(top);
+                out.push(w);
+            }
+            Ok(out)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn widening_goes_up_to_the_number_of_tasks_and_no_further() {
+        let w = widths(Branching::Widening { max: usize::MAX }, 10).unwrap();
+        assert_eq!(w, vec![1, 2, 3, 4, 6, 9, 10]);
+        assert_eq!(widths(Branching::Fixed(8), 3).unwrap(), vec![3]);
+        assert!(widths(Branching::Fixed(0), 3).is_err());
+    }
+}

@@ -1,0 +1,189 @@
+//! The picture of a plan (thesis Figures 4.3 and 4.4): the map with every traverse,
+//! a Gantt chart per agent, and each agent's expected energy over time.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use crate::model::{Model, Point};
+use crate::plan::{Action, Plan, energy_profile};
+
+/// A plan that could not be drawn.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot draw the plan: {0}")]
+pub struct PlotError(String);
+
+fn err(e: impl std::fmt::Display) -> PlotError {
+    PlotError(e.to_string())
+}
+
+const AGENT_COLOURS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+fn colour(i: usize) -> RGBColor {
+    AGENT_COLOURS[i % AGENT_COLOURS.len()]
+}
+
+/// Draws `plan` of `model` to an SVG file at `path`.
+pub fn draw(model: &Model, plan: &Plan, path: &Path) -> Result<(), PlotError> {
+    let root = SVGBackend::new(path, (1200, 800)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let (top, bottom) = root.split_vertically(480);
+    let (map, gantt) = top.split_horizontally(480);
+    draw_map(model, plan, &map)?;
+    draw_gantt(model, plan, &gantt)?;
+    draw_energy(model, plan, &bottom)?;
+    root.present().map_err(err)
+}
+
+fn draw_map<DB: DrawingBackend>(model: &Model, plan: &Plan, area: &DrawingArea<DB, plotters::coord::Shift>) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    let points: Vec<Point> = model
+        .agents
+        .iter()
+        .map(|a| a.start)
+        .chain(model.tasks.iter().map(|t| t.position))
+        .collect();
+    let (mut x0, mut x1, mut y0, mut y1) = points.iter().fold(
+        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY),
+        |(a, b, c, d), p| (a.min(p.x), b.max(p.x), c.min(p.y), d.max(p.y)),
+    );
+    let pad = ((x1 - x0).max(y1 - y0) * 0.05).max(1.0);
+    (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
+    let mut chart = ChartBuilder::on(area)
+        .caption(format!("{}: map and traverses", plan.scenario), ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(err)?;
+    for (i, agent) in model.agents.iter().enumerate() {
+        let mut route = vec![(agent.start.x, agent.start.y)];
+        for a in plan.actions.iter().filter(|a| a.agents().iter().any(|id| *id == agent.id)) {
+            match a {
+                Action::Goto { to, .. } => route.push((to[0], to[1])),
+                Action::Rescue { target, .. } => {
+                    if let Some(t) = model.agent_index(target) {
+                        route.push((model.agents[t].start.x, model.agents[t].start.y));
+                    }
+                }
+                _ => {}
+            }
+        }
+        chart
+            .draw_series(LineSeries::new(route, colour(i).stroke_width(2)))
+            .map_err(err)?
+            .label(agent.id.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], colour(i)));
+        chart
+            .draw_series(std::iter::once(TriangleMarker::new((agent.start.x, agent.start.y), 7, colour(i).filled())))
+            .map_err(err)?;
+    }
+    let done: Vec<&str> = plan.actions.iter().filter_map(Action::task).collect();
+    chart
+        .draw_series(model.tasks.iter().map(|t| {
+            let style = if done.contains(&t.id.as_str()) { BLACK.filled() } else { RGBColor(170, 170, 170).filled() };
+            Circle::new((t.position.x, t.position.y), 4, style)
+        }))
+        .map_err(err)?;
+    chart
+        .draw_series(model.tasks.iter().map(|t| {
+            Text::new(t.id.clone(), (t.position.x, t.position.y), ("sans-serif", 11))
+        }))
+        .map_err(err)?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)
+}
+
+fn draw_gantt<DB: DrawingBackend>(model: &Model, plan: &Plan, area: &DrawingArea<DB, plotters::coord::Shift>) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    let n = model.agents.len() as f64;
+    let horizon = plan.makespan_s.max(1.0) * 1.02;
+    let mut chart = ChartBuilder::on(area)
+        .caption("schedule (grey: traverse, colour: task, red: rescue)", ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(90)
+        .build_cartesian_2d(0.0..horizon, 0.0..n)
+        .map_err(err)?;
+    let names: Vec<String> = model.agents.iter().map(|a| a.id.clone()).collect();
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_labels(model.agents.len() * 2 + 1)
+        .y_label_formatter(&|y| {
+            let i = y.floor() as usize;
+            if (y - y.floor() - 0.5).abs() < 0.26 { names.get(i).cloned().unwrap_or_default() } else { String::new() }
+        })
+        .draw()
+        .map_err(err)?;
+    for a in &plan.actions {
+        for id in a.agents() {
+            let Some(i) = model.agent_index(id) else { continue };
+            let style = match a {
+                Action::Goto { .. } => RGBColor(190, 190, 190).filled(),
+                Action::Rescue { .. } => RED.filled(),
+                _ => colour(i).filled(),
+            };
+            let y = i as f64;
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(a.start_s(), y + 0.2), (a.end_s(), y + 0.8)], style)))
+                .map_err(err)?;
+            if let Some(task) = a.task() {
+                chart
+                    .draw_series(std::iter::once(Text::new(task.to_string(), (a.start_s(), y + 0.9), ("sans-serif", 10))))
+                    .map_err(err)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+fn draw_energy<DB: DrawingBackend>(model: &Model, plan: &Plan, area: &DrawingArea<DB, plotters::coord::Shift>) -> Result<(), PlotError>
+where
+    DB::ErrorType: 'static,
+{
+    let series = energy_profile(model, plan);
+    let top = model.agents.iter().map(|a| a.energy).fold(1.0, f64::max) * 1.05;
+    let horizon = plan.makespan_s.max(1.0) * 1.02;
+    let mut chart = ChartBuilder::on(area)
+        .caption("expected energy per agent", ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..horizon, 0.0..top)
+        .map_err(err)?;
+    chart.configure_mesh().x_desc("time (s)").y_desc("energy").draw().map_err(err)?;
+    for (i, points) in series.into_iter().enumerate() {
+        let mut line = points;
+        if let Some(&(_, e)) = line.last() {
+            line.push((horizon, e));
+        }
+        chart
+            .draw_series(LineSeries::new(line, colour(i).stroke_width(2)))
+            .map_err(err)?
+            .label(model.agents[i].id.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], colour(i)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(err)
+}
