@@ -1,0 +1,193 @@
+//! One end of an agent link: a framing over a [`Transport`].
+//!
+//! The same type serves the executive (sending [`ToAgent`](crate::ToAgent), receiving
+//! [`ToExecutive`](crate::ToExecutive)) and the agents (the other way round), in
+//! either framing, so a whole exchange runs in a unit test over the in-memory pair.
+
+use serde::{Serialize, de::DeserializeOwned};
+
+use crate::drops::DropStats;
+use crate::frame::{self, EncodeError, Envelope, FrameDecoder, MAX_FRAME};
+use crate::message::Name;
+use crate::signing::{Signer, Verifier};
+use crate::text::{self, MAX_TEXT_FRAME, TextDecoder, TextMessage};
+use crate::transport::Transport;
+
+/// Bytes read from the transport per call.
+const READ_CHUNK: usize = 64;
+const OUT_BUF: usize = if MAX_FRAME > MAX_TEXT_FRAME {
+    MAX_FRAME
+} else {
+    MAX_TEXT_FRAME
+};
+
+/// Which framing a link speaks (chosen per agent in the mission configuration).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Framing {
+    /// postcard + CRC + COBS frames (the default).
+    Binary,
+    /// The thesis's `%06d %02d\n` text framing.
+    Text,
+}
+
+/// A message as it arrived.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Received<M> {
+    /// The sender's id and sequence number (binary framing only).
+    pub origin: Option<(Name, u32)>,
+    /// The message.
+    pub message: M,
+}
+
+/// Why a link operation failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkError<E> {
+    /// The transport failed.
+    Transport(E),
+    /// The message could not be encoded.
+    Encode(EncodeError),
+}
+
+impl<E: core::fmt::Display> core::fmt::Display for LinkError<E> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Transport(e) => write!(f, "link transport failed: {e}"),
+            Self::Encode(e) => write!(f, "cannot encode message: {e}"),
+        }
+    }
+}
+
+impl<E: core::fmt::Debug + core::fmt::Display> core::error::Error for LinkError<E> {}
+
+enum Decoder<In> {
+    Binary(FrameDecoder<In>),
+    Text(TextDecoder<In>),
+}
+
+/// One end of a link: sends `Out`, receives `In`.
+pub struct Link<T, Out, In> {
+    transport: T,
+    id: Name,
+    seq: u32,
+    signer: Option<Signer>,
+    decoder: Decoder<In>,
+    inbox: [u8; READ_CHUNK],
+    inbox_pos: usize,
+    inbox_len: usize,
+    _out: core::marker::PhantomData<fn(Out)>,
+}
+
+impl<T, Out, In> Link<T, Out, In>
+where
+    T: Transport,
+    Out: Serialize + TextMessage,
+    In: DeserializeOwned + TextMessage,
+{
+    /// A binary-framed link speaking as `id`, signing with `signer` when given and
+    /// checking received frames with `verifier` when given.
+    pub fn binary(
+        transport: T,
+        id: Name,
+        signer: Option<Signer>,
+        verifier: Option<Verifier>,
+    ) -> Self {
+        Self::with_decoder(
+            transport,
+            id,
+            signer,
+            Decoder::Binary(FrameDecoder::new(verifier)),
+        )
+    }
+
+    /// A text-framed (legacy) link; it carries no sender id or signature.
+    pub fn text(transport: T, id: Name) -> Self {
+        Self::with_decoder(transport, id, None, Decoder::Text(TextDecoder::new()))
+    }
+
+    fn with_decoder(transport: T, id: Name, signer: Option<Signer>, decoder: Decoder<In>) -> Self {
+        Self {
+            transport,
+            id,
+            seq: 0,
+            signer,
+            decoder,
+            inbox: [0; READ_CHUNK],
+            inbox_pos: 0,
+            inbox_len: 0,
+            _out: core::marker::PhantomData,
+        }
+    }
+
+    /// The framing this link speaks.
+    pub fn framing(&self) -> Framing {
+        match self.decoder {
+            Decoder::Binary(_) => Framing::Binary,
+            Decoder::Text(_) => Framing::Text,
+        }
+    }
+
+    /// Encodes and sends one message; `now_us` stamps the signature, if any.
+    pub fn send(&mut self, message: &Out, now_us: u64) -> Result<(), LinkError<T::Error>> {
+        let mut out = [0u8; OUT_BUF];
+        let n = match self.decoder {
+            Decoder::Binary(_) => {
+                let envelope = Envelope::new(self.id.clone(), self.seq, message);
+                let signer = self.signer.as_mut().map(|s| (s, now_us));
+                frame::encode(&envelope, signer, &mut out)
+            }
+            Decoder::Text(_) => text::encode(message, &mut out),
+        }
+        .map_err(LinkError::Encode)?;
+        self.transport
+            .send_frame(&out[..n])
+            .map_err(LinkError::Transport)?;
+        self.seq = self.seq.wrapping_add(1);
+        Ok(())
+    }
+
+    /// Returns the next message that has arrived whole, or `None` when there is none
+    /// yet. Bad frames are dropped and counted in [`Link::stats`].
+    pub fn poll(&mut self) -> Result<Option<Received<In>>, LinkError<T::Error>> {
+        loop {
+            while self.inbox_pos < self.inbox_len {
+                let byte = self.inbox[self.inbox_pos];
+                self.inbox_pos += 1;
+                let received = match &mut self.decoder {
+                    Decoder::Binary(d) => d.push(byte).map(|e| Received {
+                        origin: Some((e.sender, e.seq)),
+                        message: e.message,
+                    }),
+                    Decoder::Text(d) => d.push(byte).map(|message| Received {
+                        origin: None,
+                        message,
+                    }),
+                };
+                if received.is_some() {
+                    return Ok(received);
+                }
+            }
+            let n = self
+                .transport
+                .recv(&mut self.inbox)
+                .map_err(LinkError::Transport)?;
+            self.inbox_pos = 0;
+            self.inbox_len = n;
+            if n == 0 {
+                return Ok(None);
+            }
+        }
+    }
+
+    /// Drop counters of the receiving side.
+    pub fn stats(&self) -> DropStats {
+        match &self.decoder {
+            Decoder::Binary(d) => d.stats(),
+            Decoder::Text(d) => d.stats(),
+        }
+    }
+
+    /// Gives the transport back.
+    pub fn release(self) -> T {
+        self.transport
+    }
+}

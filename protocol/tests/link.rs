@@ -1,0 +1,156 @@
+//! Whole exchanges between an executive and an agent over the in-memory transport.
+
+use protocol::image::{Reassembler, split};
+use protocol::link::LinkError;
+use protocol::transport::{Transport, memory_pair};
+use protocol::*;
+
+type ExecutiveLink<T> = Link<T, ToAgent, ToExecutive>;
+type AgentLink<T> = Link<T, ToExecutive, ToAgent>;
+
+fn n(s: &str) -> Name {
+    name(s).unwrap()
+}
+
+fn hello() -> ToExecutive {
+    ToExecutive::Hello(Hello {
+        name: n("rover1"),
+        kind: AgentKind::Rover,
+        competences: heapless::Vec::from_slice(&[n("CAMERA")]).unwrap(),
+        protocol_version: PROTOCOL_VERSION,
+    })
+}
+
+fn drain<T: Transport, O, I>(link: &mut Link<T, O, I>) -> Vec<Received<I>>
+where
+    T::Error: core::fmt::Debug,
+    O: serde::Serialize + text::TextMessage,
+    I: serde::de::DeserializeOwned + text::TextMessage,
+{
+    let mut out = vec![];
+    while let Some(r) = link.poll().unwrap() {
+        out.push(r);
+    }
+    out
+}
+
+#[test]
+fn a_goto_and_its_completion_travel_over_a_signed_binary_link() {
+    let key = Key::new([7; 32]);
+    let (a, b) = memory_pair();
+    let mut exec: ExecutiveLink<_> = Link::binary(
+        a.with_max_chunk(5),
+        n("basestation"),
+        Some(Signer::new(key.clone())),
+        Some(Verifier::new(key.clone(), true)),
+    );
+    let mut rover: AgentLink<_> = Link::binary(
+        b.with_max_chunk(3),
+        n("rover1"),
+        Some(Signer::new(key.clone())),
+        Some(Verifier::new(key, true)),
+    );
+
+    rover.send(&hello(), 1).unwrap();
+    let got = drain(&mut exec);
+    assert_eq!(got.len(), 1);
+    assert_eq!(got[0].message, hello());
+    assert_eq!(got[0].origin, Some((n("rover1"), 0)));
+
+    exec.send(&ToAgent::Goto { x: 3.0, y: -1.0 }, 10).unwrap();
+    let got = drain(&mut rover);
+    assert_eq!(got[0].message, ToAgent::Goto { x: 3.0, y: -1.0 });
+
+    rover
+        .send(&ToExecutive::Arrived { x: 3.0, y: -1.0 }, 20)
+        .unwrap();
+    rover
+        .send(
+            &ToExecutive::TaskCompletion {
+                task_type: n("TAKE_PICTURE"),
+                task: 4,
+                outcome: Outcome::Success,
+            },
+            30,
+        )
+        .unwrap();
+    let got: Vec<_> = drain(&mut exec)
+        .into_iter()
+        .map(|r| r.origin.unwrap().1)
+        .collect();
+    assert_eq!(got, [1, 2], "sequence numbers count each frame");
+    assert_eq!(exec.stats().total(), 0);
+}
+
+#[test]
+fn frames_signed_with_another_key_are_dropped_and_the_link_goes_on() {
+    let (a, b) = memory_pair();
+    let mut exec: ExecutiveLink<_> = Link::binary(
+        a,
+        n("basestation"),
+        None,
+        Some(Verifier::new(Key::new([1; 32]), true)),
+    );
+    let mut intruder: AgentLink<_> =
+        Link::binary(b, n("rover1"), Some(Signer::new(Key::new([2; 32]))), None);
+    intruder.send(&hello(), 1).unwrap();
+    assert!(drain(&mut exec).is_empty());
+    assert_eq!(exec.stats().count(DropReason::BadSignature), 1);
+}
+
+#[test]
+fn a_legacy_text_agent_talks_to_the_executive() {
+    let (a, b) = memory_pair();
+    let mut exec: ExecutiveLink<_> = Link::text(a, n("basestation"));
+    let mut astronaut: AgentLink<_> = Link::text(b.with_max_chunk(4), n("astronaut0"));
+    let help = ToExecutive::Update(Update {
+        x: 1.0,
+        y: 2.0,
+        heading: 0.5,
+        speed: 0.0,
+        energy: 300.0,
+        astronaut: Some(AstronautStatus {
+            disabled: false,
+            require_help: true,
+            help: Some(HelpType::Emergency),
+        }),
+    });
+    astronaut.send(&help, 0).unwrap();
+    let got = drain(&mut exec);
+    assert_eq!(got.len(), 1);
+    assert_eq!(got[0].message, help);
+    assert_eq!(got[0].origin, None);
+    exec.send(&ToAgent::Stop, 0).unwrap();
+    assert_eq!(drain(&mut astronaut)[0].message, ToAgent::Stop);
+}
+
+#[test]
+fn an_image_crosses_the_link_in_chunks_and_is_reassembled() {
+    let (a, b) = memory_pair();
+    let mut exec: ExecutiveLink<_> = Link::binary(a, n("basestation"), None, None);
+    let mut rover: AgentLink<_> = Link::binary(b, n("rover1"), None, None);
+    let image: Vec<u8> = (0..5000u32).map(|i| (i % 253) as u8).collect();
+    for chunk in split(1, &image).unwrap() {
+        rover.send(&ToExecutive::Image(chunk), 0).unwrap();
+    }
+    let mut r = Reassembler::new(1 << 20, 2000, 2);
+    let mut whole = None;
+    for got in drain(&mut exec) {
+        if let ToExecutive::Image(chunk) = got.message {
+            whole = r.accept(&chunk, 0).unwrap().or(whole);
+        }
+    }
+    assert_eq!(whole, Some(image));
+}
+
+#[test]
+fn a_dropped_peer_is_reported_not_hung_on() {
+    let (a, b) = memory_pair();
+    let mut exec: ExecutiveLink<_> = Link::binary(a, n("basestation"), None, None);
+    drop(b);
+    assert!(matches!(exec.poll(), Err(LinkError::Transport(_))));
+    assert!(matches!(
+        exec.send(&ToAgent::Stop, 0),
+        Err(LinkError::Transport(_))
+    ));
+}
