@@ -1,25 +1,33 @@
-//! Navigation on the rover: localisation, control and goal management.
+//! Navigation on the rover: localisation, control and goal management (thesis
+//! chapter 6, sections 6.4-6.7).
+//!
+//! The algorithms are plain structs with a `step` method and no knowledge of
+//! threads, serial ports or the clock: [`heading`], [`dead_reckoning`],
+//! [`position_control`], [`speed_control`], [`goal`]. The loops that run them at
+//! their rates, the state they share and the hardware they need are in
+//! [`tasks`], [`runner`], [`shared`] and [`hardware`]; [`stack`] puts
+//! them together.
 
-use serde::Deserialize;
+pub mod ackermann;
+pub mod clock;
+pub mod config;
+pub mod dead_reckoning;
+pub mod filter;
+pub mod goal;
+pub mod hardware;
+pub mod heading;
+pub mod pose;
+pub mod position_control;
+pub mod runner;
+pub mod shared;
+pub mod speed_control;
+pub mod stack;
+pub mod tasks;
 
-/// Lab-tunable navigation settings, the `[nav]` table of the rover's config.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct NavConfig {
-    /// Localisation loop rate, Hz (thesis: 20 Hz).
-    pub localisation_hz: f64,
-    /// Goal-management loop rate, Hz (thesis: 20 Hz).
-    pub goal_hz: f64,
-    /// Control loop rate, Hz (thesis: 10 Hz, limited by the servo line).
-    pub control_hz: f64,
-}
+#[cfg(test)]
+mod closed_loop_tests;
+#[cfg(test)]
+mod test_plant;
 
-impl Default for NavConfig {
-    fn default() -> Self {
-        Self {
-            localisation_hz: 20.0,
-            goal_hz: 20.0,
-            control_hz: 10.0,
-        }
-    }
-}
+pub use config::{NavConfig, NavConfigError};
+pub use pose::{Point, Pose};

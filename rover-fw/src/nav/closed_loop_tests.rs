@@ -1,0 +1,285 @@
+//! Closed-loop host tests: the whole stack on the lockstep runner against the test
+//! plant, on a simulated clock.
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use super::ackermann::Wheel;
+use super::clock::{Clock, ManualClock};
+use super::config::{LevelQuantiser, NavConfig};
+use super::goal::{GoalMode, Plan};
+use super::hardware::{HardwareError, ImuSource};
+use super::heading::{ImuSample, wrap_angle};
+use super::pose::{Point, Pose};
+use super::shared::{LoopStats, NavStatus, Shared};
+use super::stack::NavStack;
+use super::tasks::NavLoop;
+use super::test_plant::{Plant, PlantActuator, PlantConfig, PlantImu, PlantOdometry};
+
+struct Run {
+    status: NavStatus,
+    truth: Pose,
+    stats: Vec<LoopStats>,
+    plant: Arc<Mutex<Plant>>,
+}
+
+fn drive(config: &NavConfig, plant_config: PlantConfig, goals: &[Point], limit_s: f64) -> Run {
+    let clock = Arc::new(ManualClock::new());
+    let plant = Plant::new(plant_config, Arc::clone(&clock));
+    let mut stack = NavStack::new(
+        config,
+        Pose::default(),
+        PlantImu(Arc::clone(&plant)),
+        PlantOdometry(Arc::clone(&plant)),
+        PlantActuator(Arc::clone(&plant)),
+    );
+    let speed = config.goal.cruise_speed_mps;
+    stack.shared.publish_plan(Plan::through(
+        Point::default(),
+        goals,
+        config.goal.waypoint_spacing_m,
+        speed,
+    ));
+    let limit = Duration::from_secs_f64(limit_s);
+    let stats = stack
+        .loops
+        .run_lockstep(clock.as_ref(), &stack.shared, |shared: &Shared, now| {
+            now > limit
+                || shared.state().mode == GoalMode::Arrived
+                || shared.failsafe().is_triggered()
+        });
+    let truth = plant.lock().map(|p| p.truth).unwrap_or_default();
+    Run {
+        status: stack.shared.status(),
+        truth,
+        stats,
+        plant,
+    }
+}
+
+fn square() -> Vec<Point> {
+    vec![
+        Point::new(2.0, 0.0),
+        Point::new(2.0, 2.0),
+        Point::new(0.0, 2.0),
+        Point::new(0.0, 0.0),
+    ]
+}
+
+#[test]
+fn the_stack_drives_a_two_metre_square_and_reaches_every_corner() {
+    let run = drive(
+        &NavConfig::default(),
+        PlantConfig::default(),
+        &square(),
+        300.0,
+    );
+    assert_eq!(run.status.mode, GoalMode::Arrived);
+    assert_eq!(
+        (run.status.reached_required, run.status.required_total),
+        (4, 4)
+    );
+    // Without slip, belief and truth differ only by encoder quantisation and the
+    // integration rule: a few centimetres after 8 m.
+    let error = run.status.pose.position().distance_to(run.truth.position());
+    assert!(
+        error < 0.05,
+        "believed {:?} true {:?}",
+        run.status.pose,
+        run.truth
+    );
+    assert!(wrap_angle(run.status.pose.heading - run.truth.heading).abs() < 0.02);
+    assert!(
+        run.truth.position().distance_to(Point::default()) < 0.15,
+        "{:?}",
+        run.truth
+    );
+}
+
+#[test]
+fn the_loops_run_at_their_configured_rates_on_the_simulated_clock() {
+    let run = drive(
+        &NavConfig::default(),
+        PlantConfig::default(),
+        &[Point::new(1.0, 0.0)],
+        60.0,
+    );
+    for stats in &run.stats {
+        assert!(
+            (stats.mean_period_s * stats.target_hz - 1.0).abs() < 1e-6,
+            "{stats:?}"
+        );
+        assert_eq!(stats.overruns, 0, "{stats:?}");
+    }
+    assert_eq!(run.status.loops.len(), 3);
+}
+
+#[test]
+fn a_slipping_rover_overestimates_its_travel_by_the_slip() {
+    let plant = PlantConfig {
+        ground_over_rim: 0.9,
+        ..PlantConfig::default()
+    };
+    let run = drive(&NavConfig::default(), plant, &[Point::new(2.0, 0.0)], 120.0);
+    assert_eq!(run.status.mode, GoalMode::Arrived);
+    // Dead reckoning believes the encoders: the true travel is 10 % short.
+    assert!(
+        (run.truth.x - 0.9 * run.status.pose.x).abs() < 0.03,
+        "{:?} {:?}",
+        run.truth,
+        run.status.pose
+    );
+}
+
+#[test]
+fn a_stuck_encoder_is_left_out_and_the_path_still_closes() {
+    let plant = PlantConfig {
+        stuck_encoder: Some(Wheel::RearRight),
+        ..PlantConfig::default()
+    };
+    let run = drive(&NavConfig::default(), plant, &square(), 300.0);
+    assert_eq!(run.status.mode, GoalMode::Arrived);
+    let error = run.status.pose.position().distance_to(run.truth.position());
+    assert!(
+        error < 0.06,
+        "believed {:?} true {:?}",
+        run.status.pose,
+        run.truth
+    );
+}
+
+#[test]
+fn a_path_with_a_half_turn_is_completed() {
+    let goals = [Point::new(2.0, 0.0), Point::new(0.0, 0.0)];
+    let run = drive(&NavConfig::default(), PlantConfig::default(), &goals, 300.0);
+    assert_eq!(run.status.mode, GoalMode::Arrived);
+    assert!(
+        run.truth.position().distance_to(Point::default()) < 0.15,
+        "{:?}",
+        run.truth
+    );
+    // The heading is continuous: turning round is at least pi of it.
+    assert!(
+        run.truth.heading.abs() > 0.9 * std::f64::consts::PI,
+        "turned round: {:?}",
+        run.truth
+    );
+}
+
+struct FailingImu;
+
+impl ImuSource for FailingImu {
+    fn read(&mut self) -> Result<ImuSample, HardwareError> {
+        Err("imu timed out".into())
+    }
+}
+
+#[test]
+fn repeated_hardware_errors_trigger_the_failsafe_and_stop_every_wheel() {
+    let clock = Arc::new(ManualClock::new());
+    let plant = Plant::new(PlantConfig::default(), Arc::clone(&clock));
+    let config = NavConfig::default();
+    let mut stack = NavStack::new(
+        &config,
+        Pose::default(),
+        FailingImu,
+        PlantOdometry(Arc::clone(&plant)),
+        PlantActuator(Arc::clone(&plant)),
+    );
+    stack.shared.publish_plan(Plan::through(
+        Point::default(),
+        &[Point::new(1.0, 0.0)],
+        0.15,
+        0.08,
+    ));
+    let stats = stack
+        .loops
+        .run_lockstep(clock.as_ref(), &stack.shared, |_, now| {
+            now > Duration::from_secs(5)
+        });
+    let reason = stack.shared.failsafe().reason().unwrap_or_default();
+    assert!(
+        reason.contains("localisation") && reason.contains("imu timed out"),
+        "{reason}"
+    );
+    assert_eq!(stats[0].hardware_errors, stats[0].cycles);
+    let commands = plant.lock().map(|p| p.commands.clone()).unwrap_or_default();
+    let last = commands.last().map(|(_, c)| c.wheel_levels);
+    assert_eq!(last, Some([0; 6]));
+}
+
+struct SlowLoop(Arc<ManualClock>);
+
+impl NavLoop for SlowLoop {
+    fn name(&self) -> &'static str {
+        "slow"
+    }
+
+    fn cycle(&mut self, _dt_s: f64, _shared: &Shared) -> Result<(), HardwareError> {
+        self.0.advance(Duration::from_millis(120));
+        Ok(())
+    }
+}
+
+#[test]
+fn an_overrunning_loop_is_counted_and_runs_with_the_longer_period() {
+    let clock = Arc::new(ManualClock::new());
+    let plant = Plant::new(PlantConfig::default(), Arc::clone(&clock));
+    let shared = Shared::new(super::shared::Failsafe::new(Arc::new(Mutex::new(
+        PlantActuator(plant),
+    ))));
+    let mut loops = super::runner::NavLoops::new();
+    loops.add(Box::new(SlowLoop(Arc::clone(&clock))), 20.0, 5);
+    let stats = loops.run_lockstep(clock.as_ref(), &shared, |_, now| {
+        now >= Duration::from_secs(3)
+    });
+    let slow = &stats[0];
+    assert_eq!(slow.cycles, 25);
+    assert_eq!(slow.overruns, 24);
+    assert!((slow.mean_period_s - 0.12).abs() < 1e-9, "{slow:?}");
+    assert!(clock.now() >= Duration::from_secs(3));
+}
+
+/// RMS of the true speed over each control period against `target`, after 3 s.
+fn speed_rms(quantiser: LevelQuantiser, target: f64) -> f64 {
+    let mut config = NavConfig::default();
+    config.speed.quantiser = quantiser;
+    config.goal.cruise_speed_mps = target;
+    let run = drive(
+        &config,
+        PlantConfig::default(),
+        &[Point::new(20.0, 0.0)],
+        25.0,
+    );
+    let commands = run
+        .plant
+        .lock()
+        .map(|p| p.commands.clone())
+        .unwrap_or_default();
+    let speeds: Vec<f64> = commands
+        .iter()
+        .filter(|(t, _)| t.as_secs_f64() > 3.0)
+        .map(|(_, c)| {
+            c.wheel_levels
+                .iter()
+                .map(|&l| f64::from(l) * 0.02)
+                .sum::<f64>()
+                / 6.0
+        })
+        .collect();
+    // Error of the 1 s running mean: what the rover's motion actually shows.
+    let window = 10;
+    let errors: Vec<f64> = speeds
+        .windows(window)
+        .map(|w| w.iter().sum::<f64>() / window as f64 - target)
+        .collect();
+    (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt()
+}
+
+#[test]
+fn dithering_tracks_a_speed_between_levels_better_than_nearest_level_control() {
+    let nearest = speed_rms(LevelQuantiser::Nearest, 0.05);
+    let dither = speed_rms(LevelQuantiser::Dither, 0.05);
+    assert!(dither < nearest, "dither {dither} vs nearest {nearest}");
+    assert!(dither < 0.004, "dither {dither}");
+}

@@ -1,0 +1,452 @@
+//! Lab-tunable navigation settings: the `[nav]` table of the rover's TOML config.
+//!
+//! Every default comes from the thesis (chapter 6) or from `spec/devices.md`; each
+//! value is checked by [`NavConfig::validate`] with an error naming its key.
+
+use serde::Deserialize;
+use thiserror::Error;
+
+/// Lab-tunable navigation settings, the `[nav]` table of the rover's config.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NavConfig {
+    /// Localisation loop rate, Hz (thesis: 20 Hz).
+    pub localisation_hz: f64,
+    /// Goal-management loop rate, Hz (thesis: 20 Hz).
+    pub goal_hz: f64,
+    /// Control loop rate, Hz (thesis: 10 Hz, limited by the servo line).
+    pub control_hz: f64,
+    /// Consecutive failed hardware reads or writes in one loop that trigger the
+    /// failsafe stop.
+    pub failsafe_after_errors: u32,
+    /// Heading estimation (thesis section 6.4.1).
+    pub heading: HeadingConfig,
+    /// Wheel odometry and dead reckoning (thesis section 6.4.2).
+    pub odometry: OdometryConfig,
+    /// Rover geometry (spec/devices.md, "Rover geometry").
+    pub geometry: GeometryConfig,
+    /// Position controller (thesis section 6.5.1).
+    pub position: PositionConfig,
+    /// Speed controller (thesis section 6.5.2, eqs. 6.27-6.28).
+    pub speed: SpeedConfig,
+    /// Goal management (thesis section 6.6.2).
+    pub goal: GoalConfig,
+}
+
+impl Default for NavConfig {
+    fn default() -> Self {
+        Self {
+            localisation_hz: 20.0,
+            goal_hz: 20.0,
+            control_hz: 10.0,
+            failsafe_after_errors: 5,
+            heading: HeadingConfig::default(),
+            odometry: OdometryConfig::default(),
+            geometry: GeometryConfig::default(),
+            position: PositionConfig::default(),
+            speed: SpeedConfig::default(),
+            goal: GoalConfig::default(),
+        }
+    }
+}
+
+/// Where the heading comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingSource {
+    /// Indoors: integrate the filtered gyro yaw rate (magnetometer unusable).
+    Gyro,
+    /// Outdoors: the IMU's gyro-stabilised (magnetometer-referenced) yaw.
+    StabilisedYaw,
+}
+
+/// Heading estimation settings (thesis section 6.4.1).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HeadingConfig {
+    /// Gyro integration indoors or stabilised yaw outdoors.
+    pub source: HeadingSource,
+    /// Yaw-rate filter constant nu of thesis eq. 6.22 (thesis: 0.8).
+    pub rate_filter_nu: f64,
+    /// Sample rate at which `rate_filter_nu` holds, Hz; at other rates the filter
+    /// keeps the same time constant.
+    pub rate_filter_reference_hz: f64,
+    /// +1 or -1: the IMU's yaw axis relative to the rover's (ours is mounted
+    /// reversed, spec/devices.md "Mounting").
+    pub imu_yaw_sign: f64,
+}
+
+impl Default for HeadingConfig {
+    fn default() -> Self {
+        Self {
+            source: HeadingSource::Gyro,
+            rate_filter_nu: 0.8,
+            rate_filter_reference_hz: 20.0,
+            imu_yaw_sign: -1.0,
+        }
+    }
+}
+
+/// Wheel odometry settings (thesis eq. 6.25 and spec/devices.md section 3).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct OdometryConfig {
+    /// Wheel travel per encoder count, metres (150 counts per 89 mm wheel turn).
+    pub metres_per_count: f64,
+    /// Window over which wheels are compared with each other, seconds.
+    pub agreement_window_s: f64,
+    /// A wheel is left out when its travel over the window differs from the
+    /// median by more than this, metres ...
+    pub disagreement_abs_m: f64,
+    /// ... plus this fraction of the median travel.
+    pub disagreement_rel: f64,
+}
+
+impl Default for OdometryConfig {
+    fn default() -> Self {
+        Self {
+            metres_per_count: 0.001_866,
+            agreement_window_s: 1.0,
+            disagreement_abs_m: 0.012,
+            disagreement_rel: 0.25,
+        }
+    }
+}
+
+/// Rover geometry (spec/devices.md, "Rover geometry and calibration").
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GeometryConfig {
+    /// Distance from the middle axle to the front (and rear) axle, metres.
+    pub axle_spacing_m: f64,
+    /// Distance between left and right wheels, metres.
+    pub track_m: f64,
+    /// Smallest turning radius the steering allows, metres.
+    pub min_turn_radius_m: f64,
+}
+
+impl Default for GeometryConfig {
+    fn default() -> Self {
+        Self {
+            axle_spacing_m: 0.18,
+            track_m: 0.30,
+            min_turn_radius_m: 0.45,
+        }
+    }
+}
+
+/// Position controller settings (thesis section 6.5.1).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PositionConfig {
+    /// Largest radius the bisection searches, metres (thesis: 4.00 m).
+    pub max_search_radius_m: f64,
+    /// Bisection iterations (thesis: ten).
+    pub bisection_iterations: u32,
+    /// Drive straight when the fitted circle is wider than the search range,
+    /// instead of the thesis's saturation at 4.00 m.
+    pub straight_beyond_max_radius: bool,
+}
+
+impl Default for PositionConfig {
+    fn default() -> Self {
+        Self {
+            max_search_radius_m: 4.0,
+            bisection_iterations: 10,
+            straight_beyond_max_radius: true,
+        }
+    }
+}
+
+/// How the continuous speed command becomes a discrete servo level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LevelQuantiser {
+    /// The thesis's plain P control: the nearest level.
+    Nearest,
+    /// Alternate two neighbouring levels so the average matches the command.
+    Dither,
+}
+
+/// Speed controller settings (thesis eqs. 6.27-6.28).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SpeedConfig {
+    /// Encoder-speed filter constant nu of thesis eq. 6.27 (thesis: 0.85).
+    pub filter_nu: f64,
+    /// Sample rate at which `filter_nu` holds, Hz (the thesis's 10 Hz loop).
+    pub filter_reference_hz: f64,
+    /// Proportional gain of eq. 6.28, servo levels added per (m/s) of error per cycle.
+    pub kp_levels_per_mps: f64,
+    /// Nearest level (thesis) or dithering between neighbouring levels.
+    pub quantiser: LevelQuantiser,
+    /// Highest speed level the controller may command (six are safe, spec).
+    pub max_level: u8,
+    /// Wheel rim speed per servo level, m/s (spec: 0.02).
+    pub mps_per_level: f64,
+}
+
+impl Default for SpeedConfig {
+    fn default() -> Self {
+        Self {
+            filter_nu: 0.85,
+            filter_reference_hz: 10.0,
+            kp_levels_per_mps: 8.0,
+            quantiser: LevelQuantiser::Dither,
+            max_level: 6,
+            mps_per_level: 0.02,
+        }
+    }
+}
+
+/// Goal management settings (thesis section 6.6.2).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GoalConfig {
+    /// A waypoint is reached within this distance, metres.
+    pub reach_radius_m: f64,
+    /// Spacing of the points a sparse path is filled in with (thesis: ~15 cm).
+    pub waypoint_spacing_m: f64,
+    /// Speed schedule for waypoints in free space, m/s (thesis: 0.08).
+    pub cruise_speed_mps: f64,
+    /// Skip a waypoint when the one after it is closer (thesis section 6.6.2).
+    pub skip_when_next_closer: bool,
+    /// Skip a waypoint that lies inside a minimum-radius turning circle.
+    pub skip_unreachable: bool,
+}
+
+impl Default for GoalConfig {
+    fn default() -> Self {
+        Self {
+            reach_radius_m: 0.10,
+            waypoint_spacing_m: 0.15,
+            cruise_speed_mps: 0.08,
+            skip_when_next_closer: true,
+            skip_unreachable: true,
+        }
+    }
+}
+
+/// A `[nav]` value outside its valid range.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum NavConfigError {
+    /// The named key holds a value outside its valid range.
+    #[error("invalid config value nav.{key} = {value}: {expected}")]
+    OutOfRange {
+        /// Dotted key below `[nav]`.
+        key: &'static str,
+        /// The value found.
+        value: f64,
+        /// What the value must be.
+        expected: &'static str,
+    },
+}
+
+fn check(
+    key: &'static str,
+    value: f64,
+    ok: bool,
+    expected: &'static str,
+) -> Result<(), NavConfigError> {
+    if ok && value.is_finite() {
+        Ok(())
+    } else {
+        Err(NavConfigError::OutOfRange {
+            key,
+            value,
+            expected,
+        })
+    }
+}
+
+impl NavConfig {
+    /// Checks every value; the error names the offending key.
+    pub fn validate(&self) -> Result<(), NavConfigError> {
+        let positive = "must be a positive number";
+        let unit = "must be in [0, 1)";
+        for (key, hz) in [
+            ("localisation_hz", self.localisation_hz),
+            ("goal_hz", self.goal_hz),
+            ("control_hz", self.control_hz),
+        ] {
+            check(key, hz, hz > 0.0 && hz <= 1000.0, "must be in (0, 1000] Hz")?;
+        }
+        let errors = f64::from(self.failsafe_after_errors);
+        check(
+            "failsafe_after_errors",
+            errors,
+            errors >= 1.0,
+            "must be at least 1",
+        )?;
+        let h = &self.heading;
+        check(
+            "heading.rate_filter_nu",
+            h.rate_filter_nu,
+            (0.0..1.0).contains(&h.rate_filter_nu),
+            unit,
+        )?;
+        check(
+            "heading.rate_filter_reference_hz",
+            h.rate_filter_reference_hz,
+            h.rate_filter_reference_hz > 0.0,
+            positive,
+        )?;
+        check(
+            "heading.imu_yaw_sign",
+            h.imu_yaw_sign,
+            h.imu_yaw_sign.abs() == 1.0,
+            "must be 1 or -1",
+        )?;
+        let o = &self.odometry;
+        check(
+            "odometry.metres_per_count",
+            o.metres_per_count,
+            o.metres_per_count > 0.0,
+            positive,
+        )?;
+        check(
+            "odometry.agreement_window_s",
+            o.agreement_window_s,
+            o.agreement_window_s > 0.0,
+            positive,
+        )?;
+        check(
+            "odometry.disagreement_abs_m",
+            o.disagreement_abs_m,
+            o.disagreement_abs_m >= 0.0,
+            "must be >= 0",
+        )?;
+        check(
+            "odometry.disagreement_rel",
+            o.disagreement_rel,
+            o.disagreement_rel >= 0.0,
+            "must be >= 0",
+        )?;
+        let g = &self.geometry;
+        check(
+            "geometry.axle_spacing_m",
+            g.axle_spacing_m,
+            g.axle_spacing_m > 0.0,
+            positive,
+        )?;
+        check("geometry.track_m", g.track_m, g.track_m > 0.0, positive)?;
+        check(
+            "geometry.min_turn_radius_m",
+            g.min_turn_radius_m,
+            g.min_turn_radius_m > g.track_m / 2.0,
+            "must exceed half the track",
+        )?;
+        let p = &self.position;
+        check(
+            "position.max_search_radius_m",
+            p.max_search_radius_m,
+            p.max_search_radius_m > g.min_turn_radius_m,
+            "must exceed geometry.min_turn_radius_m",
+        )?;
+        let iterations = f64::from(p.bisection_iterations);
+        check(
+            "position.bisection_iterations",
+            iterations,
+            (1.0..=60.0).contains(&iterations),
+            "must be in 1..=60",
+        )?;
+        let s = &self.speed;
+        check(
+            "speed.filter_nu",
+            s.filter_nu,
+            (0.0..1.0).contains(&s.filter_nu),
+            unit,
+        )?;
+        check(
+            "speed.filter_reference_hz",
+            s.filter_reference_hz,
+            s.filter_reference_hz > 0.0,
+            positive,
+        )?;
+        check(
+            "speed.kp_levels_per_mps",
+            s.kp_levels_per_mps,
+            s.kp_levels_per_mps > 0.0,
+            positive,
+        )?;
+        let level = f64::from(s.max_level);
+        check(
+            "speed.max_level",
+            level,
+            (1.0..=10.0).contains(&level),
+            "must be in 1..=10",
+        )?;
+        check(
+            "speed.mps_per_level",
+            s.mps_per_level,
+            s.mps_per_level > 0.0,
+            positive,
+        )?;
+        let q = &self.goal;
+        check(
+            "goal.reach_radius_m",
+            q.reach_radius_m,
+            q.reach_radius_m > 0.0,
+            positive,
+        )?;
+        check(
+            "goal.waypoint_spacing_m",
+            q.waypoint_spacing_m,
+            q.waypoint_spacing_m > 0.0,
+            positive,
+        )?;
+        let top = level * s.mps_per_level;
+        check(
+            "goal.cruise_speed_mps",
+            q.cruise_speed_mps,
+            q.cruise_speed_mps > 0.0 && q.cruise_speed_mps <= top,
+            "must be positive and at most speed.max_level * speed.mps_per_level",
+        )?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_match_the_thesis() {
+        let config = NavConfig::default();
+        assert_eq!(config.validate(), Ok(()));
+        assert_eq!(config.heading.rate_filter_nu, 0.8);
+        assert_eq!(config.speed.filter_nu, 0.85);
+        assert_eq!(config.position.bisection_iterations, 10);
+    }
+
+    #[test]
+    fn a_partial_nav_table_keeps_defaults_for_missing_keys() {
+        let text = "control_hz = 20.0\n[speed]\nquantiser = \"nearest\"\n[heading]\nsource = \"stabilised_yaw\"\n";
+        let config: NavConfig = toml::from_str(text).expect("valid toml");
+        assert_eq!(config.control_hz, 20.0);
+        assert_eq!(config.speed.quantiser, LevelQuantiser::Nearest);
+        assert_eq!(config.heading.source, HeadingSource::StabilisedYaw);
+        assert_eq!(config.goal, GoalConfig::default());
+    }
+
+    #[test]
+    fn an_unknown_key_is_rejected_by_name() {
+        let err = toml::from_str::<NavConfig>("[speed]\nkp = 3.0\n").expect_err("unknown key");
+        assert!(err.to_string().contains("kp"), "{err}");
+    }
+
+    #[test]
+    fn validation_names_the_offending_key() {
+        let mut config = NavConfig::default();
+        config.heading.imu_yaw_sign = 0.5;
+        let err = config.validate().expect_err("bad sign");
+        assert!(
+            err.to_string().contains("nav.heading.imu_yaw_sign"),
+            "{err}"
+        );
+        let mut config = NavConfig::default();
+        config.goal.cruise_speed_mps = 0.5;
+        assert!(config.validate().is_err());
+    }
+}

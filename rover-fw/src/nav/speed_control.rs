@@ -1,0 +1,202 @@
+//! Speed control (thesis section 6.5.2): encoder speed through the eq. 6.27 filter,
+//! the incremental proportional law of eq. 6.28, onto the servo's discrete levels.
+
+use super::ackermann::{Ackermann, Curvature, WHEEL_COUNT};
+use super::config::{LevelQuantiser, SpeedConfig};
+use super::filter::FirstOrderFilter;
+
+/// A drive-servo speed level: -max..=max, sign is direction (spec/devices.md: rim
+/// speed = level * 0.02 m/s).
+pub type SpeedLevel = i8;
+
+/// Inputs of one speed-control step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedInput {
+    /// Desired speed of the middle-axle centre, m/s; negative drives in reverse.
+    pub desired_mps: f64,
+    /// Speed measured from the encoders since the previous step, m/s, unsigned.
+    pub measured_mps: f64,
+    /// Commanded path curvature: outer wheels must turn faster than inner ones.
+    pub curvature: Curvature,
+}
+
+/// Output of one speed-control step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedOutput {
+    /// Level for each drive wheel, servo order.
+    pub levels: [SpeedLevel; WHEEL_COUNT],
+    /// The continuous command C of eq. 6.28 for the centre, in levels.
+    pub command_levels: f64,
+    /// Filtered measured speed (eq. 6.27), m/s.
+    pub filtered_mps: f64,
+}
+
+/// Speed controller: `step(dt, input) -> wheel levels`.
+#[derive(Debug, Clone)]
+pub struct SpeedController {
+    config: SpeedConfig,
+    filter: FirstOrderFilter,
+    ackermann: Ackermann,
+    command: f64,
+    direction: f64,
+    residue: [f64; WHEEL_COUNT],
+}
+
+impl SpeedController {
+    /// A stopped controller.
+    pub fn new(config: &SpeedConfig, ackermann: Ackermann) -> Self {
+        Self {
+            config: config.clone(),
+            filter: FirstOrderFilter::new(config.filter_nu, config.filter_reference_hz),
+            ackermann,
+            command: 0.0,
+            direction: 0.0,
+            residue: [0.0; WHEEL_COUNT],
+        }
+    }
+
+    /// Forgets the command so the next step starts from a standstill.
+    pub fn stop(&mut self) {
+        self.command = 0.0;
+        self.direction = 0.0;
+        self.residue = [0.0; WHEEL_COUNT];
+    }
+
+    /// One control step `dt_s` after the previous one.
+    pub fn step(&mut self, dt_s: f64, input: SpeedInput) -> SpeedOutput {
+        let filtered = self.filter.step(dt_s, input.measured_mps);
+        let direction = input.desired_mps.signum();
+        if input.desired_mps == 0.0 || direction != self.direction {
+            // A stop (or a reversal) is obeyed at once, not wound down by eq. 6.28.
+            self.stop();
+        }
+        let max = f64::from(self.config.max_level);
+        if input.desired_mps != 0.0 {
+            let desired = input.desired_mps.abs();
+            if self.direction == 0.0 {
+                // Start from the level the speed map predicts (spec: 0.02 m/s per
+                // level) instead of from zero, so eq. 6.28 only trims the error.
+                self.command = desired / self.config.mps_per_level;
+                self.direction = direction;
+            } else {
+                // Thesis eq. 6.28: the error term is added to the command.
+                self.command += self.config.kp_levels_per_mps * (desired - filtered);
+            }
+            self.command = self.command.clamp(0.0, max);
+        }
+        let ratios = self.ackermann.travel_ratios(input.curvature);
+        let levels = std::array::from_fn(|i| {
+            let wheel = (self.command * ratios[i]).min(max);
+            self.direction as SpeedLevel * self.quantise(i, wheel)
+        });
+        SpeedOutput {
+            levels,
+            command_levels: self.direction * self.command,
+            filtered_mps: filtered,
+        }
+    }
+
+    /// The thesis rounds to the nearest level, so a speed between two levels makes
+    /// the loop hunt between them (thesis section 6.5.3). Dithering carries the
+    /// rounding residue to the next cycle (first-order sigma-delta): the wheel
+    /// alternates the two neighbouring levels and their average equals the command.
+    fn quantise(&mut self, wheel: usize, level: f64) -> SpeedLevel {
+        let out = match self.config.quantiser {
+            LevelQuantiser::Nearest => level.round(),
+            LevelQuantiser::Dither => {
+                let wanted = self.residue[wheel] + level;
+                let out = wanted.round().clamp(level.floor(), level.ceil());
+                self.residue[wheel] = wanted - out;
+                out
+            }
+        };
+        out as SpeedLevel
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nav::config::GeometryConfig;
+
+    fn controller(quantiser: LevelQuantiser) -> SpeedController {
+        let config = SpeedConfig {
+            quantiser,
+            ..SpeedConfig::default()
+        };
+        SpeedController::new(&config, Ackermann::new(&GeometryConfig::default()))
+    }
+
+    fn input(desired: f64, measured: f64) -> SpeedInput {
+        SpeedInput {
+            desired_mps: desired,
+            measured_mps: measured,
+            curvature: Curvature::STRAIGHT,
+        }
+    }
+
+    #[test]
+    fn cruise_speed_starts_at_level_four() {
+        let output = controller(LevelQuantiser::Nearest).step(0.1, input(0.08, 0.0));
+        assert_eq!(output.levels, [4; WHEEL_COUNT]);
+    }
+
+    #[test]
+    fn eq_6_28_adds_kp_times_the_filtered_error_to_the_command() {
+        let mut c = controller(LevelQuantiser::Nearest);
+        c.step(0.1, input(0.08, 0.08));
+        // Filter at 0.08, measurement 0.04: filtered = 0.85*0.08 + 0.15*0.04 = 0.074;
+        // command = 4 + 8 * (0.08 - 0.074) = 4.048.
+        let output = c.step(0.1, input(0.08, 0.04));
+        assert!((output.filtered_mps - 0.074).abs() < 1e-12);
+        assert!((output.command_levels - 4.048).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_stop_is_obeyed_immediately() {
+        let mut c = controller(LevelQuantiser::Dither);
+        c.step(0.1, input(0.08, 0.0));
+        assert_eq!(c.step(0.1, input(0.0, 0.08)).levels, [0; WHEEL_COUNT]);
+    }
+
+    #[test]
+    fn reverse_gives_negative_levels() {
+        let output = controller(LevelQuantiser::Nearest).step(0.1, input(-0.06, 0.0));
+        assert_eq!(output.levels, [-3; WHEEL_COUNT]);
+    }
+
+    #[test]
+    fn the_command_never_exceeds_the_safe_levels() {
+        let mut c = controller(LevelQuantiser::Nearest);
+        for _ in 0..50 {
+            let output = c.step(0.1, input(0.12, 0.0));
+            assert!(output.levels.iter().all(|&l| l <= 6));
+        }
+    }
+
+    #[test]
+    fn dithering_averages_to_a_speed_between_two_levels() {
+        let mut c = controller(LevelQuantiser::Dither);
+        // 0.05 m/s is level 2.5: with the measurement on target, the command stays
+        // at 2.5 and the wheels alternate levels 2 and 3.
+        let levels: Vec<SpeedLevel> = (0..20)
+            .map(|_| c.step(0.1, input(0.05, 0.05)).levels[0])
+            .collect();
+        assert!(levels.iter().all(|&l| l == 2 || l == 3), "{levels:?}");
+        let mean = levels.iter().map(|&l| f64::from(l)).sum::<f64>() / levels.len() as f64;
+        assert!((mean - 2.5).abs() < 0.051, "{mean}");
+    }
+
+    #[test]
+    fn in_a_turn_the_outer_wheels_get_higher_levels() {
+        let mut c = controller(LevelQuantiser::Nearest);
+        let turn = SpeedInput {
+            curvature: Curvature::from_radius_m(0.6),
+            ..input(0.08, 0.0)
+        };
+        let levels = c.step(0.1, turn).levels;
+        // Left turn at 0.6 m: middle-left runs at 0.45/0.6 of the centre, middle-right at 0.75/0.6.
+        assert_eq!(levels[1], 3);
+        assert_eq!(levels[4], 5);
+    }
+}

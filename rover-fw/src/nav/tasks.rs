@@ -1,0 +1,212 @@
+//! The three navigation loops' bodies (thesis section 6.6.3): thin tasks around
+//! the algorithm structs, reading and writing the shared state.
+
+use std::sync::{Arc, Mutex};
+
+use super::ackermann::{Ackermann, Curvature};
+use super::config::NavConfig;
+use super::dead_reckoning::{DeadReckoning, OdometryInput};
+use super::goal::{GoalManager, GoalMode, GoalRules};
+use super::hardware::{DriveActuator, DriveCommand, HardwareError, ImuSource, WheelOdometry};
+use super::heading::HeadingEstimator;
+use super::pose::Pose;
+use super::position_control::PositionController;
+use super::shared::Shared;
+use super::speed_control::{SpeedController, SpeedInput};
+
+/// One loop's work, run once per period by a runner.
+pub trait NavLoop: Send {
+    /// Loop name, for statistics and traces.
+    fn name(&self) -> &'static str;
+
+    /// One cycle, `dt_s` after the previous one started.
+    fn cycle(&mut self, dt_s: f64, shared: &Shared) -> Result<(), HardwareError>;
+}
+
+/// Localisation (thesis: 20 Hz): heading first, then dead reckoning.
+pub struct LocalisationLoop<I, O> {
+    imu: I,
+    odometry: O,
+    heading: HeadingEstimator,
+    reckoning: DeadReckoning,
+    /// Time since the last successful update: a failed read defers its interval
+    /// to the next cycle instead of losing it.
+    pending_dt_s: f64,
+}
+
+impl<I: ImuSource, O: WheelOdometry> LocalisationLoop<I, O> {
+    /// Localisation from `start` using `imu` and `odometry`.
+    pub fn new(config: &NavConfig, start: Pose, imu: I, odometry: O) -> Self {
+        let ackermann = Ackermann::new(&config.geometry);
+        Self {
+            imu,
+            odometry,
+            heading: HeadingEstimator::new(&config.heading),
+            reckoning: DeadReckoning::new(start, &config.odometry, ackermann),
+            pending_dt_s: 0.0,
+        }
+    }
+}
+
+impl<I: ImuSource, O: WheelOdometry> NavLoop for LocalisationLoop<I, O> {
+    fn name(&self) -> &'static str {
+        "localisation"
+    }
+
+    fn cycle(&mut self, dt_s: f64, shared: &Shared) -> Result<(), HardwareError> {
+        self.pending_dt_s += dt_s;
+        let imu = self.imu.read()?;
+        let travel = self.odometry.read_travel()?;
+        let dt = std::mem::take(&mut self.pending_dt_s);
+        let heading = self.heading.step(dt, imu)?;
+        let (curvature, direction) = {
+            let state = shared.state();
+            (state.curvature, state.direction)
+        };
+        let input = OdometryInput {
+            wheel_travel_m: travel,
+            direction,
+            curvature,
+        };
+        let step = self.reckoning.step(dt, heading.heading_rad, input);
+        let mut state = shared.state();
+        state.pose = step.pose;
+        state.odometer_m += step.distance_m;
+        state.excluded_wheels = step.excluded;
+        Ok(())
+    }
+}
+
+/// Goal management (thesis: 20 Hz).
+pub struct GoalLoop {
+    goals: GoalManager,
+}
+
+impl GoalLoop {
+    /// Goal management with the configured rules.
+    pub fn new(config: &NavConfig) -> Self {
+        let rules = GoalRules {
+            reach_radius_m: config.goal.reach_radius_m,
+            skip_when_next_closer: config.goal.skip_when_next_closer,
+            skip_unreachable: config.goal.skip_unreachable,
+        };
+        let reachability = PositionController::new(&config.position, &config.geometry);
+        Self {
+            goals: GoalManager::new(rules, reachability),
+        }
+    }
+}
+
+impl NavLoop for GoalLoop {
+    fn name(&self) -> &'static str {
+        "goal"
+    }
+
+    fn cycle(&mut self, _dt_s: f64, shared: &Shared) -> Result<(), HardwareError> {
+        let mut state = shared.state();
+        if let Some(plan) = state.new_plan.take() {
+            tracing::info!(
+                waypoints = plan.waypoints.len(),
+                "goal management: new plan"
+            );
+            self.goals.set_plan(plan);
+        }
+        let output = self.goals.step(state.pose);
+        if output.mode != state.mode {
+            tracing::info!(mode = ?output.mode, pose = ?state.pose, "goal management: mode change");
+        }
+        state.target = output.target;
+        state.desired_speed_mps = output.desired_speed_mps;
+        state.mode = output.mode;
+        state.reached_required = self.goals.reached_required();
+        state.skipped = self.goals.skipped();
+        Ok(())
+    }
+}
+
+/// Control (thesis: 10 Hz): steering from the position controller, wheel levels
+/// from the speed controller.
+pub struct ControlLoop<A> {
+    actuator: Arc<Mutex<A>>,
+    position: PositionController,
+    speed: SpeedController,
+    ackermann: Ackermann,
+    last_odometer_m: Option<f64>,
+}
+
+impl<A: DriveActuator> ControlLoop<A> {
+    /// Control through `actuator` (shared with the failsafe).
+    pub fn new(config: &NavConfig, actuator: Arc<Mutex<A>>) -> Self {
+        let ackermann = Ackermann::new(&config.geometry);
+        Self {
+            actuator,
+            position: PositionController::new(&config.position, &config.geometry),
+            speed: SpeedController::new(&config.speed, ackermann.clone()),
+            ackermann,
+            last_odometer_m: None,
+        }
+    }
+
+    fn send(&self, command: &DriveCommand) -> Result<(), HardwareError> {
+        self.actuator
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .apply(command)
+    }
+}
+
+impl<A: DriveActuator> NavLoop for ControlLoop<A> {
+    fn name(&self) -> &'static str {
+        "control"
+    }
+
+    fn cycle(&mut self, dt_s: f64, shared: &Shared) -> Result<(), HardwareError> {
+        if shared.failsafe().is_triggered() {
+            return Ok(());
+        }
+        let (pose, target, desired, mode, odometer) = {
+            let s = shared.state();
+            (s.pose, s.target, s.desired_speed_mps, s.mode, s.odometer_m)
+        };
+        let travelled = self
+            .last_odometer_m
+            .replace(odometer)
+            .map_or(0.0, |last| (odometer - last).abs());
+        let measured = if dt_s > 0.0 { travelled / dt_s } else { 0.0 };
+        let (curvature, desired) = match (mode, target) {
+            (GoalMode::Driving, Some(target)) => {
+                let turn = self.position.step(pose, target.point);
+                // Unreachable (inside the tightest circle): drive straight until it
+                // leaves the circle, rather than orbit it at the minimum radius.
+                (
+                    if turn.reachable {
+                        turn.curvature
+                    } else {
+                        Curvature::STRAIGHT
+                    },
+                    desired,
+                )
+            }
+            _ => (Curvature::STRAIGHT, 0.0),
+        };
+        let output = self.speed.step(
+            dt_s,
+            SpeedInput {
+                desired_mps: desired,
+                measured_mps: measured,
+                curvature,
+            },
+        );
+        let command = DriveCommand {
+            wheel_levels: output.levels,
+            steering_rad: self.ackermann.steering_angles_rad(curvature),
+        };
+        {
+            let mut state = shared.state();
+            state.curvature = self.ackermann.clamp(curvature);
+            state.direction = output.command_levels.signum();
+            state.speed_mps = output.filtered_mps;
+        }
+        self.send(&command)
+    }
+}
