@@ -1,0 +1,86 @@
+//! Errors of the world file and of the simulator.
+
+use std::path::{Path, PathBuf};
+
+/// A world file that cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WorldError {
+    /// The file could not be read.
+    #[error("cannot read world file {path}: {reason}")]
+    Read {
+        /// The file.
+        path: String,
+        /// What the OS said.
+        reason: String,
+    },
+    /// The text is not valid TOML for a world.
+    #[error("world file is not valid: {0}")]
+    Parse(String),
+    /// A value is out of range.
+    #[error("world key `{key}` {why}")]
+    Invalid {
+        /// The key, dotted.
+        key: String,
+        /// What is wrong and what is allowed.
+        why: String,
+    },
+    /// Any of the above, in a named file.
+    #[error("{path}: {inner}")]
+    InFile {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        inner: Box<WorldError>,
+    },
+}
+
+impl WorldError {
+    pub(crate) fn in_file(self, path: &Path) -> WorldError {
+        WorldError::InFile {
+            path: path.display().to_string(),
+            inner: Box::new(self),
+        }
+    }
+}
+
+/// The simulator could not start or serve a device.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SimError {
+    /// The world is invalid.
+    #[error(transparent)]
+    World(#[from] WorldError),
+    /// The device directory cannot be used.
+    #[error("cannot use device directory {}: {source} - create it and make it writable", dir.display())]
+    Dir {
+        /// The directory.
+        dir: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// A pseudo-terminal could not be created or configured.
+    #[error("cannot create the pseudo-terminal for {device}: {source}")]
+    Pty {
+        /// Which device.
+        device: &'static str,
+        /// What the OS said.
+        source: nix::Error,
+    },
+    /// A link or socket could not be created.
+    #[error("cannot create {}: {source}", path.display())]
+    Link {
+        /// The path.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// A background thread could not be started.
+    #[error("cannot start the {what} thread: {source}")]
+    Thread {
+        /// Which thread.
+        what: &'static str,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+}

@@ -1,0 +1,245 @@
+use super::*;
+use crate::imu::ImuModel;
+use crate::world::ImuConfig;
+
+const DT: f64 = 1.0 / 200.0;
+
+fn ideal_world() -> World {
+    World {
+        slip: SlipConfig::none(),
+        ..World::empty()
+    }
+}
+
+fn run(rover: &mut RoverWorld, targets: &ServoTargets, seconds: f64) -> [u64; 6] {
+    let mut pulses = [0u64; 6];
+    for _ in 0..(seconds / DT).round() as usize {
+        let out = rover.step(DT, targets);
+        for (p, n) in pulses.iter_mut().zip(out.pulses) {
+            *p += n;
+        }
+    }
+    pulses
+}
+
+/// The drive position giving speed level `level` forward: the middle of its band.
+fn drive_position(level: u8) -> u8 {
+    128 + 10 + 4 * level - 2
+}
+
+#[test]
+fn straight_drive_at_each_speed_level_covers_level_times_2_cm_per_second() {
+    for level in 1..=10u8 {
+        let mut rover = RoverWorld::new(&ideal_world(), 1);
+        let mut t = ServoTargets::default();
+        t.positions[0][..6].fill(drive_position(level));
+        run(&mut rover, &t, 1.0);
+        let (x0, d0) = (rover.truth().x, rover.truth().wheels[0].distance_m);
+        let pulses = run(&mut rover, &t, 10.0);
+        let truth = rover.truth();
+        let expected = f64::from(level) * 0.02 * 10.0;
+        assert!(
+            (truth.x - x0 - expected).abs() < 1e-9,
+            "level {level}: {} m",
+            truth.x - x0
+        );
+        assert!(truth.y.abs() < 1e-9 && truth.heading.abs() < 1e-9);
+        let rolled = truth.wheels[0].distance_m - d0;
+        let counts = (expected / 0.001866).floor();
+        assert!(
+            (pulses[0] as f64 - counts).abs() <= 1.0,
+            "level {level}: {} pulses, {counts} expected",
+            pulses[0]
+        );
+        assert!((rolled - expected).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn reverse_drive_moves_backwards_and_encoders_still_count_up() {
+    let mut rover = RoverWorld::new(&ideal_world(), 1);
+    let mut t = ServoTargets::default();
+    t.positions[0][..6].fill(128 - 10 - 4 * 4 + 2);
+    let pulses = run(&mut rover, &t, 5.0);
+    assert!(rover.truth().x < -0.35);
+    assert!(pulses.iter().all(|p| *p > 180));
+}
+
+#[test]
+fn the_speed_level_mapping_matches_the_spec() {
+    let rover = RoverWorld::new(&ideal_world(), 1);
+    for (p, v) in [
+        (128.0, 0.0),
+        (138.0, 0.0),
+        (139.0, 0.02),
+        (142.0, 0.02),
+        (143.0, 0.04),
+        (154.0, 0.08),
+        (255.0, 0.2),
+        (118.0, 0.0),
+        (117.0, -0.02),
+        (0.0, 0.0),
+    ] {
+        assert!(
+            (rover.rim_speed(p) - v).abs() < 1e-12,
+            "p = {p}: {}",
+            rover.rim_speed(p)
+        );
+    }
+}
+
+#[test]
+fn servos_slew_at_the_configured_rate() {
+    let mut rover = RoverWorld::new(&ideal_world(), 1);
+    let mut t = ServoTargets::default();
+    t.positions[0][6] = 228;
+    run(&mut rover, &t, 0.1);
+    assert!(
+        (rover.servo_actual(0, 7) - 168.0).abs() < 1e-9,
+        "{}",
+        rover.servo_actual(0, 7)
+    );
+    run(&mut rover, &t, 0.5);
+    assert_eq!(rover.servo_actual(0, 7), 228.0);
+}
+
+/// Steering positions (FL, RL, FR, RR) for a left turn of radius `r` about a centre on
+/// the middle axle's line: tan(delta) = axle spacing / (r -+ half track).
+fn ackermann_positions(r: f64) -> [u8; 4] {
+    let deg = |y: f64, x: f64| (x / (r - y)).atan().to_degrees();
+    let p = |d: f64| (128.0 + d * 1.411).round() as u8;
+    [
+        p(deg(0.15, 0.18)),
+        p(deg(0.15, -0.18)),
+        p(deg(-0.15, 0.18)),
+        p(deg(-0.15, -0.18)),
+    ]
+}
+
+#[test]
+fn ackermann_steering_turns_about_the_commanded_radius() {
+    for r in [0.45, 1.0, 2.0, 4.0] {
+        let mut rover = RoverWorld::new(&ideal_world(), 1);
+        let mut t = ServoTargets::default();
+        t.positions[0][..6].fill(drive_position(4));
+        t.positions[1][..4].copy_from_slice(&ackermann_positions(r));
+        run(&mut rover, &t, 2.0);
+        let truth = rover.truth();
+        let measured = truth.speed_mps / truth.yaw_rate;
+        // Servo positions are whole counts (0.71 degree steps): each steered wheel's
+        // quantised angle puts its centre at y + x / tan(delta); the rover turns within
+        // the spread of those centres.
+        let implied: Vec<f64> = [(0.18, 0.15), (-0.18, 0.15), (0.18, -0.15), (-0.18, -0.15)]
+            .iter()
+            .zip(ackermann_positions(r))
+            .map(|((x, y), p)| y + x / ((f64::from(p) - 128.0) / 1.411).to_radians().tan())
+            .collect();
+        let (lo, hi) = implied
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(lo, hi), v| (lo.min(*v), hi.max(*v)));
+        assert!(
+            measured > lo * 0.99 && measured < hi * 1.01,
+            "radius {r}: measured {measured}, wheels imply {implied:?}"
+        );
+        assert!(
+            (measured - r).abs() / r < 0.1,
+            "radius {r}: measured {measured}"
+        );
+    }
+}
+
+#[test]
+fn a_right_turn_has_a_negative_yaw_rate() {
+    let mut rover = RoverWorld::new(&ideal_world(), 1);
+    let mut t = ServoTargets::default();
+    t.positions[0][..6].fill(drive_position(3));
+    let left = ackermann_positions(1.0);
+    // Mirror: right-turn angles are the negated left-turn ones with sides swapped.
+    let mirror = |p: u8| 256 - u16::from(p);
+    t.positions[1][..4].copy_from_slice(&[
+        mirror(left[2]) as u8,
+        mirror(left[3]) as u8,
+        mirror(left[0]) as u8,
+        mirror(left[1]) as u8,
+    ]);
+    run(&mut rover, &t, 2.0);
+    assert!(rover.truth().yaw_rate < -0.05);
+}
+
+#[test]
+fn dead_encoders_deliver_no_pulses_but_their_wheel_still_turns() {
+    let world = World {
+        encoders: EncoderConfig {
+            dead: vec![2, 4, 6],
+            ..EncoderConfig::default()
+        },
+        ..ideal_world()
+    };
+    let mut rover = RoverWorld::new(&world, 1);
+    let mut t = ServoTargets::default();
+    t.positions[0][..6].fill(drive_position(4));
+    let pulses = run(&mut rover, &t, 5.0);
+    assert_eq!([pulses[1], pulses[3], pulses[5]], [0, 0, 0]);
+    assert!(pulses[0] > 200 && pulses[2] > 200 && pulses[4] > 200);
+    assert!(rover.truth().wheels[1].distance_m > 0.39);
+}
+
+#[test]
+fn gyro_rate_integrates_to_the_true_heading_change_within_the_noise() {
+    let mut rover = RoverWorld::new(&World::empty(), 7);
+    let cfg = ImuConfig {
+        gyro_bias_rad_s: [0.0; 3],
+        ..ImuConfig::default()
+    };
+    let mut imu = ImuModel::new(cfg, 7);
+    let mut t = ServoTargets::default();
+    t.positions[0][..6].fill(drive_position(4));
+    t.positions[1][..4].copy_from_slice(&ackermann_positions(0.6));
+    let mut integrated = 0.0;
+    let steps = 20 * 200;
+    for _ in 0..steps {
+        rover.step(DT, &t);
+        // yaw_sign = -1: the IMU reports minus the rover's yaw rate.
+        integrated -= imu.reading(&rover.kinematics()).rate_rad_s[2] * DT;
+    }
+    let truth = rover.truth().heading_unwrapped;
+    // White noise 0.003 rad/s per sample at 200 Hz over 20 s: sigma ~ 0.003 * DT * sqrt(4000).
+    let sigma = 0.003 * DT * (steps as f64).sqrt();
+    assert!(truth > 2.0, "turned {truth} rad");
+    assert!(
+        (integrated - truth).abs() < 5.0 * sigma + 1e-9,
+        "integrated {integrated}, true {truth}"
+    );
+}
+
+#[test]
+fn slip_in_tight_turns_makes_encoder_distance_exceed_ground_distance() {
+    let mut rover = RoverWorld::new(&World::empty(), 3);
+    let mut t = ServoTargets::default();
+    t.positions[0][..6].fill(drive_position(4));
+    t.positions[1][..4].copy_from_slice(&ackermann_positions(0.45));
+    let mut ground = 0.0;
+    for _ in 0..(30 * 200) {
+        rover.step(DT, &t);
+        ground += rover.kinematics().speed_mps.abs() * DT;
+    }
+    let rolled = rover.truth().wheels[1].distance_m;
+    assert!(
+        ground < 0.97 * rolled,
+        "ground {ground} m, rolled {rolled} m"
+    );
+}
+
+#[test]
+fn same_seed_gives_the_same_trajectory() {
+    let traj = |seed| {
+        let mut rover = RoverWorld::new(&World::empty(), seed);
+        let mut t = ServoTargets::default();
+        t.positions[0][..6].fill(drive_position(4));
+        t.positions[1][..4].copy_from_slice(&ackermann_positions(1.0));
+        run(&mut rover, &t, 5.0);
+        (rover.truth().x, rover.truth().y)
+    };
+    assert_eq!(traj(5), traj(5));
+    assert_ne!(traj(5), traj(6));
+}
