@@ -1,3 +1,4 @@
 //! Rover firmware: device drivers, navigation and the agent side of the link.
 
+pub mod drivers;
 pub mod nav;

@@ -1,0 +1,81 @@
+//! Wheel travel from the encoder counters: wrap, sign and scale.
+
+use super::*;
+use crate::drivers::mock::MockPorts;
+
+const MM_PER_COUNT: f64 = 0.001_866;
+
+fn config() -> EncoderConfig {
+    let ids = [1, 2, 3, 6, 7, 8].map(|n| CounterId::new(n).unwrap());
+    EncoderConfig {
+        counters: ids,
+        metres_per_count: MM_PER_COUNT,
+    }
+}
+
+/// Queues the hold-register bytes (low, high) of one sample of six counters.
+fn queue_sample(ports: &mut MockPorts, raw: [u16; WHEELS]) {
+    for value in raw {
+        ports.reads.extend(value.to_le_bytes());
+    }
+}
+
+fn wheels() -> EncoderWheels<MockPorts> {
+    EncoderWheels::new(
+        Am9513::new(MockPorts::default(), Am9513Config::default()),
+        config(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn travel_is_counts_times_the_distance_per_count() {
+    let mut w = wheels();
+    queue_sample(&mut w.board_mut().io, [150, 0, 0, 0, 0, 300]);
+    let travel = w.sample().unwrap();
+    assert_eq!(travel.counts, [150, 0, 0, 0, 0, 300]);
+    // 150 counts is one wheel revolution (thesis §5.2.2).
+    assert!((travel.metres[0] - 150.0 * MM_PER_COUNT).abs() < 1e-12);
+}
+
+#[test]
+fn the_16_bit_wrap_is_carried_into_the_64_bit_total() {
+    let mut w = wheels();
+    let mut total = 0i64;
+    let mut raw = 0u16;
+    for _ in 0..10 {
+        raw = raw.wrapping_add(20_000);
+        total += 20_000;
+        queue_sample(&mut w.board_mut().io, [raw; WHEELS]);
+        let travel = w.sample().unwrap();
+        assert_eq!(travel.counts, [total; WHEELS]);
+    }
+    assert!(total > i64::from(u16::MAX));
+}
+
+#[test]
+fn the_sign_of_motion_comes_from_the_commanded_direction() {
+    let mut w = wheels();
+    queue_sample(&mut w.board_mut().io, [100; WHEELS]);
+    w.sample().unwrap();
+    w.set_direction(Wheel::FrontLeft, Direction::Reverse);
+    w.set_direction(Wheel::RearRight, Direction::Stopped);
+    queue_sample(&mut w.board_mut().io, [160; WHEELS]);
+    let travel = w.sample().unwrap();
+    assert_eq!(travel.counts[Wheel::FrontLeft.index()], 40);
+    assert_eq!(travel.counts[Wheel::MiddleLeft.index()], 160);
+    // Stopped: coasting counts keep the last direction (forward here).
+    assert_eq!(travel.counts[Wheel::RearRight.index()], 160);
+}
+
+#[test]
+fn all_six_wheels_are_latched_by_one_save_per_chip() {
+    let mut w = wheels();
+    queue_sample(&mut w.board_mut().io, [0; WHEELS]);
+    w.board_mut().io.log.clear();
+    w.sample().unwrap();
+    let log = &w.release().io.log;
+    use crate::drivers::mock::PortAccess::Write;
+    assert_eq!(log[0], Write(0x301, op::SAVE | 0b111));
+    assert_eq!(log[1], Write(0x305, op::SAVE | 0b111));
+}
