@@ -74,6 +74,12 @@ pub struct HeadingConfig {
     /// +1 or -1: the IMU's yaw axis relative to the rover's (ours is mounted
     /// reversed, spec/devices.md "Mounting").
     pub imu_yaw_sign: f64,
+    /// Gyro yaw-rate bias in the IMU's axes, rad/s, subtracted before filtering;
+    /// replaced by the standstill calibration when that is enabled.
+    pub gyro_bias_rps: f64,
+    /// Standstill before driving during which the gyro bias is measured, seconds
+    /// (0 disables it). A 0.004 rad/s bias is 0.8 rad of heading after 200 s.
+    pub bias_calibration_s: f64,
 }
 
 impl Default for HeadingConfig {
@@ -83,6 +89,8 @@ impl Default for HeadingConfig {
             rate_filter_nu: 0.8,
             rate_filter_reference_hz: 20.0,
             imu_yaw_sign: -1.0,
+            gyro_bias_rps: 0.0,
+            bias_calibration_s: 2.0,
         }
     }
 }
@@ -297,6 +305,18 @@ impl NavConfig {
             h.imu_yaw_sign,
             h.imu_yaw_sign.abs() == 1.0,
             "must be 1 or -1",
+        )?;
+        check(
+            "heading.gyro_bias_rps",
+            h.gyro_bias_rps,
+            h.gyro_bias_rps.abs() < 1.0,
+            "must be below 1 rad/s",
+        )?;
+        check(
+            "heading.bias_calibration_s",
+            h.bias_calibration_s,
+            (0.0..=60.0).contains(&h.bias_calibration_s),
+            "must be in [0, 60] s",
         )?;
         let o = &self.odometry;
         check(

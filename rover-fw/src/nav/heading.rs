@@ -47,6 +47,7 @@ struct Anchor {
 pub struct HeadingEstimator {
     source: HeadingSource,
     yaw_sign: f64,
+    gyro_bias: f64,
     filter: FirstOrderFilter,
     t_s: f64,
     anchor: Option<Anchor>,
@@ -61,6 +62,7 @@ impl HeadingEstimator {
         Self {
             source: config.source,
             yaw_sign: config.imu_yaw_sign,
+            gyro_bias: config.gyro_bias_rps,
             filter: FirstOrderFilter::new(config.rate_filter_nu, config.rate_filter_reference_hz),
             t_s: 0.0,
             anchor: None,
@@ -80,7 +82,9 @@ impl HeadingEstimator {
 
     /// Feeds one IMU reading taken `dt_s` after the previous one.
     pub fn step(&mut self, dt_s: f64, imu: ImuSample) -> Result<HeadingEstimate, HeadingError> {
-        let rate = self.filter.step(dt_s, self.yaw_sign * imu.yaw_rate_rps);
+        let rate = self
+            .filter
+            .step(dt_s, self.yaw_sign * (imu.yaw_rate_rps - self.gyro_bias));
         self.current.rate_rps = rate;
         match self.source {
             HeadingSource::Gyro => self.integrate(dt_s, rate),
@@ -277,6 +281,20 @@ mod tests {
             estimator.step(0.05, gyro(0.0)),
             Err(HeadingError::NoStabilisedYaw)
         );
+    }
+
+    #[test]
+    fn the_configured_gyro_bias_is_removed_in_the_imu_axes() {
+        let config = HeadingConfig {
+            rate_filter_nu: 0.0,
+            gyro_bias_rps: 0.004,
+            ..HeadingConfig::default()
+        };
+        let mut estimator = HeadingEstimator::new(&config);
+        for _ in 0..41 {
+            estimator.step(0.05, gyro(0.004)).expect("gyro");
+        }
+        assert!(estimator.estimate().heading_rad.abs() < 1e-12);
     }
 
     #[test]

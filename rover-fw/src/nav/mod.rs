@@ -12,6 +12,7 @@ pub mod ackermann;
 pub mod clock;
 pub mod config;
 pub mod dead_reckoning;
+pub mod drive;
 pub mod filter;
 pub mod goal;
 pub mod hardware;
@@ -23,6 +24,7 @@ pub mod shared;
 pub mod speed_control;
 pub mod stack;
 pub mod tasks;
+pub mod truth;
 
 #[cfg(test)]
 mod closed_loop_tests;

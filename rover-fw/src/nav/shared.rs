@@ -230,6 +230,11 @@ impl Failsafe {
                 .lock()
                 .unwrap_or_else(|poisoned| poisoned.into_inner()) = Some(reason.to_owned());
         }
+        self.stop_now();
+    }
+
+    /// Stops every wheel now without marking a failure (the normal end of a drive).
+    pub fn stop_now(&self) {
         let mut actuator = self
             .actuator
             .lock()

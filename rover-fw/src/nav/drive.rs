@@ -1,0 +1,281 @@
+//! `rover-fw drive`: drive a given path with the onboard stack, independent of which
+//! hardware (real drivers or fakes) sits behind the traits.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use serde::Serialize;
+
+use super::clock::Clock;
+use super::config::NavConfig;
+use super::goal::{GoalMode, Plan};
+use super::hardware::{DriveActuator, HardwareError, ImuSource, WheelOdometry};
+use super::heading::wrap_angle;
+use super::pose::{Point, Pose};
+use super::shared::{NavStatus, Shared};
+use super::stack::NavStack;
+
+/// Why a path could not be driven at all.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DriveError {
+    /// The `--waypoints` text is malformed.
+    #[error(
+        "invalid waypoint {index} {text:?}: expected \"x,y\" in metres, e.g. --waypoints \"2,0 2,2\""
+    )]
+    BadWaypoint {
+        /// 1-based position in the list.
+        index: usize,
+        /// The offending item.
+        text: String,
+    },
+    /// No waypoints were given.
+    #[error("no waypoints given: pass --waypoints \"x1,y1 x2,y2 ...\"")]
+    NoWaypoints,
+    /// The IMU failed during the standstill gyro-bias calibration.
+    #[error("gyro bias calibration failed: {0}")]
+    Calibration(HardwareError),
+}
+
+/// Parses `"x1,y1 x2,y2 ..."` (metres, start frame).
+pub fn parse_waypoints(text: &str) -> Result<Vec<Point>, DriveError> {
+    let points = text
+        .split_whitespace()
+        .enumerate()
+        .map(|(i, item)| {
+            let bad = || DriveError::BadWaypoint {
+                index: i + 1,
+                text: item.to_owned(),
+            };
+            let (x, y) = item.split_once(',').ok_or_else(bad)?;
+            let x: f64 = x.trim().parse().map_err(|_| bad())?;
+            let y: f64 = y.trim().parse().map_err(|_| bad())?;
+            if x.is_finite() && y.is_finite() {
+                Ok(Point::new(x, y))
+            } else {
+                Err(bad())
+            }
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    if points.is_empty() {
+        Err(DriveError::NoWaypoints)
+    } else {
+        Ok(points)
+    }
+}
+
+/// Time allowed for a path: three times its length at cruise speed (turns and
+/// loops around unreachable points), plus a minute.
+pub fn time_limit(config: &NavConfig, start: Point, goals: &[Point]) -> Duration {
+    let mut length = 0.0;
+    let mut from = start;
+    for &goal in goals {
+        length += from.distance_to(goal);
+        from = goal;
+    }
+    Duration::from_secs_f64(3.0 * length / config.goal.cruise_speed_mps + 60.0)
+}
+
+/// Measures the gyro yaw-rate bias (IMU axes) at standstill: the mean rate over
+/// `config.heading.bias_calibration_s`, sampled at the localisation rate.
+pub fn calibrate_gyro_bias<I: ImuSource>(
+    imu: &mut I,
+    clock: &dyn Clock,
+    config: &NavConfig,
+) -> Result<f64, DriveError> {
+    let period = Duration::from_secs_f64(1.0 / config.localisation_hz);
+    let samples = (config.heading.bias_calibration_s * config.localisation_hz).round() as u32;
+    let mut sum = 0.0;
+    let mut due = clock.now();
+    for _ in 0..samples {
+        clock.sleep_until(due);
+        sum += imu.read().map_err(DriveError::Calibration)?.yaw_rate_rps;
+        due += period;
+    }
+    Ok(if samples == 0 {
+        config.heading.gyro_bias_rps
+    } else {
+        sum / f64::from(samples)
+    })
+}
+
+/// How the loops are run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RunMode {
+    /// One thread per loop on a real clock (the rover).
+    Threads,
+    /// All loops on the calling thread in time order (deterministic on a
+    /// simulated clock).
+    Lockstep,
+}
+
+/// How a drive ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriveOutcome {
+    /// Every waypoint was reached.
+    pub reached: bool,
+    /// Why not, when not.
+    pub failure: Option<String>,
+    /// Final believed pose.
+    pub believed: Pose,
+    /// Final status snapshot, with the loops' timing.
+    pub status: NavStatus,
+    /// The measured gyro bias, rad/s, IMU axes.
+    pub gyro_bias_rps: f64,
+}
+
+/// Drives through `goals` from the origin, stopping the wheels at the end.
+pub fn drive_path<I, O, A>(
+    config: &NavConfig,
+    mut imu: I,
+    odometry: O,
+    actuator: A,
+    goals: &[Point],
+    clock: Arc<dyn Clock>,
+    mode: RunMode,
+) -> Result<DriveOutcome, DriveError>
+where
+    I: ImuSource + 'static,
+    O: WheelOdometry + 'static,
+    A: DriveActuator + 'static,
+{
+    let mut config = config.clone();
+    if config.heading.bias_calibration_s > 0.0 {
+        config.heading.gyro_bias_rps = calibrate_gyro_bias(&mut imu, clock.as_ref(), &config)?;
+        tracing::info!(
+            bias_rps = config.heading.gyro_bias_rps,
+            "gyro bias measured at standstill"
+        );
+    }
+    let start = Pose::default();
+    let limit = clock.now() + time_limit(&config, start.position(), goals);
+    let stack = NavStack::new(&config, start, imu, odometry, actuator);
+    let plan = Plan::through(
+        start.position(),
+        goals,
+        config.goal.waypoint_spacing_m,
+        config.goal.cruise_speed_mps,
+    );
+    stack.shared.publish_plan(plan);
+    let shared = Arc::clone(&stack.shared);
+    let done = |shared: &Shared, now: Duration| {
+        now > limit || shared.state().mode == GoalMode::Arrived || shared.failsafe().is_triggered()
+    };
+    match mode {
+        RunMode::Threads => {
+            let stop_clock = Arc::clone(&clock);
+            stack.loops.run_threaded(
+                clock,
+                Arc::clone(&shared),
+                Duration::from_millis(20),
+                move |s| done(s, stop_clock.now()),
+            );
+        }
+        RunMode::Lockstep => {
+            let mut loops = stack.loops;
+            loops.run_lockstep(clock.as_ref(), &shared, done);
+        }
+    }
+    // The end of the path, a timeout or a failure: in every case the wheels stop.
+    let status = shared.status();
+    let reached = status.mode == GoalMode::Arrived && status.failsafe.is_none();
+    let failure = (!reached).then(|| failure_reason(&status, &shared));
+    shared.failsafe().stop_now();
+    Ok(DriveOutcome {
+        reached,
+        failure,
+        believed: status.pose,
+        status,
+        gyro_bias_rps: config.heading.gyro_bias_rps,
+    })
+}
+
+fn failure_reason(status: &NavStatus, shared: &Shared) -> String {
+    if let Some(reason) = &status.failsafe {
+        return format!("stopped by the failsafe: {reason}");
+    }
+    let target = shared.state().target.map(|w| w.point);
+    format!(
+        "time limit reached with {} of {} waypoints done; driving to {:?}",
+        status.reached_required, status.required_total, target
+    )
+}
+
+/// A pose as reported on the last line of `rover-fw drive`, heading wrapped.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReportPose {
+    /// Metres.
+    pub x: f64,
+    /// Metres.
+    pub y: f64,
+    /// Radians in (-pi, pi].
+    pub heading: f64,
+}
+
+impl From<Pose> for ReportPose {
+    fn from(pose: Pose) -> Self {
+        Self {
+            x: pose.x,
+            y: pose.y,
+            heading: wrap_angle(pose.heading),
+        }
+    }
+}
+
+/// The last line `rover-fw drive` prints.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DriveReport {
+    /// The path was completed.
+    pub reached: bool,
+    /// Where the rover believes it is.
+    pub believed: ReportPose,
+    /// Where the simulator says it is (`null` without a simulator).
+    pub truth: Option<ReportPose>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn waypoints_parse_from_space_separated_pairs() {
+        let points = parse_waypoints(" 2,0  2,2 -1.5,0.25 ").expect("valid");
+        assert_eq!(
+            points,
+            vec![
+                Point::new(2.0, 0.0),
+                Point::new(2.0, 2.0),
+                Point::new(-1.5, 0.25)
+            ]
+        );
+    }
+
+    #[test]
+    fn a_malformed_waypoint_is_named_in_the_error() {
+        let err = parse_waypoints("2,0 2;2").expect_err("bad");
+        assert!(err.to_string().contains("waypoint 2 \"2;2\""), "{err}");
+        assert!(parse_waypoints("1,nan").is_err());
+        assert!(matches!(
+            parse_waypoints("  "),
+            Err(DriveError::NoWaypoints)
+        ));
+    }
+
+    #[test]
+    fn the_report_serialises_with_a_null_truth_and_a_wrapped_heading() {
+        let believed = Pose {
+            x: 1.0,
+            y: 2.0,
+            heading: 2.0 * std::f64::consts::PI + 0.5,
+        };
+        let report = DriveReport {
+            reached: true,
+            believed: believed.into(),
+            truth: None,
+        };
+        let json = serde_json::to_value(report).expect("json");
+        assert_eq!(json["truth"], serde_json::Value::Null);
+        assert!((json["believed"]["heading"].as_f64().unwrap_or(0.0) - 0.5).abs() < 1e-9);
+        assert_eq!(json["reached"], serde_json::Value::Bool(true));
+    }
+}
