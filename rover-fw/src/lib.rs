@@ -1,4 +1,5 @@
 //! Rover firmware: device drivers, navigation and the agent side of the link.
 
+pub mod config;
 pub mod drivers;
 pub mod nav;

@@ -60,6 +60,9 @@ pub const fn encoder_mode(counter_in_chip: u8) -> u16 {
 pub struct CounterId(u8);
 
 impl CounterId {
+    /// Counter 1.
+    pub const FIRST: CounterId = CounterId(1);
+
     /// Counter `n`, or `None` outside 1..=10.
     pub const fn new(n: u8) -> Option<Self> {
         if n >= 1 && n <= 2 * COUNTERS_PER_CHIP {
