@@ -102,10 +102,19 @@ pub fn encode<M: Serialize>(
         body[len..len + SIGNATURE_LEN].copy_from_slice(&sig);
         len += SIGNATURE_LEN;
     }
-    let crc = CRC32.checksum(&body[..len]).to_le_bytes();
-    body[len..len + CRC_LEN].copy_from_slice(&crc);
-    len += CRC_LEN;
-    let n = cobs::try_encode(&body[..len], out).map_err(|_| EncodeError::BufferTooSmall)?;
+    seal(&mut body, len, out)
+}
+
+/// Frames a raw body: appends the CRC to `buf[..len]` and writes the COBS-encoded
+/// frame with its delimiter to `out`. `buf` needs [`CRC_LEN`] bytes of room after the
+/// body. Encoders use it after serialising; fuzzers use it to reach past the CRC.
+pub fn seal(buf: &mut [u8], len: usize, out: &mut [u8]) -> Result<usize, EncodeError> {
+    let crc = CRC32.checksum(&buf[..len]).to_le_bytes();
+    buf.get_mut(len..len + CRC_LEN)
+        .ok_or(EncodeError::TooLong)?
+        .copy_from_slice(&crc);
+    let n =
+        cobs::try_encode(&buf[..len + CRC_LEN], out).map_err(|_| EncodeError::BufferTooSmall)?;
     let end = out.get_mut(n).ok_or(EncodeError::BufferTooSmall)?;
     *end = DELIMITER;
     Ok(n + 1)
