@@ -262,7 +262,7 @@ impl Default for CounterConfig {
             path: PathBuf::from(crate::drivers::counter::DEV_PORT),
             base: 0x300,
             chips: 2,
-            wheels: [1, 2, 3, 6, 7, 8],
+            wheels: [1, 2, 3, 4, 5, 6],
             metres_per_count: 0.001_866,
             timeout_ms: 200,
         }
@@ -675,7 +675,7 @@ mod tests {
                 "[counter]\nwheels = [1, 2, 3, 6, 7, 11]",
                 "counter.wheels[5]",
             ),
-            ("[counter]", "[counter]\nchips = 1", "counter.wheels[3]"),
+            ("[counter]", "[counter]\nchips = 1", "counter.wheels[5]"),
             (
                 "[sv203]",
                 "[sv203.servos]\ncamera_tilt = [1, 9]\n[sv203]",
