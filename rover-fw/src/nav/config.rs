@@ -154,6 +154,9 @@ pub struct PositionConfig {
     /// Drive straight when the fitted circle is wider than the search range,
     /// instead of the thesis's saturation at 4.00 m.
     pub straight_beyond_max_radius: bool,
+    /// Turn at the minimum radius towards a waypoint behind the rover, instead of
+    /// the thesis's tangent circle through it (a loop up to 4 m wide).
+    pub tightest_when_behind: bool,
 }
 
 impl Default for PositionConfig {
@@ -162,6 +165,7 @@ impl Default for PositionConfig {
             max_search_radius_m: 4.0,
             bisection_iterations: 10,
             straight_beyond_max_radius: true,
+            tightest_when_behind: true,
         }
     }
 }
@@ -221,6 +225,9 @@ pub struct GoalConfig {
     pub skip_when_next_closer: bool,
     /// Skip a waypoint that lies inside a minimum-radius turning circle.
     pub skip_unreachable: bool,
+    /// Control steers for the first filled-in waypoint at least this far ahead,
+    /// metres (0: the current waypoint, as in the thesis).
+    pub lookahead_m: f64,
 }
 
 impl Default for GoalConfig {
@@ -231,6 +238,7 @@ impl Default for GoalConfig {
             cruise_speed_mps: 0.08,
             skip_when_next_closer: true,
             skip_unreachable: true,
+            lookahead_m: 0.45,
         }
     }
 }
@@ -415,6 +423,12 @@ impl NavConfig {
             q.waypoint_spacing_m,
             q.waypoint_spacing_m > 0.0,
             positive,
+        )?;
+        check(
+            "goal.lookahead_m",
+            q.lookahead_m,
+            q.lookahead_m >= 0.0,
+            "must be >= 0",
         )?;
         let top = level * s.mps_per_level;
         check(

@@ -88,6 +88,9 @@ pub struct GoalRules {
     pub skip_when_next_closer: bool,
     /// Skip a waypoint no forward arc can reach.
     pub skip_unreachable: bool,
+    /// Control aims at the first filled-in waypoint at least this far away
+    /// (0: the current waypoint, as in the thesis).
+    pub lookahead_m: f64,
 }
 
 /// Goal manager: `step(pose) -> next waypoint`.
@@ -152,9 +155,9 @@ impl GoalManager {
             }
         }
         match self.plan.waypoints.get(self.index) {
-            Some(&target) => GoalOutput {
-                target: Some(target),
-                desired_speed_mps: target.speed_mps,
+            Some(&current) => GoalOutput {
+                target: Some(self.lookahead_target(pose, current)),
+                desired_speed_mps: current.speed_mps,
                 mode: GoalMode::Driving,
             },
             None => {
@@ -170,6 +173,24 @@ impl GoalManager {
                 }
             }
         }
+    }
+
+    /// The point control steers for. Chasing a waypoint 15 cm ahead with a circle
+    /// fit commands ever tighter turns as it nears it, and with the servo line's
+    /// latency the rover weaves; aiming further along the path (pure pursuit)
+    /// smooths that. The aim never passes the next required waypoint, and skips
+    /// filled-in points inside the minimum turning circles.
+    fn lookahead_target(&self, pose: Pose, current: Waypoint) -> Waypoint {
+        let here = pose.position();
+        for &waypoint in &self.plan.waypoints[self.index..] {
+            let far_enough = here.distance_to(waypoint.point) >= self.rules.lookahead_m;
+            if waypoint.required
+                || (far_enough && self.reachability.step(pose, waypoint.point).reachable)
+            {
+                return waypoint;
+            }
+        }
+        self.plan.waypoints.last().copied().unwrap_or(current)
     }
 
     /// Second test (thesis section 6.6.2): move on when the next waypoint is closer
@@ -201,6 +222,7 @@ mod tests {
             reach_radius_m: 0.1,
             skip_when_next_closer: true,
             skip_unreachable: true,
+            lookahead_m: 0.0,
         };
         GoalManager::new(
             rules,
@@ -325,5 +347,23 @@ mod tests {
         let output = goals.step(Pose::default());
         assert_eq!(output.target.map(|w| w.point), Some(Point::new(0.0, -2.0)));
         assert_eq!(output.desired_speed_mps, 0.05);
+    }
+
+    #[test]
+    fn with_a_lookahead_control_aims_further_along_but_never_past_a_goal() {
+        let rules = GoalRules {
+            reach_radius_m: 0.1,
+            skip_when_next_closer: true,
+            skip_unreachable: true,
+            lookahead_m: 0.5,
+        };
+        let reach = PositionController::new(&PositionConfig::default(), &GeometryConfig::default());
+        let mut goals = GoalManager::new(rules, reach);
+        let goal_list = [Point::new(1.0, 0.0), Point::new(1.0, 1.0)];
+        goals.set_plan(Plan::through(Point::default(), &goal_list, 0.1, 0.08));
+        let aim = goals.step(Pose::default()).target.map(|w| w.point.x);
+        assert!(aim.is_some_and(|x| (x - 0.5).abs() < 1e-9), "{aim:?}");
+        let aim = goals.step(at(0.7, 0.0, 0.0)).target.map(|w| w.point);
+        assert_eq!(aim, Some(Point::new(1.0, 0.0)));
     }
 }

@@ -22,6 +22,7 @@ pub struct PositionController {
     max_radius_m: f64,
     iterations: u32,
     straight_beyond_max: bool,
+    tightest_when_behind: bool,
 }
 
 impl PositionController {
@@ -32,6 +33,7 @@ impl PositionController {
             max_radius_m: position.max_search_radius_m,
             iterations: position.bisection_iterations,
             straight_beyond_max: position.straight_beyond_max_radius,
+            tightest_when_behind: position.tightest_when_behind,
         }
     }
 
@@ -52,6 +54,14 @@ impl PositionController {
             return TurnSolution {
                 curvature: tightest,
                 reachable: false,
+            };
+        }
+        if ahead < 0.0 && self.tightest_when_behind {
+            // Behind: the tangent circle through the point is a long loop (up to
+            // 4 m wide); turning hardest brings the point ahead soonest.
+            return TurnSolution {
+                curvature: tightest,
+                reachable: true,
             };
         }
         if g(self.max_radius_m) > 0.0 {
@@ -99,7 +109,7 @@ mod tests {
     #[test]
     fn bisection_finds_the_analytic_radius_within_its_resolution() {
         let resolution = (4.0 - 0.45) / 2f64.powi(11);
-        for (ahead, left) in [(1.0, 0.5), (0.6, 0.4), (1.5, -0.4), (0.3, 0.8), (-0.5, 1.0)] {
+        for (ahead, left) in [(1.0, 0.5), (0.6, 0.4), (1.5, -0.4), (0.3, 0.8), (0.1, -1.2)] {
             let solution = controller().step(Pose::default(), Point::new(ahead, left));
             assert!(solution.reachable);
             let radius = solution.curvature.radius_m();
@@ -152,6 +162,25 @@ mod tests {
         let solution = controller().step(Pose::default(), Point::new(0.2, 0.3));
         assert!(!solution.reachable);
         assert!((solution.curvature.radius_m() - 0.45).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_thesis_fits_the_long_circle_through_a_waypoint_behind() {
+        let config = PositionConfig {
+            tightest_when_behind: false,
+            ..PositionConfig::default()
+        };
+        let controller = PositionController::new(&config, &GeometryConfig::default());
+        let solution = controller.step(Pose::default(), Point::new(-0.5, 1.0));
+        let expected = analytic_radius(-0.5, 1.0);
+        assert!((solution.curvature.radius_m() - expected).abs() < 0.002);
+    }
+
+    #[test]
+    fn a_waypoint_behind_turns_at_the_minimum_radius_towards_its_side() {
+        let solution = controller().step(Pose::default(), Point::new(-0.5, -1.0));
+        assert!(solution.reachable);
+        assert!((solution.curvature.radius_m() + 0.45).abs() < 1e-12);
     }
 
     #[test]

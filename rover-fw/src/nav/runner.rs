@@ -88,6 +88,10 @@ impl LoopTimer {
         // Late cycles are not made up for with a burst: the next one runs with the
         // real, longer dt, so every algorithm still integrates the whole interval.
         self.next_due += self.period;
+        if self.next_due < start {
+            // This cycle started late (a stall before it): keep the period from here.
+            self.next_due = start + self.period;
+        }
         let now = clock.now();
         if self.next_due < now {
             self.next_due = now;

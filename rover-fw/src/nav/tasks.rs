@@ -89,6 +89,7 @@ impl GoalLoop {
             reach_radius_m: config.goal.reach_radius_m,
             skip_when_next_closer: config.goal.skip_when_next_closer,
             skip_unreachable: config.goal.skip_unreachable,
+            lookahead_m: config.goal.lookahead_m,
         };
         let reachability = PositionController::new(&config.position, &config.geometry);
         Self {

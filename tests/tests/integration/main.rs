@@ -1,1 +1,3 @@
 //! Integration tests.
+mod nav_world;
+mod nav_world_harness;

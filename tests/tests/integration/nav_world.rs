@@ -1,0 +1,106 @@
+//! The navigation stack closing the loop through hal-sim's world model (default
+//! slip, gyro noise and bias, encoder quantisation), on a simulated clock.
+//!
+//! Bounds: at the simulator's default slip (8 % longitudinal loss per unit of
+//! curvature x track in turns, 2 % random rough-ground slip) dead reckoning
+//! over-counts travel by a few per cent and the turns lose some of it; after the
+//! 8.9 m square that is a few tens of centimetres. The thesis saw errors of the
+//! same order (its figure 6.20 b). The bound is set at roughly twice the largest
+//! error measured over the benchmark's seeds, so a regression in localisation
+//! (a lost wheel, a wrong sign, a broken integration rule) fails it.
+
+use rover_fw::nav::config::LevelQuantiser;
+use rover_fw::nav::goal::GoalMode;
+use rover_fw::nav::{NavConfig, Point};
+
+use crate::nav_world_harness::{drive_in_world, out_and_back, square};
+
+/// Largest believed-vs-true final position error accepted, per metre travelled.
+const POSITION_ERROR_PER_METRE: f64 = 0.05;
+/// Largest believed-vs-true final heading error accepted, radians.
+const HEADING_ERROR_RAD: f64 = 0.15;
+/// Largest RMS distance of the true track from the square's edges, metres.
+const CROSS_TRACK_RMS_M: f64 = 0.25;
+
+#[test]
+fn the_rover_drives_the_two_metre_square_and_reaches_every_corner() {
+    let run = drive_in_world(&NavConfig::default(), &square(), 1);
+    let status = &run.outcome.status;
+    assert!(run.outcome.reached, "{:?}", run.outcome.failure);
+    assert_eq!(status.mode, GoalMode::Arrived);
+    assert_eq!((status.reached_required, status.required_total), (4, 4));
+    let travelled = run.travelled_m();
+    println!(
+        "square: believed {:?} true {:?} error {:.3} m over {:.2} m, heading error {:.3} rad",
+        run.outcome.believed,
+        run.truth,
+        run.position_error_m(),
+        travelled,
+        run.heading_error_rad()
+    );
+    assert!(run.position_error_m() < POSITION_ERROR_PER_METRE * travelled);
+    assert!(run.heading_error_rad() < HEADING_ERROR_RAD);
+    // Corners at the 0.45 m minimum radius take the rover off the square's
+    // edges; it stays within a quarter metre RMS of them.
+    let cross_track = run.cross_track_rms_m(&square());
+    assert!(cross_track < CROSS_TRACK_RMS_M, "{cross_track}");
+}
+
+#[test]
+fn dithering_tracks_a_speed_between_two_levels_better_than_nearest_level_control() {
+    let rms = |quantiser| {
+        let mut config = NavConfig::default();
+        config.speed.quantiser = quantiser;
+        config.goal.cruise_speed_mps = 0.05;
+        let run = drive_in_world(&config, &[Point::new(2.0, 0.0)], 4);
+        assert!(run.outcome.reached, "{:?}", run.outcome.failure);
+        run.speed_rms_error(0.05, 5.0, 40.0)
+    };
+    let nearest = rms(LevelQuantiser::Nearest);
+    let dither = rms(LevelQuantiser::Dither);
+    println!("speed RMS error at 0.05 m/s: nearest {nearest:.4} m/s, dither {dither:.4} m/s");
+    assert!(dither < nearest, "dither {dither} vs nearest {nearest}");
+}
+
+#[test]
+fn the_rover_completes_a_path_with_a_half_turn() {
+    let run = drive_in_world(&NavConfig::default(), &out_and_back(), 2);
+    assert!(run.outcome.reached, "{:?}", run.outcome.failure);
+    assert_eq!(run.outcome.status.reached_required, 2);
+    // Coming back, the rover faces roughly -x: it really turned round.
+    assert!(
+        run.truth.heading.abs() > 0.9 * std::f64::consts::PI,
+        "{:?}",
+        run.truth
+    );
+    let travelled = run.travelled_m();
+    println!(
+        "out and back: believed {:?} true {:?} error {:.3} m over {:.2} m, heading error {:.3} rad",
+        run.outcome.believed,
+        run.truth,
+        run.position_error_m(),
+        travelled,
+        run.heading_error_rad()
+    );
+    assert!(run.position_error_m() < POSITION_ERROR_PER_METRE * travelled);
+    assert!(run.heading_error_rad() < HEADING_ERROR_RAD);
+}
+
+#[test]
+fn every_loop_keeps_its_rate_and_reports_no_overruns_on_the_simulated_clock() {
+    let run = drive_in_world(
+        &NavConfig::default(),
+        &[rover_fw::nav::Point::new(1.0, 0.5)],
+        3,
+    );
+    assert!(run.outcome.reached, "{:?}", run.outcome.failure);
+    let loops = &run.outcome.status.loops;
+    assert_eq!(loops.len(), 3);
+    for stats in loops {
+        assert!(
+            (stats.mean_period_s * stats.target_hz - 1.0).abs() < 1e-6,
+            "{stats:?}"
+        );
+        assert_eq!(stats.hardware_errors, 0, "{stats:?}");
+    }
+}
