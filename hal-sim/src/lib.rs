@@ -18,18 +18,25 @@
 //! rover's yaw rate and its yaw angle is minus the rover's heading.
 
 mod am9513;
+mod camera;
+mod control;
 mod counter_board;
 mod error;
 mod faults;
 mod gx1;
 mod gx1_frame;
 mod imu;
+mod portbus;
+mod pty;
 mod rover;
+mod serial_server;
+mod simulator;
 mod sv203;
 mod truth;
 mod world;
 
 pub use am9513::{Am9513, CounterRegisters};
+pub use camera::{CameraSide, Image, render_camera};
 pub use counter_board::{CounterBoard, PortBus, PortError};
 pub use error::{SimError, WorldError};
 pub use faults::{Device, Faults};
@@ -37,6 +44,7 @@ pub use gx1::{Gx1, Gx1Reply, Gx1Stats};
 pub use gx1_frame::{checksum, frame};
 pub use imu::{ImuModel, ImuReading};
 pub use rover::{RoverWorld, ServoTargets, StepOutput};
+pub use simulator::{DevicePaths, ServoEvent, Simulator, StartOptions};
 pub use sv203::{ServoChange, Sv203Output, Sv203Pair, Sv203Stats};
 pub use truth::{GroundTruth, ObjectTruth, WheelTruth};
 pub use world::{

@@ -69,6 +69,10 @@ pub struct Sv203Stats {
     pub bytes_received: u64,
     /// Reply bytes produced.
     pub bytes_replied: u64,
+    /// Bytes corrupted by fault injection, both directions.
+    pub bytes_corrupted: u64,
+    /// Bytes dropped by fault injection, both directions.
+    pub bytes_dropped: u64,
 }
 
 /// One SV203 board.
@@ -457,6 +461,10 @@ impl Sv203Pair {
     /// What the pair has counted.
     pub fn stats(&self) -> Sv203Stats {
         self.stats
+    }
+
+    pub(crate) fn stats_mut(&mut self) -> &mut Sv203Stats {
+        &mut self.stats
     }
 }
 

@@ -1,3 +1,4 @@
 //! Integration tests.
 mod nav_world;
 mod nav_world_harness;
+mod hal_sim_serialport;

@@ -1,0 +1,224 @@
+//! Serves one serial device on a pty, paced at its baud rate.
+//!
+//! A pty carries bytes as fast as they are written, so the server models the wire:
+//! a byte written by the host "arrives" one byte time (10 bits at 8N1) after the
+//! previous one finished, and only then is it given to the device; the device's
+//! replies are written to the master no earlier than their last bit would have left
+//! the board. The serial speed the host sets on the pty changes nothing.
+
+use std::collections::VecDeque;
+use std::io::{ErrorKind, Read, Write};
+use std::os::fd::AsFd;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
+
+use crate::faults::Faults;
+use crate::pty::{Pty, remove_if_present, replace_symlink};
+use crate::simulator::Shared;
+
+/// Bytes the emulator buffers from the host before it stops reading, like a UART
+/// driver's transmit buffer filling up.
+const RX_BUFFER_LIMIT: usize = 4096;
+/// Reply bytes kept while the host does not read before they are thrown away.
+const TX_BACKLOG_LIMIT: usize = 4096;
+/// Longest sleep of the serving loop when nothing is due.
+const IDLE_WAKE: Duration = Duration::from_millis(20);
+
+/// Bytes a device starts sending at `at`, and the baud rate to use after them.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct TxChunk {
+    pub bytes: Vec<u8>,
+    pub at: Duration,
+    pub baud_after: Option<u32>,
+}
+
+/// A device behind a serial line.
+pub(crate) trait LineDevice: Send + 'static {
+    /// Device name for messages.
+    fn name(&self) -> &'static str;
+    /// Line rate now.
+    fn baud(&self) -> u32;
+    /// A byte arrived at `at`.
+    fn receive(&mut self, byte: u8, at: Duration, out: &mut Vec<TxChunk>);
+    /// Whatever is due at `now` without input.
+    fn poll(&mut self, now: Duration, out: &mut Vec<TxChunk>);
+    /// When `poll` next has something to do.
+    fn next_deadline(&self) -> Option<Duration>;
+    /// Faults in force.
+    fn faults(&self) -> Faults;
+    /// Passes bytes through fault injection, counting what it did.
+    fn inject(&mut self, byte: u8) -> Option<u8>;
+}
+
+fn byte_time(baud: u32) -> Duration {
+    Duration::from_nanos(10_000_000_000 / u64::from(baud.max(1)))
+}
+
+/// The serving loop of one device; runs until the simulator stops.
+pub(crate) struct SerialServer<D: LineDevice> {
+    pub dev: D,
+    pub link: PathBuf,
+    pub pty: Option<Pty>,
+    pub shared: Arc<Shared>,
+    pub plug: usize,
+    rx: VecDeque<(u8, Duration)>,
+    rx_last: Duration,
+    tx: VecDeque<(u8, Duration)>,
+    tx_free: Duration,
+    tx_baud: u32,
+    chunks: Vec<TxChunk>,
+}
+
+impl<D: LineDevice> SerialServer<D> {
+    pub fn new(dev: D, link: PathBuf, pty: Pty, shared: Arc<Shared>, plug: usize) -> Self {
+        let tx_baud = dev.baud();
+        Self {
+            dev,
+            link,
+            pty: Some(pty),
+            shared,
+            plug,
+            rx: VecDeque::new(),
+            rx_last: Duration::ZERO,
+            tx: VecDeque::new(),
+            tx_free: Duration::ZERO,
+            tx_baud,
+            chunks: Vec::new(),
+        }
+    }
+
+    pub fn run(mut self) {
+        let mut buf = [0u8; 512];
+        while !self.shared.stop.load(Ordering::Relaxed) {
+            self.follow_plug_state();
+            let now = self.shared.now();
+            let wake = [
+                self.rx.front().map(|r| r.1),
+                self.tx.front().map(|t| t.1),
+                self.dev.next_deadline(),
+            ]
+            .into_iter()
+            .flatten()
+            .fold(now + IDLE_WAKE, Duration::min);
+            let wait = wake.saturating_sub(now);
+            let readable = match &self.pty {
+                Some(pty) if self.rx.len() < RX_BUFFER_LIMIT => {
+                    let ms = wait.as_micros().div_ceil(1000).min(u128::from(u16::MAX)) as u16;
+                    let mut fds = [PollFd::new(pty.master.as_fd(), PollFlags::POLLIN)];
+                    matches!(poll(&mut fds, PollTimeout::from(ms)), Ok(n) if n > 0)
+                }
+                _ => {
+                    std::thread::sleep(wait);
+                    false
+                }
+            };
+            if readable {
+                self.read_host(&mut buf);
+            }
+            let now = self.shared.now();
+            self.deliver(now);
+            self.write_due(now);
+        }
+        remove_if_present(&self.link);
+    }
+
+    fn follow_plug_state(&mut self) {
+        let plugged = self.shared.plugged[self.plug].load(Ordering::Relaxed);
+        if !plugged && self.pty.is_some() {
+            // Unplugged: the link disappears and the host's open port sees a hangup.
+            self.pty = None;
+            remove_if_present(&self.link);
+            self.rx.clear();
+            self.tx.clear();
+        } else if plugged && self.pty.is_none() {
+            match Pty::open_raw(self.dev.name()) {
+                Ok(pty) => match replace_symlink(&pty.slave_path, &self.link) {
+                    Ok(()) => self.pty = Some(pty),
+                    Err(e) => eprintln!("hal-sim: cannot relink {}: {e}", self.link.display()),
+                },
+                Err(e) => eprintln!("hal-sim: {e}"),
+            }
+        }
+    }
+
+    fn read_host(&mut self, buf: &mut [u8]) {
+        let Some(pty) = &mut self.pty else { return };
+        let n = match pty.master.read(buf) {
+            Ok(n) => n,
+            Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => 0,
+            Err(_) => 0,
+        };
+        let now = self.shared.now();
+        let silent = self.dev.faults().silent;
+        for &b in &buf[..n] {
+            // The byte's bits take one byte time on the wire after the previous one.
+            let arrival = now.max(self.rx_last) + byte_time(self.dev.baud());
+            self.rx_last = arrival;
+            if silent {
+                continue;
+            }
+            if let Some(b) = self.dev.inject(b) {
+                self.rx.push_back((b, arrival));
+            }
+        }
+    }
+
+    fn deliver(&mut self, now: Duration) {
+        let mut chunks = std::mem::take(&mut self.chunks);
+        while let Some(&(b, at)) = self.rx.front().filter(|r| r.1 <= now) {
+            self.rx.pop_front();
+            self.dev.receive(b, at, &mut chunks);
+        }
+        self.dev.poll(now, &mut chunks);
+        let silent = self.dev.faults().silent;
+        for chunk in chunks.drain(..) {
+            for &b in &chunk.bytes {
+                let done = chunk
+                    .at
+                    .max(self.tx_free)
+                    .max(now.saturating_sub(byte_time(self.tx_baud)))
+                    + byte_time(self.tx_baud);
+                self.tx_free = done;
+                if silent {
+                    continue;
+                }
+                if let Some(b) = self.dev.inject(b) {
+                    self.tx.push_back((b, done));
+                }
+            }
+            if let Some(baud) = chunk.baud_after {
+                self.tx_baud = baud;
+            }
+        }
+        self.chunks = chunks;
+    }
+
+    fn write_due(&mut self, now: Duration) {
+        let Some(pty) = &mut self.pty else {
+            self.tx.clear();
+            return;
+        };
+        let due = self.tx.iter().take_while(|t| t.1 <= now).count();
+        if due == 0 {
+            return;
+        }
+        let bytes: Vec<u8> = self.tx.iter().take(due).map(|t| t.0).collect();
+        match pty.master.write(&bytes) {
+            Ok(n) => {
+                self.tx.drain(..n);
+            }
+            // Nobody reads and the pty buffer is full: keep a little, as a UART would
+            // lose what overflows.
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                if due > TX_BACKLOG_LIMIT {
+                    self.tx.drain(..due);
+                }
+            }
+            Err(e) => eprintln!("hal-sim: {} write failed: {e}", self.dev.name()),
+        }
+    }
+}

@@ -1,0 +1,468 @@
+//! The running simulator: the world and the devices in real time, in background
+//! threads, served on ptys and Unix sockets in one directory.
+
+use std::os::unix::net::UnixListener;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::counter_board::CounterBoard;
+use crate::error::SimError;
+use crate::faults::{ByteFate, Device, Faults};
+use crate::gx1::{Gx1, Gx1Stats};
+use crate::imu::ImuModel;
+use crate::portbus::{CounterStats, serve_port_bus};
+use crate::pty::{Pty, remove_if_present, replace_symlink};
+use crate::rover::{RoverWorld, ServoTargets};
+use crate::serial_server::{LineDevice, SerialServer, TxChunk};
+use crate::sv203::{ServoChange, Sv203Pair, Sv203Stats};
+use crate::truth::GroundTruth;
+use crate::world::World;
+
+/// How to start a simulator.
+#[derive(Debug, Clone)]
+pub struct StartOptions {
+    /// Directory for the links and sockets; must exist and be writable.
+    pub dir: PathBuf,
+    /// The world.
+    pub world: World,
+    /// Seed of every random process (same seed, same noise).
+    pub seed: u64,
+}
+
+/// Where the devices are served.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DevicePaths {
+    /// Symlink to the SV203 line's pty slave.
+    pub sv203: PathBuf,
+    /// Symlink to the 3DM-GX1's pty slave.
+    pub gx1: PathBuf,
+    /// Unix socket of the counter board's port bus (PORTBUS.md).
+    pub counter: PathBuf,
+    /// Unix socket of the control protocol (CONTROL.md).
+    pub control: PathBuf,
+}
+
+/// A servo position change that took effect on a board.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ServoEvent {
+    /// When it took effect (the CR of its line arrived, plus any `D` delay).
+    pub at: Instant,
+    /// Board id.
+    pub board: u8,
+    /// Servo 1-8.
+    pub servo: u8,
+    /// New position.
+    pub position: u8,
+}
+
+/// Everything the threads share under one lock.
+pub(crate) struct Core {
+    pub world: RoverWorld,
+    pub imu: ImuModel,
+    pub sv203: Sv203Pair,
+    pub gx1: Gx1,
+    pub counter: CounterBoard,
+    pub counter_stats: CounterStats,
+    pub faults: [Faults; 3],
+    pub fault_rng: ChaCha8Rng,
+    pub events: Vec<ServoChange>,
+    pub cfg: World,
+    pub seed: u64,
+}
+
+impl Core {
+    /// Passes a byte of `device` through its faults, counting what happened.
+    pub fn inject(&mut self, device: Device, byte: u8) -> (Option<u8>, ByteFate) {
+        let fate = self.faults[device as usize].apply(byte, &mut self.fault_rng);
+        let out = match fate {
+            ByteFate::Kept(b) | ByteFate::Corrupted(b) => Some(b),
+            ByteFate::Dropped => None,
+        };
+        (out, fate)
+    }
+}
+
+/// State shared by the simulator's threads.
+pub(crate) struct Shared {
+    pub core: Mutex<Core>,
+    pub stop: AtomicBool,
+    pub plugged: [AtomicBool; 3],
+    pub epoch: Instant,
+}
+
+impl Shared {
+    /// Time since the simulator started.
+    pub fn now(&self) -> Duration {
+        self.epoch.elapsed()
+    }
+
+    /// Locks the core; a thread that panicked holding it leaves usable data.
+    pub fn lock(&self) -> MutexGuard<'_, Core> {
+        self.core.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// The running simulator. Dropping it stops the threads and removes the links.
+pub struct Simulator {
+    shared: Arc<Shared>,
+    paths: DevicePaths,
+    threads: Vec<JoinHandle<()>>,
+}
+
+struct Sv203Line(Arc<Shared>);
+struct Gx1Line(Arc<Shared>);
+
+fn record(
+    core: &mut Core,
+    out: crate::sv203::Sv203Output,
+    chunks: &mut Vec<TxChunk>,
+    at: Duration,
+) {
+    core.events.extend_from_slice(&out.changes);
+    if !out.reply.is_empty() {
+        chunks.push(TxChunk {
+            bytes: out.reply,
+            at,
+            baud_after: None,
+        });
+    }
+}
+
+impl LineDevice for Sv203Line {
+    fn name(&self) -> &'static str {
+        "SV203"
+    }
+    fn baud(&self) -> u32 {
+        crate::sv203::SV203_BAUD
+    }
+    fn receive(&mut self, byte: u8, at: Duration, out: &mut Vec<TxChunk>) {
+        let mut core = self.0.lock();
+        core.sv203.feed(byte, at);
+        let due = core.sv203.poll(at);
+        record(&mut core, due, out, at);
+    }
+    fn poll(&mut self, now: Duration, out: &mut Vec<TxChunk>) {
+        let mut core = self.0.lock();
+        if core.sv203.next_deadline().is_some_and(|d| d <= now) {
+            let due = core.sv203.poll(now);
+            record(&mut core, due, out, now);
+        }
+    }
+    fn next_deadline(&self) -> Option<Duration> {
+        self.0.lock().sv203.next_deadline()
+    }
+    fn faults(&self) -> Faults {
+        self.0.lock().faults[Device::Sv203 as usize]
+    }
+    fn inject(&mut self, byte: u8) -> Option<u8> {
+        let mut core = self.0.lock();
+        let (out, fate) = core.inject(Device::Sv203, byte);
+        let stats = core.sv203.stats_mut();
+        match fate {
+            ByteFate::Corrupted(_) => stats.bytes_corrupted += 1,
+            ByteFate::Dropped => stats.bytes_dropped += 1,
+            ByteFate::Kept(_) => {}
+        }
+        out
+    }
+}
+
+fn gx1_chunk(core: &mut Core, reply: crate::gx1::Gx1Reply) -> TxChunk {
+    if reply.bias_captured {
+        core.imu.capture_bias();
+    }
+    TxChunk {
+        bytes: reply.bytes,
+        at: reply.at,
+        baud_after: reply.baud_after,
+    }
+}
+
+impl LineDevice for Gx1Line {
+    fn name(&self) -> &'static str {
+        "3DM-GX1"
+    }
+    fn baud(&self) -> u32 {
+        self.0.lock().gx1.baud()
+    }
+    fn receive(&mut self, byte: u8, at: Duration, out: &mut Vec<TxChunk>) {
+        let mut guard = self.0.lock();
+        let core = &mut *guard;
+        let (imu, world) = (&mut core.imu, &core.world);
+        if let Some(reply) = core
+            .gx1
+            .feed(byte, at, &mut || imu.reading(&world.kinematics()))
+        {
+            out.push(gx1_chunk(core, reply));
+        }
+    }
+    fn poll(&mut self, now: Duration, out: &mut Vec<TxChunk>) {
+        let mut guard = self.0.lock();
+        let core = &mut *guard;
+        let (imu, world) = (&mut core.imu, &core.world);
+        if let Some(reply) = core.gx1.poll(now, &mut || imu.reading(&world.kinematics())) {
+            out.push(gx1_chunk(core, reply));
+        }
+    }
+    fn next_deadline(&self) -> Option<Duration> {
+        self.0.lock().gx1.next_deadline()
+    }
+    fn faults(&self) -> Faults {
+        self.0.lock().faults[Device::Gx1 as usize]
+    }
+    fn inject(&mut self, byte: u8) -> Option<u8> {
+        let mut core = self.0.lock();
+        let (out, fate) = core.inject(Device::Gx1, byte);
+        let stats = core.gx1.stats_mut();
+        match fate {
+            ByteFate::Corrupted(_) => stats.bytes_corrupted += 1,
+            ByteFate::Dropped => stats.bytes_dropped += 1,
+            ByteFate::Kept(_) => {}
+        }
+        out
+    }
+}
+
+/// Steps the world at its fixed rate, in real time, feeding encoder pulses to the
+/// counter board.
+fn run_physics(shared: Arc<Shared>) {
+    let dt = {
+        let core = shared.lock();
+        1.0 / core.cfg.physics.step_hz
+    };
+    let tick = Duration::from_secs_f64(dt);
+    while !shared.stop.load(Ordering::Relaxed) {
+        let now = shared.now().as_secs_f64();
+        {
+            let mut guard = shared.lock();
+            let core = &mut *guard;
+            while core.world.time_s() + dt <= now {
+                let targets = ServoTargets {
+                    positions: core.sv203.positions(),
+                };
+                let out = core.world.step(dt, &targets);
+                for (i, n) in out.pulses.into_iter().enumerate() {
+                    core.counter.feed_pulses(i as u8 + 1, n);
+                }
+            }
+        }
+        std::thread::sleep(tick);
+    }
+}
+
+fn spawn(
+    name: &'static str,
+    f: impl FnOnce() + Send + 'static,
+) -> Result<JoinHandle<()>, SimError> {
+    std::thread::Builder::new()
+        .name(format!("hal-sim-{name}"))
+        .spawn(f)
+        .map_err(|source| SimError::Thread { what: name, source })
+}
+
+fn bind(path: &Path) -> Result<UnixListener, SimError> {
+    remove_stale_socket(path);
+    let l = UnixListener::bind(path).map_err(|source| SimError::Link {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    l.set_nonblocking(true).map_err(|source| SimError::Link {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(l)
+}
+
+/// A socket file left by a simulator that was killed is in the way of bind.
+pub(crate) fn remove_stale_socket(path: &Path) {
+    use std::os::unix::fs::FileTypeExt;
+    if std::fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_socket()) {
+        remove_if_present(path);
+    }
+}
+
+impl Simulator {
+    /// Creates the devices, links and sockets in `opts.dir` and starts the threads;
+    /// returns once every path can be opened.
+    pub fn start(opts: StartOptions) -> Result<Simulator, SimError> {
+        opts.world.validate()?;
+        let dir = opts.dir.clone();
+        let meta = std::fs::metadata(&dir).map_err(|source| SimError::Dir {
+            dir: dir.clone(),
+            source,
+        })?;
+        if !meta.is_dir() {
+            let source = std::io::Error::new(std::io::ErrorKind::NotADirectory, "not a directory");
+            return Err(SimError::Dir { dir, source });
+        }
+        let paths = DevicePaths {
+            sv203: dir.join("sv203"),
+            gx1: dir.join("gx1"),
+            counter: dir.join("counter.sock"),
+            control: dir.join("control.sock"),
+        };
+        let w = &opts.world;
+        let core = Core {
+            world: RoverWorld::new(w, opts.seed),
+            imu: ImuModel::new(w.imu, opts.seed),
+            sv203: Sv203Pair::new(w.sv203),
+            gx1: Gx1::new(w.gx1),
+            counter: CounterBoard::new(w.counter),
+            counter_stats: CounterStats::default(),
+            faults: [w.faults.sv203, w.faults.gx1, w.faults.counter],
+            fault_rng: ChaCha8Rng::seed_from_u64(opts.seed ^ 0xFA17),
+            events: Vec::new(),
+            cfg: w.clone(),
+            seed: opts.seed,
+        };
+        let shared = Arc::new(Shared {
+            core: Mutex::new(core),
+            stop: AtomicBool::new(false),
+            plugged: [
+                AtomicBool::new(true),
+                AtomicBool::new(true),
+                AtomicBool::new(true),
+            ],
+            epoch: Instant::now(),
+        });
+        let link_err = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| SimError::Link { path, source }
+        };
+        let sv_pty = Pty::open_raw("SV203")?;
+        replace_symlink(&sv_pty.slave_path, &paths.sv203).map_err(link_err(&paths.sv203))?;
+        let gx_pty = Pty::open_raw("3DM-GX1")?;
+        replace_symlink(&gx_pty.slave_path, &paths.gx1).map_err(link_err(&paths.gx1))?;
+        let counter_listener = bind(&paths.counter)?;
+        let control_listener = bind(&paths.control)?;
+        let mut sim = Simulator {
+            shared: shared.clone(),
+            paths: paths.clone(),
+            threads: Vec::new(),
+        };
+        let s = shared.clone();
+        sim.threads.push(spawn("physics", move || run_physics(s))?);
+        let server = SerialServer::new(
+            Sv203Line(shared.clone()),
+            paths.sv203.clone(),
+            sv_pty,
+            shared.clone(),
+            Device::Sv203 as usize,
+        );
+        sim.threads.push(spawn("sv203", move || server.run())?);
+        let server = SerialServer::new(
+            Gx1Line(shared.clone()),
+            paths.gx1.clone(),
+            gx_pty,
+            shared.clone(),
+            Device::Gx1 as usize,
+        );
+        sim.threads.push(spawn("gx1", move || server.run())?);
+        let (s, p) = (shared.clone(), paths.counter.clone());
+        sim.threads.push(spawn("portbus", move || {
+            serve_port_bus(s, counter_listener, p)
+        })?);
+        let (s, p) = (shared.clone(), paths.control.clone());
+        sim.threads.push(spawn("control", move || {
+            crate::control::serve_control(s, control_listener, p)
+        })?);
+        Ok(sim)
+    }
+
+    /// Where the devices are.
+    pub fn paths(&self) -> &DevicePaths {
+        &self.paths
+    }
+
+    /// The true state of the world now.
+    pub fn truth(&self) -> GroundTruth {
+        self.shared.lock().world.truth()
+    }
+
+    /// The position servo `servo` (1-8) of board `board` (its id) holds.
+    pub fn servo_position(&self, board: u8, servo: u8) -> Option<u8> {
+        self.shared.lock().sv203.servo_position(board, servo)
+    }
+
+    /// Every servo position change that took effect so far, in order.
+    pub fn servo_events(&self) -> Vec<ServoEvent> {
+        let epoch = self.shared.epoch;
+        let core = self.shared.lock();
+        core.events
+            .iter()
+            .map(|c| ServoEvent {
+                at: epoch + c.at,
+                board: c.board,
+                servo: c.servo,
+                position: c.position,
+            })
+            .collect()
+    }
+
+    /// What the SV203 pair has counted.
+    pub fn sv203_stats(&self) -> Sv203Stats {
+        self.shared.lock().sv203.stats()
+    }
+
+    /// What the 3DM-GX1 has counted.
+    pub fn gx1_stats(&self) -> Gx1Stats {
+        self.shared.lock().gx1.stats()
+    }
+
+    /// What the counter board's port bus has counted.
+    pub fn counter_stats(&self) -> CounterStats {
+        self.shared.lock().counter_stats
+    }
+
+    /// Sets the faults of one device from now on.
+    pub fn set_fault(&self, device: Device, faults: Faults) {
+        self.shared.lock().faults[device as usize] = faults;
+    }
+
+    /// The device disappears: its link (or socket) is removed and open ports hang up.
+    pub fn unplug(&self, device: Device) {
+        self.shared.plugged[device as usize].store(false, Ordering::Relaxed);
+    }
+
+    /// The device comes back under the same path (a new pty behind the link).
+    pub fn replug(&self, device: Device) {
+        self.shared.plugged[device as usize].store(true, Ordering::Relaxed);
+    }
+
+    /// Test hook: `n` extra pulses on the source of counter `counter` (1-10).
+    pub fn feed_encoder_pulses(&self, counter: u8, n: u64) {
+        self.shared.lock().counter.feed_pulses(counter, n);
+    }
+
+    /// Stops the threads and removes the links and sockets.
+    pub fn stop(mut self) {
+        self.shutdown();
+    }
+
+    fn shutdown(&mut self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        for t in self.threads.drain(..) {
+            let _ = t.join();
+        }
+        for p in [
+            &self.paths.sv203,
+            &self.paths.gx1,
+            &self.paths.counter,
+            &self.paths.control,
+        ] {
+            remove_if_present(p);
+        }
+    }
+}
+
+impl Drop for Simulator {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
