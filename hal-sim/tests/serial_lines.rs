@@ -1,0 +1,153 @@
+//! Pacing and fault injection on the serial lines, seen through `serialport`.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use hal_sim::{Device, Faults, Simulator, StartOptions, World, checksum};
+
+fn start(name: &str, world: World) -> Simulator {
+    let dir: PathBuf =
+        std::env::temp_dir().join(format!("hal-sim-s-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    Simulator::start(StartOptions {
+        dir,
+        world,
+        seed: 11,
+    })
+    .expect("simulator starts")
+}
+
+fn open(path: &std::path::Path, baud: u32) -> Box<dyn serialport::SerialPort> {
+    serialport::new(path.to_string_lossy(), baud)
+        .timeout(Duration::from_millis(100))
+        .open()
+        .expect("open pty")
+}
+
+fn read_for(port: &mut dyn serialport::SerialPort, n: usize, within: Duration) -> Vec<u8> {
+    let deadline = Instant::now() + within;
+    let mut out = Vec::new();
+    let mut buf = [0u8; 256];
+    while out.len() < n && Instant::now() < deadline {
+        match port.read(&mut buf[..(n - out.len()).min(256)]) {
+            Ok(k) => out.extend_from_slice(&buf[..k]),
+            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+            Err(e) => panic!("read: {e}"),
+        }
+    }
+    out
+}
+
+#[test]
+fn a_23_byte_gx1_reply_takes_its_wire_time_at_38400_and_at_115200() {
+    let sim = start("gx1-pace", World::default());
+    let mut port = open(&sim.paths().gx1, 38400);
+    let t = Instant::now();
+    port.write_all(&[0x31]).expect("write");
+    assert_eq!(
+        read_for(port.as_mut(), 23, Duration::from_secs(2)).len(),
+        23
+    );
+    // 1 byte in and 23 out, 10 bits each, at 38400 baud: 6.25 ms.
+    assert!(
+        t.elapsed() >= Duration::from_micros(6_250),
+        "{:?}",
+        t.elapsed()
+    );
+    port.write_all(&[0x29, 0x71, 0, 44, 0, 21, 0xAA])
+        .expect("write");
+    assert_eq!(read_for(port.as_mut(), 7, Duration::from_secs(2)).len(), 7);
+    let t = Instant::now();
+    port.write_all(&[0x31]).expect("write");
+    assert_eq!(
+        read_for(port.as_mut(), 23, Duration::from_secs(2)).len(),
+        23
+    );
+    let fast = t.elapsed();
+    assert!(fast >= Duration::from_micros(2_080), "{fast:?}");
+}
+
+#[test]
+fn corrupted_gx1_bytes_break_checksums_and_are_counted() {
+    let sim = start("gx1-corrupt", World::default());
+    let mut port = open(&sim.paths().gx1, 38400);
+    port.write_all(&[0x10, 0, 0x0E])
+        .expect("start continuous 0x0E");
+    assert_eq!(read_for(port.as_mut(), 7, Duration::from_secs(2)).len(), 7);
+    sim.set_fault(
+        Device::Gx1,
+        Faults {
+            corrupt_rate: 0.05,
+            ..Faults::default()
+        },
+    );
+    std::thread::sleep(Duration::from_millis(30));
+    port.clear(serialport::ClearBuffer::Input).expect("flush");
+    let bytes = read_for(port.as_mut(), 11 * 60, Duration::from_secs(3));
+    sim.set_fault(Device::Gx1, Faults::default());
+    // Count frames whose checksum fails, hunting for the header as a driver would.
+    let (mut good, mut bad, mut i) = (0, 0, 0);
+    while i + 11 <= bytes.len() {
+        if bytes[i] != 0x0E {
+            i += 1;
+            continue;
+        }
+        let f = &bytes[i..i + 11];
+        let words: Vec<u16> = f[1..9]
+            .chunks(2)
+            .map(|w| u16::from_be_bytes([w[0], w[1]]))
+            .collect();
+        if checksum(0x0E, &words).to_be_bytes() == [f[9], f[10]] {
+            good += 1;
+            i += 11;
+        } else {
+            bad += 1;
+            i += 1;
+        }
+    }
+    assert!(good > 20 && bad > 3, "good {good}, bad {bad}");
+    assert!(
+        sim.gx1_stats().bytes_corrupted > 10,
+        "{:?}",
+        sim.gx1_stats()
+    );
+}
+
+#[test]
+fn dropped_sv203_bytes_spoil_lines_and_are_counted() {
+    let world = World {
+        faults: hal_sim::WorldFaults {
+            sv203: Faults {
+                drop_rate: 0.5,
+                ..Faults::default()
+            },
+            ..Default::default()
+        },
+        ..World::default()
+    };
+    let sim = start("sv203-drop", world);
+    let mut port = open(&sim.paths().sv203, 9600);
+    for i in 0..10u8 {
+        port.write_all(format!("BD1SV1M{}\r", 100 + i).as_bytes())
+            .expect("write");
+        std::thread::sleep(Duration::from_millis(15));
+    }
+    std::thread::sleep(Duration::from_millis(50));
+    let stats = sim.sv203_stats();
+    assert!(stats.bytes_dropped > 20, "{stats:?}");
+    assert!(
+        sim.servo_events().len() < 10,
+        "every line survived a 50 % byte loss"
+    );
+}
+
+#[test]
+fn a_world_file_sets_the_gx1_serial_number() {
+    let world = World::from_toml_str("[gx1]\nserial_number = 4321\n").expect("world");
+    let sim = start("gx1-serial", world);
+    let mut port = open(&sim.paths().gx1, 38400);
+    port.write_all(&[0xF1]).expect("write");
+    let reply = read_for(port.as_mut(), 5, Duration::from_secs(2));
+    assert_eq!(&reply[..3], &[0xF1, 0x10, 0xE1]);
+}
