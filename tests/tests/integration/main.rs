@@ -1,4 +1,10 @@
 //! Integration tests.
+mod hal_sim_serialport;
 mod nav_world;
 mod nav_world_harness;
-mod hal_sim_serialport;
+mod drivers_check;
+mod drivers_counter;
+mod drivers_faults;
+mod drivers_gx1;
+mod drivers_harness;
+mod drivers_sv203;

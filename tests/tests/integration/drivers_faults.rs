@@ -1,0 +1,200 @@
+//! Faults injected by hal-sim: corrupted and dropped bytes, unplugged and silent devices.
+
+use std::time::{Duration, Instant};
+
+use hal_sim::{Device, Faults};
+use rover_fw::drivers::counter::{CounterError, PortError};
+use rover_fw::drivers::gx1::{Gx1Error, cmd};
+use rover_fw::drivers::serial::SerialError;
+use rover_fw::drivers::sv203::{BoardId, ServoPosition, Sv203Error};
+
+use super::drivers_harness::{eventually, quiet_world, servo, start};
+
+#[test]
+fn with_one_percent_corrupted_bytes_the_imu_stream_keeps_delivering_and_counts_bad_frames() {
+    let rig = start("fault-corrupt", quiet_world());
+    let mut imu = rig.fast_imu();
+    imu.start_continuous(cmd::EULER_ACCEL_RATE)
+        .expect("stream starts");
+    let sent_before = rig.sim.gx1_stats().continuous_frames;
+    rig.sim.set_fault(
+        Device::Gx1,
+        Faults {
+            corrupt_rate: 0.01,
+            ..Faults::default()
+        },
+    );
+    let mut good = 0;
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_secs(3) {
+        match imu.next_euler_accel_rate() {
+            Ok(r) => {
+                good += 1;
+                assert!(
+                    r.accel_mps2[2] > 9.0 && r.accel_mps2[2] < 10.6,
+                    "bad frame got through: {r:?}"
+                );
+            }
+            Err(e) => panic!("stream stopped delivering: {e}"),
+        }
+    }
+    rig.sim.set_fault(Device::Gx1, Faults::default());
+    let sent = rig.sim.gx1_stats().continuous_frames - sent_before;
+    let stats = imu.stream_stats();
+    assert!(
+        stats.bad_checksums > 0,
+        "1% of 23-byte frames must hit some: {stats:?}"
+    );
+    // About a fifth of frames carry a flipped bit; the rest must come through.
+    assert!(
+        good as f64 > 0.6 * sent as f64,
+        "{good} good of {sent} sent: {stats:?}"
+    );
+}
+
+#[test]
+fn a_dropped_byte_costs_the_imu_stream_at_most_one_frame() {
+    let rig = start("fault-drop", quiet_world());
+    let mut imu = rig.fast_imu();
+    imu.start_continuous(cmd::EULER_ACCEL_RATE)
+        .expect("stream starts");
+    imu.next_frame().expect("stream running");
+    let before = rig.sim.gx1_stats();
+    let frames_before = imu.stream_stats().frames;
+    rig.sim.set_fault(
+        Device::Gx1,
+        Faults {
+            drop_rate: 0.002,
+            ..Faults::default()
+        },
+    );
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_secs(3) {
+        imu.next_frame().expect("stream keeps delivering");
+    }
+    rig.sim.set_fault(Device::Gx1, Faults::default());
+    // Let the frames in flight arrive, then account for everything sent.
+    let sent_until = rig.sim.gx1_stats();
+    let mut delivered = imu.stream_stats().frames - frames_before;
+    let wanted = sent_until.continuous_frames - before.continuous_frames;
+    while delivered < wanted {
+        match imu.next_frame() {
+            Ok(_) => delivered += 1,
+            Err(_) => break,
+        }
+    }
+    let dropped = sent_until.bytes_dropped - before.bytes_dropped;
+    assert!(dropped > 0, "no byte was dropped");
+    let lost = wanted.saturating_sub(delivered);
+    assert!(
+        lost <= dropped,
+        "{lost} frames lost to {dropped} dropped bytes"
+    );
+}
+
+#[test]
+fn an_unplugged_servo_line_gives_a_clear_error_then_works_again_after_replug() {
+    let rig = start("fault-unplug-sv203", quiet_world());
+    let mut boards = rig.servos();
+    boards
+        .move_servo(servo(1, 2), ServoPosition(90))
+        .expect("plugged in");
+    rig.sim.unplug(Device::Sv203);
+    let err = eventually(Duration::from_secs(2), || {
+        match boards.read_ram(BoardId(1), 52) {
+            Ok(v) => Err(v),
+            Err(e) => Ok(e),
+        }
+    })
+    .expect("an unplugged line must fail");
+    let text = err.to_string();
+    assert!(text.contains("sv203"), "{text}");
+    rig.sim.replug(Device::Sv203);
+    boards.forget_selection();
+    let value = eventually(Duration::from_secs(3), || boards.read_ram(BoardId(1), 52))
+        .expect("replugged line answers again without restarting the driver");
+    assert_eq!(value, 90);
+}
+
+#[test]
+fn an_unplugged_imu_gives_a_clear_error_then_works_again_after_replug() {
+    let rig = start("fault-unplug-gx1", quiet_world());
+    let mut imu = rig.imu();
+    imu.firmware_version().expect("plugged in");
+    rig.sim.unplug(Device::Gx1);
+    let err = eventually(Duration::from_secs(2), || match imu.firmware_version() {
+        Ok(v) => Err(v),
+        Err(e) => Ok(e),
+    })
+    .expect("an unplugged imu must fail");
+    assert!(
+        matches!(
+            err,
+            Gx1Error::Serial(SerialError::Io(_) | SerialError::Disconnected)
+                | Gx1Error::Timeout { .. }
+        ),
+        "{err}"
+    );
+    rig.sim.replug(Device::Gx1);
+    eventually(Duration::from_secs(3), || imu.firmware_version())
+        .expect("replugged imu answers again");
+}
+
+#[test]
+fn an_unplugged_counter_board_gives_a_clear_error_then_works_again_after_replug() {
+    let rig = start("fault-unplug-counter", quiet_world());
+    let mut board = rig.counter_board();
+    board.probe().expect("plugged in");
+    rig.sim.unplug(Device::Counter);
+    let err = eventually(Duration::from_secs(2), || match board.probe() {
+        Ok(v) => Err(v),
+        Err(e) => Ok(e),
+    })
+    .expect("an unplugged board must fail");
+    assert!(
+        matches!(
+            err,
+            CounterError::Port(PortError::Io(_) | PortError::Open(_))
+        ),
+        "{err}"
+    );
+    assert!(err.to_string().contains("counter"), "{err}");
+    rig.sim.replug(Device::Counter);
+    eventually(Duration::from_secs(3), || board.probe()).expect("replugged board answers again");
+}
+
+#[test]
+fn silent_devices_give_timeout_errors_not_hangs() {
+    let rig = start("fault-silent", quiet_world());
+    let mut boards = rig.servos();
+    let mut imu = rig.imu();
+    boards.read_ram(BoardId(1), 51).expect("answers before");
+    imu.firmware_version().expect("answers before");
+    rig.sim.set_fault(
+        Device::Sv203,
+        Faults {
+            silent: true,
+            ..Faults::default()
+        },
+    );
+    rig.sim.set_fault(
+        Device::Gx1,
+        Faults {
+            silent: true,
+            ..Faults::default()
+        },
+    );
+    let started = Instant::now();
+    let err = boards.read_ram(BoardId(1), 51).unwrap_err();
+    assert!(matches!(err, Sv203Error::Timeout { board: 1, .. }), "{err}");
+    let err = imu.firmware_version().unwrap_err();
+    assert!(
+        matches!(err, Gx1Error::Timeout { command: 0xF0, .. }),
+        "{err}"
+    );
+    assert!(
+        started.elapsed() < Duration::from_secs(2),
+        "took {:?}",
+        started.elapsed()
+    );
+}
