@@ -45,6 +45,8 @@ pub struct ImuModel {
     rng: ChaCha8Rng,
     /// Phase of the indoor disturbance pattern, from the seed.
     phase: f64,
+    /// Time of the last reading, for the bias random walk.
+    last_t_s: Option<f64>,
 }
 
 impl ImuModel {
@@ -57,6 +59,7 @@ impl ImuModel {
             cfg,
             rng,
             phase,
+            last_t_s: None,
         }
     }
 
@@ -90,6 +93,13 @@ impl ImuModel {
 
     /// Samples the sensors for the rover's motion now.
     pub fn reading(&mut self, k: &Kinematics) -> ImuReading {
+        let dt = self.last_t_s.map_or(0.0, |t| (k.t_s - t).max(0.0));
+        self.last_t_s = Some(k.t_s);
+        let walk = self.cfg.gyro_bias_walk * dt.sqrt();
+        for i in 0..3 {
+            let n = self.noise(walk);
+            self.bias[i] += n;
+        }
         let s = self.cfg.yaw_sign;
         let gn = self.cfg.gyro_noise_rad_s;
         let rate = [
@@ -148,6 +158,7 @@ mod tests {
 
     fn turning(heading: f64) -> Kinematics {
         Kinematics {
+            t_s: 0.0,
             x: 0.0,
             y: 0.0,
             heading,

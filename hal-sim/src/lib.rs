@@ -37,13 +37,14 @@ mod world;
 
 pub use am9513::{Am9513, CounterRegisters};
 pub use camera::{CameraSide, Image, render_camera};
-pub use counter_board::{CounterBoard, PortBus, PortError};
+pub use counter_board::{CounterBoard, CounterBoardState, PortBus, PortError};
 pub use error::{SimError, WorldError};
 pub use faults::{Device, Faults};
 pub use gx1::{Gx1, Gx1Reply, Gx1Stats};
 pub use gx1_frame::{checksum, frame};
 pub use imu::{ImuModel, ImuReading};
-pub use rover::{RoverWorld, ServoTargets, StepOutput};
+pub use portbus::CounterStats;
+pub use rover::{Kinematics, RoverWorld, ServoTargets, StepOutput};
 pub use simulator::{DevicePaths, ServoEvent, Simulator, StartOptions};
 pub use sv203::{ServoChange, Sv203Output, Sv203Pair, Sv203Stats};
 pub use truth::{GroundTruth, ObjectTruth, WheelTruth};

@@ -51,6 +51,8 @@ pub struct StepOutput {
 /// The rover's motion now, as the IMU feels it.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Kinematics {
+    /// Simulated time, seconds.
+    pub t_s: f64,
     /// World x, metres.
     pub x: f64,
     /// World y, metres.
@@ -259,6 +261,7 @@ impl RoverWorld {
         self.kin.speed_mps = vx;
         self.kin.yaw_rate = w;
         self.t += dt;
+        self.kin.t_s = self.t;
     }
 
     /// Encoders count wheel rotation (not ground travel), up whatever the direction.

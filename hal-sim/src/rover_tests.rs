@@ -175,7 +175,7 @@ fn dead_encoders_deliver_no_pulses_but_their_wheel_still_turns() {
         },
         ..ideal_world()
     };
-    let mut rover = RoverWorld::new(&world, 1);
+    let mut rover = RoverWorld::new(&world, 21);
     let mut t = ServoTargets::default();
     t.positions[0][..6].fill(drive_position(4));
     let pulses = run(&mut rover, &t, 5.0);
@@ -242,4 +242,50 @@ fn same_seed_gives_the_same_trajectory() {
     };
     assert_eq!(traj(5), traj(5));
     assert_ne!(traj(5), traj(6));
+}
+
+#[test]
+fn dead_reckoning_from_encoders_and_gyro_drifts_after_u_turns() {
+    // Indoors-style dead reckoning (thesis §6.3): heading from the integrated gyro,
+    // distance from the mean of the live encoders, on the default (slipping) ground.
+    let world = World {
+        encoders: EncoderConfig {
+            dead: vec![2, 4, 6],
+            ..EncoderConfig::default()
+        },
+        ..World::empty()
+    };
+    let mut rover = RoverWorld::new(&world, 21);
+    let mut imu = ImuModel::new(ImuConfig::default(), 21);
+    imu.capture_bias();
+    let (mut x, mut y, mut heading) = (0.0f64, 0.0f64, 0.0f64);
+    let mut t = ServoTargets::default();
+    t.positions[0][..6].fill(drive_position(4));
+    // Straight 40 s, a tight U-turn, straight back, and another U-turn: about 9 m.
+    let legs = [
+        (None, 40.0),
+        (Some(0.45), 17.7),
+        (None, 40.0),
+        (Some(0.45), 17.7),
+    ];
+    for (radius, seconds) in legs {
+        t.positions[1][..4].copy_from_slice(&radius.map_or([128; 4], ackermann_positions));
+        for _ in 0..(seconds / DT) as usize {
+            let out = rover.step(DT, &t);
+            heading -= imu.reading(&rover.kinematics()).rate_rad_s[2] * DT;
+            let d = (out.pulses[0] + out.pulses[2] + out.pulses[4]) as f64 / 3.0 * 0.001866;
+            x += d * heading.cos();
+            y += d * heading.sin();
+        }
+    }
+    let truth = rover.truth();
+    let error = (x - truth.x).hypot(y - truth.y);
+    assert!(
+        error > 0.05,
+        "dead reckoning is too good to be true: {error} m"
+    );
+    assert!(
+        error < 3.0,
+        "dead reckoning error {error} m is beyond what the thesis saw"
+    );
 }

@@ -169,6 +169,9 @@ pub struct ImuConfig {
     pub gyro_bias_rad_s: [f64; 3],
     /// Bias left after a bias capture (0x06), fraction of the original bias.
     pub bias_after_capture: f64,
+    /// Bias instability: random walk of the gyro bias, rad/s per square-root second.
+    /// It is what makes heading from integrated rates drift indoors (thesis §6.3).
+    pub gyro_bias_walk: f64,
     /// Accelerometer noise, g standard deviation.
     pub accel_noise_g: f64,
     /// Magnetometer noise, gauss standard deviation.
@@ -192,6 +195,7 @@ impl Default for ImuConfig {
             gyro_noise_rad_s: 0.003,
             gyro_bias_rad_s: [0.002, -0.001, 0.004],
             bias_after_capture: 0.05,
+            gyro_bias_walk: 0.0002,
             accel_noise_g: 0.004,
             mag_noise_gauss: 0.002,
             field_horizontal_gauss: 0.2,
