@@ -70,6 +70,8 @@ pub struct Gx1Stats {
     pub bytes_corrupted: u64,
     /// Bytes dropped by fault injection, both directions.
     pub bytes_dropped: u64,
+    /// Bytes garbled because the host set another line rate on its port.
+    pub baud_mismatch_bytes: u64,
 }
 
 /// Total length of the command starting with `cmd`, or `None` for an unknown one.

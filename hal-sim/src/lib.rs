@@ -50,6 +50,6 @@ pub use sv203::{ServoChange, Sv203Output, Sv203Pair, Sv203Stats};
 pub use truth::{GroundTruth, ObjectTruth, WheelTruth};
 pub use world::{
     CameraConfig, CounterConfig, EncoderConfig, Gx1Config, ImuConfig, LightingConfig, ObjectKind,
-    ObstacleObject, PhysicsConfig, RoverGeometry, SlipConfig, StartPose, Sv203Config, World,
-    WorldFaults,
+    ObstacleObject, PhysicsConfig, RoverGeometry, SerialConfig, SlipConfig, StartPose, Sv203Config,
+    World, WorldFaults,
 };

@@ -52,6 +52,25 @@ pub(crate) trait LineDevice: Send + 'static {
     fn faults(&self) -> Faults;
     /// Passes bytes through fault injection, counting what it did.
     fn inject(&mut self, byte: u8) -> Option<u8>;
+    /// Counts bytes garbled because the host's line rate differs from the device's.
+    fn count_baud_mismatch(&mut self, n: u64);
+}
+
+/// What a UART sampling at the wrong rate makes of a byte: bits in the wrong places.
+fn garble(b: u8) -> u8 {
+    b.rotate_left(3) ^ 0x5A
+}
+
+/// The line rate the host set on the slave, read through the master (Linux applies
+/// termios requests on a pty master to its slave). `None` if it cannot be read.
+fn host_baud(master: &std::fs::File) -> Option<u32> {
+    use std::os::fd::AsRawFd;
+    let mut t = std::mem::MaybeUninit::<nix::libc::termios2>::zeroed();
+    // SAFETY: TCGETS2 writes one `termios2` through the pointer, which points at
+    // zeroed storage of exactly that type; the descriptor is the open pty master.
+    let r = unsafe { nix::libc::ioctl(master.as_raw_fd(), nix::libc::TCGETS2, t.as_mut_ptr()) };
+    // SAFETY: the storage was zero-initialised, and filled by the kernel on success.
+    (r == 0).then(|| unsafe { t.assume_init() }.c_ospeed)
 }
 
 fn byte_time(baud: u32) -> Duration {
@@ -67,14 +86,23 @@ pub(crate) struct SerialServer<D: LineDevice> {
     pub plug: usize,
     rx: VecDeque<(u8, Duration)>,
     rx_last: Duration,
-    tx: VecDeque<(u8, Duration)>,
+    /// Byte, when its stop bit leaves the device, the baud it is sent at.
+    tx: VecDeque<(u8, Duration, u32)>,
+    enforce_host_baud: bool,
     tx_free: Duration,
     tx_baud: u32,
     chunks: Vec<TxChunk>,
 }
 
 impl<D: LineDevice> SerialServer<D> {
-    pub fn new(dev: D, link: PathBuf, pty: Pty, shared: Arc<Shared>, plug: usize) -> Self {
+    pub fn new(
+        dev: D,
+        link: PathBuf,
+        pty: Pty,
+        shared: Arc<Shared>,
+        plug: usize,
+        enforce_host_baud: bool,
+    ) -> Self {
         let tx_baud = dev.baud();
         Self {
             dev,
@@ -85,6 +113,7 @@ impl<D: LineDevice> SerialServer<D> {
             rx: VecDeque::new(),
             rx_last: Duration::ZERO,
             tx: VecDeque::new(),
+            enforce_host_baud,
             tx_free: Duration::ZERO,
             tx_baud,
             chunks: Vec::new(),
@@ -116,8 +145,9 @@ impl<D: LineDevice> SerialServer<D> {
                     false
                 }
             };
-            if readable {
-                self.read_host(&mut buf);
+            // Readable but nothing read (a hangup or error condition): do not spin.
+            if readable && self.read_host(&mut buf) == 0 {
+                std::thread::sleep(Duration::from_millis(1));
             }
             let now = self.shared.now();
             self.deliver(now);
@@ -145,8 +175,9 @@ impl<D: LineDevice> SerialServer<D> {
         }
     }
 
-    fn read_host(&mut self, buf: &mut [u8]) {
-        let Some(pty) = &mut self.pty else { return };
+    /// Reads what the host wrote; returns how many bytes.
+    fn read_host(&mut self, buf: &mut [u8]) -> usize {
+        let Some(pty) = &mut self.pty else { return 0 };
         let n = match pty.master.read(buf) {
             Ok(n) => n,
             Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => 0,
@@ -154,17 +185,25 @@ impl<D: LineDevice> SerialServer<D> {
         };
         let now = self.shared.now();
         let silent = self.dev.faults().silent;
+        let baud = self.dev.baud();
+        let mismatch =
+            n > 0 && self.enforce_host_baud && host_baud(&pty.master).is_some_and(|h| h != baud);
+        if mismatch {
+            self.dev.count_baud_mismatch(n as u64);
+        }
         for &b in &buf[..n] {
             // The byte's bits take one byte time on the wire after the previous one.
-            let arrival = now.max(self.rx_last) + byte_time(self.dev.baud());
+            let arrival = now.max(self.rx_last) + byte_time(baud);
             self.rx_last = arrival;
             if silent {
                 continue;
             }
+            let b = if mismatch { garble(b) } else { b };
             if let Some(b) = self.dev.inject(b) {
                 self.rx.push_back((b, arrival));
             }
         }
+        n
     }
 
     fn deliver(&mut self, now: Duration) {
@@ -187,7 +226,7 @@ impl<D: LineDevice> SerialServer<D> {
                     continue;
                 }
                 if let Some(b) = self.dev.inject(b) {
-                    self.tx.push_back((b, done));
+                    self.tx.push_back((b, done, self.tx_baud));
                 }
             }
             if let Some(baud) = chunk.baud_after {
@@ -206,7 +245,28 @@ impl<D: LineDevice> SerialServer<D> {
         if due == 0 {
             return;
         }
-        let bytes: Vec<u8> = self.tx.iter().take(due).map(|t| t.0).collect();
+        let host = if self.enforce_host_baud {
+            host_baud(&pty.master)
+        } else {
+            None
+        };
+        let mut garbled = 0;
+        let bytes: Vec<u8> = self
+            .tx
+            .iter()
+            .take(due)
+            .map(|&(b, _, baud)| {
+                if host.is_some_and(|h| h != baud) {
+                    garbled += 1;
+                    garble(b)
+                } else {
+                    b
+                }
+            })
+            .collect();
+        if garbled > 0 {
+            self.dev.count_baud_mismatch(garbled);
+        }
         match pty.master.write(&bytes) {
             Ok(n) => {
                 self.tx.drain(..n);

@@ -160,6 +160,9 @@ impl LineDevice for Sv203Line {
     fn faults(&self) -> Faults {
         self.0.lock().faults[Device::Sv203 as usize]
     }
+    fn count_baud_mismatch(&mut self, n: u64) {
+        self.0.lock().sv203.stats_mut().baud_mismatch_bytes += n;
+    }
     fn inject(&mut self, byte: u8) -> Option<u8> {
         let mut core = self.0.lock();
         let (out, fate) = core.inject(Device::Sv203, byte);
@@ -215,6 +218,9 @@ impl LineDevice for Gx1Line {
     }
     fn faults(&self) -> Faults {
         self.0.lock().faults[Device::Gx1 as usize]
+    }
+    fn count_baud_mismatch(&mut self, n: u64) {
+        self.0.lock().gx1.stats_mut().baud_mismatch_bytes += n;
     }
     fn inject(&mut self, byte: u8) -> Option<u8> {
         let mut core = self.0.lock();
@@ -354,6 +360,7 @@ impl Simulator {
             sv_pty,
             shared.clone(),
             Device::Sv203 as usize,
+            w.serial.enforce_host_baud,
         );
         sim.threads.push(spawn("sv203", move || server.run())?);
         let server = SerialServer::new(
@@ -362,6 +369,7 @@ impl Simulator {
             gx_pty,
             shared.clone(),
             Device::Gx1 as usize,
+            w.serial.enforce_host_baud,
         );
         sim.threads.push(spawn("gx1", move || server.run())?);
         let (s, p) = (shared.clone(), paths.counter.clone());

@@ -73,6 +73,8 @@ pub struct Sv203Stats {
     pub bytes_corrupted: u64,
     /// Bytes dropped by fault injection, both directions.
     pub bytes_dropped: u64,
+    /// Bytes garbled because the host set another line rate on its port.
+    pub baud_mismatch_bytes: u64,
 }
 
 /// One SV203 board.

@@ -41,6 +41,25 @@ pub struct World {
     pub objects: Vec<ObstacleObject>,
     /// Fault injection active from the start.
     pub faults: WorldFaults,
+    /// Serial-line behaviour common to the pty devices.
+    pub serial: SerialConfig,
+}
+
+/// Serial-line behaviour common to the pty devices.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct SerialConfig {
+    /// Garble every byte while the line rate the host set on its port differs from
+    /// the device's, as a real UART would (catches a driver that forgets to switch).
+    pub enforce_host_baud: bool,
+}
+
+impl Default for SerialConfig {
+    fn default() -> Self {
+        Self {
+            enforce_host_baud: true,
+        }
+    }
 }
 
 /// Initial pose in the world frame.
@@ -446,6 +465,7 @@ impl World {
             physics: PhysicsConfig::default(),
             objects: Vec::new(),
             faults: WorldFaults::default(),
+            serial: SerialConfig::default(),
         }
     }
 

@@ -58,6 +58,7 @@ fn a_23_byte_gx1_reply_takes_its_wire_time_at_38400_and_at_115200() {
     port.write_all(&[0x29, 0x71, 0, 44, 0, 21, 0xAA])
         .expect("write");
     assert_eq!(read_for(port.as_mut(), 7, Duration::from_secs(2)).len(), 7);
+    port.set_baud_rate(115_200).expect("baud");
     let t = Instant::now();
     port.write_all(&[0x31]).expect("write");
     assert_eq!(
@@ -150,4 +151,26 @@ fn a_world_file_sets_the_gx1_serial_number() {
     port.write_all(&[0xF1]).expect("write");
     let reply = read_for(port.as_mut(), 5, Duration::from_secs(2));
     assert_eq!(&reply[..3], &[0xF1, 0x10, 0xE1]);
+}
+
+#[test]
+fn a_host_at_the_wrong_baud_rate_reads_garbage_and_the_bytes_are_counted() {
+    let sim = start("gx1-wrong-baud", World::default());
+    let mut port = open(&sim.paths().gx1, 9600);
+    port.write_all(&[0xF1]).expect("write");
+    std::thread::sleep(Duration::from_millis(50));
+    let got = read_for(port.as_mut(), 5, Duration::from_millis(300));
+    assert_ne!(got, vec![0xF1, 0x04, 0xD2, 0x05, 0xC3]);
+    assert!(
+        sim.gx1_stats().baud_mismatch_bytes >= 1,
+        "{:?}",
+        sim.gx1_stats()
+    );
+    port.set_baud_rate(38400).expect("baud");
+    port.clear(serialport::ClearBuffer::Input).expect("flush");
+    port.write_all(&[0xF1]).expect("write");
+    assert_eq!(
+        read_for(port.as_mut(), 5, Duration::from_secs(2)),
+        vec![0xF1, 0x04, 0xD2, 0x05, 0xC3]
+    );
 }
