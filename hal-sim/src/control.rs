@@ -165,7 +165,7 @@ pub(crate) fn serve_control(shared: Arc<Shared>, listener: UnixListener, _path: 
                 let _ = stream.set_nonblocking(false);
                 let s = shared.clone();
                 if let Ok(h) = std::thread::Builder::new()
-                    .name("hal-sim-control-client".into())
+                    .name("hal-sim-ctl-cli".into())
                     .spawn(move || serve_client(s, stream))
                 {
                     clients.push(h);

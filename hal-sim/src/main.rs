@@ -1,9 +1,13 @@
 //! `hal-sim`: simulated rover world with device emulators on pseudo-terminals.
 //!
-//! `hal-sim [--world FILE] --dir DIR [--seed N]` serves the devices in DIR, prints
-//! one JSON line naming them, and runs until SIGINT or SIGTERM.
+//! `hal-sim [--world FILE] --dir DIR [--seed N] [--truth-log FILE]` serves the
+//! devices in DIR, prints one JSON line naming them, and runs until SIGINT or SIGTERM.
 
+use std::io::Write;
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Parser;
@@ -24,6 +28,12 @@ struct Cli {
     /// Seed of every random process.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Also write the ground truth to this file, one JSON line per sample.
+    #[arg(long)]
+    truth_log: Option<PathBuf>,
+    /// Ground-truth samples per second in the log.
+    #[arg(long, default_value_t = 20.0)]
+    truth_hz: f64,
 }
 
 fn main() {
@@ -45,11 +55,30 @@ fn run() -> anyhow::Result<()> {
     stop.add(Signal::SIGINT);
     stop.add(Signal::SIGTERM);
     stop.thread_block().context("cannot block SIGINT/SIGTERM")?;
-    let sim = Simulator::start(StartOptions {
+    if !(cli.truth_hz > 0.0 && cli.truth_hz <= 1000.0) {
+        anyhow::bail!(
+            "--truth-hz {} is out of range: use 0-1000 samples per second",
+            cli.truth_hz
+        );
+    }
+    let log = match &cli.truth_log {
+        Some(path) => Some(
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot create truth log {}", path.display()))?,
+        ),
+        None => None,
+    };
+    let sim = Arc::new(Simulator::start(StartOptions {
         dir: cli.dir,
         world,
         seed: cli.seed,
-    })?;
+    })?);
+    let done = Arc::new(AtomicBool::new(false));
+    let logger = log.map(|file| {
+        let (sim, done) = (sim.clone(), done.clone());
+        let period = Duration::from_secs_f64(1.0 / cli.truth_hz);
+        std::thread::spawn(move || log_truth(&sim, &done, file, period))
+    });
     let p = sim.paths();
     let line = serde_json::json!({
         "sv203": p.sv203,
@@ -61,6 +90,32 @@ fn run() -> anyhow::Result<()> {
     println!("{line}");
     let signal = stop.wait().context("cannot wait for SIGINT/SIGTERM")?;
     eprintln!("hal-sim: {signal:?} received, removing the devices");
-    sim.stop();
+    done.store(true, Ordering::Relaxed);
+    if let Some(Err(e)) = logger.map(|h| h.join().unwrap_or(Ok(()))) {
+        eprintln!("hal-sim: truth log stopped: {e}");
+    }
+    match Arc::try_unwrap(sim) {
+        Ok(sim) => sim.stop(),
+        Err(sim) => drop(sim),
+    }
+    Ok(())
+}
+
+/// Writes one ground-truth JSON line every `period` until `done`.
+fn log_truth(
+    sim: &Simulator,
+    done: &AtomicBool,
+    file: std::fs::File,
+    period: Duration,
+) -> std::io::Result<()> {
+    let mut out = std::io::BufWriter::new(file);
+    let mut next = Instant::now();
+    while !done.load(Ordering::Relaxed) {
+        serde_json::to_writer(&mut out, &sim.truth())?;
+        out.write_all(b"\n")?;
+        out.flush()?;
+        next += period;
+        std::thread::sleep(next.saturating_duration_since(Instant::now()));
+    }
     Ok(())
 }

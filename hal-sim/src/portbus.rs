@@ -171,7 +171,7 @@ pub(crate) fn serve_port_bus(shared: Arc<Shared>, listener: UnixListener, path: 
                 let _ = stream.set_nonblocking(false);
                 let s = shared.clone();
                 if let Ok(h) = std::thread::Builder::new()
-                    .name("hal-sim-portbus-client".into())
+                    .name("hal-sim-bus-cli".into())
                     .spawn(move || serve_client(s, stream))
                 {
                     clients.push(h);

@@ -218,8 +218,16 @@ fn binary() -> Command {
 #[test]
 fn the_binary_prints_one_json_line_and_removes_the_links_on_sigterm() {
     let dir = temp_dir("bin");
+    let log = dir.join("truth.jsonl");
     let mut child = binary()
-        .args(["--dir", &dir.to_string_lossy(), "--seed", "9"])
+        .args([
+            "--dir",
+            &dir.to_string_lossy(),
+            "--seed",
+            "9",
+            "--truth-log",
+            &log.to_string_lossy(),
+        ])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -237,6 +245,7 @@ fn the_binary_prints_one_json_line_and_removes_the_links_on_sigterm() {
             p.display()
         );
     }
+    std::thread::sleep(Duration::from_millis(300));
     nix::sys::signal::kill(
         nix::unistd::Pid::from_raw(child.id() as i32),
         nix::sys::signal::Signal::SIGTERM,
@@ -251,6 +260,12 @@ fn the_binary_prints_one_json_line_and_removes_the_links_on_sigterm() {
         std::thread::sleep(Duration::from_millis(20));
     };
     assert!(status.success(), "{status}");
+    let samples = std::fs::read_to_string(&log).expect("truth log");
+    assert!(samples.lines().count() >= 3, "{samples}");
+    for l in samples.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).expect("a JSON line per sample");
+        assert!(v["t_s"].is_f64() && v["wheels"].as_array().map(Vec::len) == Some(6));
+    }
     assert!(
         std::fs::symlink_metadata(dir.join("sv203")).is_err()
             && std::fs::symlink_metadata(dir.join("counter.sock")).is_err()
