@@ -87,6 +87,8 @@ pub struct ServoLineConfig {
     pub allow_unsafe_speed: bool,
     /// Share of the line's time the output scheduler may fill, 0..1.
     pub line_share: f64,
+    /// Unchanged servo targets are re-sent with spare line time once this old, s (0: never).
+    pub refresh_s: f64,
     /// Board ids on the line (jumpers), checked one by one by `rover-fw check`.
     pub boards: Vec<u8>,
     /// Which board and servo drive each function.
@@ -102,11 +104,12 @@ impl Default for ServoLineConfig {
         Self {
             path: PathBuf::from("/dev/ttyS0"),
             baud: 9600,
-            line_gap_ms: 3.0,
+            line_gap_ms: 3.5,
             read_timeout_ms: 100,
             max_safe_level: 6,
             allow_unsafe_speed: false,
             line_share: 0.95,
+            refresh_s: 1.0,
             boards: vec![1, 2],
             servos: ServoMap::default(),
             steering: SteeringCalibrationConfig::default(),
@@ -372,6 +375,7 @@ impl ServoLineConfig {
             10.0,
         )?;
         check_range("sv203.line_share", self.line_share, 0.05, 1.0)?;
+        check_range("sv203.refresh_s", self.refresh_s, 0.0, 3600.0)?;
         if self.boards.is_empty() || self.boards.contains(&0) {
             return Err(invalid(
                 "sv203.boards",
@@ -479,6 +483,7 @@ impl ServoLineConfig {
         SchedulerConfig {
             line: self.driver_config(),
             line_share: self.line_share,
+            refresh_s: self.refresh_s,
         }
     }
 

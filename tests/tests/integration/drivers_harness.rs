@@ -58,10 +58,16 @@ pub fn start(name: &str, world: World) -> Rig {
 }
 
 impl Rig {
-    /// The servo boards' driver at 9600 baud.
+    /// The servo boards' driver at 9600 baud. The emulator stamps bytes when it
+    /// reads them from the pty, so on a loaded test machine a line can look early:
+    /// the tests keep a 5 ms gap instead of the default 3.5 ms.
     pub fn servos(&self) -> Servos {
         let port = SerialPort::open(&self.sim.paths().sv203, 9600).expect("sv203 pty opens");
-        Sv203::new(port, StdDelay, Sv203Config::default())
+        let config = Sv203Config {
+            line_gap_us: 5_000,
+            ..Sv203Config::default()
+        };
+        Sv203::new(port, StdDelay, config)
     }
 
     /// The IMU driver at the unit's factory rate.

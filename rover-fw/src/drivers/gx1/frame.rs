@@ -135,6 +135,10 @@ impl Frame {
 
     /// The timer tick word just before the checksum.
     pub fn ticks(&self) -> u16 {
+        // Frames shorter than header + ticks + checksum have no tick word.
+        if self.len < 5 {
+            return 0;
+        }
         self.word((self.len - 5) / 2)
     }
 }

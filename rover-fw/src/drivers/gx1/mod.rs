@@ -44,8 +44,11 @@ pub struct Gx1Config {
     pub reply_timeout_us: u32,
     /// How long gyro-bias capture may take, µs (the unit must be still for seconds).
     pub bias_timeout_us: u32,
-    /// Poll interval while waiting for bytes, µs.
+    /// Poll interval while waiting for a polled reply, µs.
     pub poll_us: u32,
+    /// Poll interval while waiting for stream frames, µs: a 0x31 frame takes 2 ms
+    /// at 115200 and comes every 10 ms, so polling faster only burns CPU.
+    pub stream_poll_us: u32,
     /// Time to let a stream run out after the first stop, µs.
     pub stop_settle_us: u32,
     /// Seconds per timer tick (6.5536 ms by default).
@@ -58,6 +61,7 @@ impl Default for Gx1Config {
             reply_timeout_us: 100_000,
             bias_timeout_us: 15_000_000,
             poll_us: 500,
+            stream_poll_us: 2_000,
             stop_settle_us: 30_000,
             tick_s: frame::DEFAULT_TICK_S,
         }
@@ -324,7 +328,7 @@ where
 
     /// The next good frame of the continuous stream, within the reply timeout.
     pub fn next_frame(&mut self) -> Result<Frame, Gx1Error<S::Error>> {
-        let mut deadline = Deadline::new(self.config.reply_timeout_us, self.config.poll_us);
+        let mut deadline = Deadline::new(self.config.reply_timeout_us, self.config.stream_poll_us);
         let reader = self.stream.as_mut().ok_or(Gx1Error::NotStreaming)?;
         loop {
             match nb_io::read_byte(&mut self.serial, &mut self.delay, &mut deadline) {

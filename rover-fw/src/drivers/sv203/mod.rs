@@ -28,8 +28,9 @@ use super::nb_io::{self, Deadline, ReadFailure};
 
 /// Factory baud rate of the board (devices.md §1).
 pub const DEFAULT_BAUD: u32 = 9600;
-/// Time a board needs between two lines, µs (devices.md §1: about 3 ms).
-pub const DEFAULT_LINE_GAP_US: u32 = 3_000;
+/// Gap kept between two lines, µs: devices.md §1 says a board needs about 3 ms;
+/// 0.5 ms more absorbs the timing jitter of the OS and the UART.
+pub const DEFAULT_LINE_GAP_US: u32 = 3_500;
 /// Bits per character on the wire: start, 8 data, stop (8N1).
 pub const BITS_PER_CHAR: u32 = 10;
 /// Longest decimal answer the boards send (`8190`-style values and A/D counts).

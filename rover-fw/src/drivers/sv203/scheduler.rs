@@ -14,7 +14,9 @@ use heapless::Vec;
 use super::Sv203Config;
 use super::command::{Command, Line, MAX_LINE_CHARS};
 use super::error::Sv203Error;
-use super::types::{ServoAddress, ServoPosition};
+use super::types::{
+    DriveCalibration, ServoAddress, ServoPosition, SpeedLevel, SteeringAngle, SteeringCalibration,
+};
 
 /// Most servos one scheduler drives (two boards of eight).
 pub const MAX_SERVOS: usize = 16;
@@ -27,6 +29,10 @@ pub struct SchedulerConfig {
     /// Share of the wire time the scheduler may fill, 0..=1; the rest is headroom
     /// for timing jitter of the loop (0.95).
     pub line_share: f64,
+    /// Wire time left over after every changed target went out is used to send
+    /// unchanged targets again once they are this old, s, so a line lost to noise
+    /// is repaired without costing a busy loop anything (0 turns it off).
+    pub refresh_s: f64,
 }
 
 impl Default for SchedulerConfig {
@@ -34,6 +40,7 @@ impl Default for SchedulerConfig {
         Self {
             line: Sv203Config::default(),
             line_share: 0.95,
+            refresh_s: 1.0,
         }
     }
 }
@@ -51,6 +58,8 @@ pub struct SchedulerStats {
     pub chars: u64,
     /// Targets replaced by a newer one before they went out.
     pub coalesced: u64,
+    /// Unchanged targets sent again by the idle-time refresh.
+    pub refreshed: u64,
     /// Wire time the produced lines take, gaps included, µs.
     pub wire_us: f64,
     /// Loop time the steps covered, µs.
@@ -73,6 +82,8 @@ struct Slot {
     address: ServoAddress,
     target: Option<ServoPosition>,
     sent: Option<ServoPosition>,
+    /// Loop time of the last send, µs.
+    sent_at_us: f64,
 }
 
 impl Slot {
@@ -105,6 +116,7 @@ impl OutputScheduler {
                     address,
                     target: None,
                     sent: None,
+                    sent_at_us: 0.0,
                 })
                 .map_err(|_| Sv203Error::UnknownServo(address))?;
         }
@@ -145,6 +157,28 @@ impl OutputScheduler {
         Ok(())
     }
 
+    /// Sets a drive servo's target to a speed level, refusing levels above the
+    /// line's safe limit unless `allow_unsafe_speed` is configured.
+    pub fn set_speed<E>(
+        &mut self,
+        address: ServoAddress,
+        level: SpeedLevel,
+        calibration: &DriveCalibration,
+    ) -> Result<(), Sv203Error<E>> {
+        let level = self.config.line.check_speed(level)?;
+        self.set_target(address, calibration.position(level))
+    }
+
+    /// Sets a steering servo's target to an angle.
+    pub fn set_steering<E>(
+        &mut self,
+        address: ServoAddress,
+        angle: SteeringAngle,
+        calibration: &SteeringCalibration,
+    ) -> Result<(), Sv203Error<E>> {
+        self.set_target(address, calibration.position(angle))
+    }
+
     /// Forgets what the boards hold (after a write error or a reconnect), so every
     /// servo with a target is sent again.
     pub fn resend_all(&mut self) {
@@ -170,10 +204,9 @@ impl OutputScheduler {
         let mut on_line: Vec<usize, MAX_SERVOS> = Vec::new();
         let count = self.slots.len();
         let mut last_sent = None;
-        for offset in 0..count {
-            let index = (self.cursor + offset) % count;
+        for index in self.candidates() {
             let slot = self.slots[index];
-            let Some(target) = slot.target.filter(|_| slot.dirty()) else {
+            let Some(target) = slot.target else {
                 continue;
             };
             let entry = entry_for(slot.address, target, line_board);
@@ -192,7 +225,11 @@ impl OutputScheduler {
             }
             line_board = Some(slot.address.board);
             let _ = on_line.push(index);
-            last_sent = Some(index);
+            if slot.dirty() {
+                last_sent = Some(index);
+            } else {
+                self.stats.refreshed += 1;
+            }
         }
         self.commit(&mut line, &mut on_line, &mut report);
         if let Some(index) = last_sent {
@@ -204,6 +241,33 @@ impl OutputScheduler {
             self.credit_us = self.credit_us.min(line_cfg.line_cost_us(MAX_LINE_CHARS));
         }
         report
+    }
+
+    /// Slots to send, best first: changed targets in turn from the cursor, then
+    /// unchanged ones due for a refresh, oldest first.
+    fn candidates(&self) -> Vec<usize, MAX_SERVOS> {
+        let count = self.slots.len();
+        let mut out: Vec<usize, MAX_SERVOS> = (0..count)
+            .map(|offset| (self.cursor + offset) % count)
+            .filter(|&i| self.slots[i].dirty())
+            .collect();
+        let refresh_us = self.config.refresh_s * 1e6;
+        if refresh_us > 0.0 {
+            let now = self.stats.elapsed_us;
+            let mut stale: Vec<usize, MAX_SERVOS> = (0..count)
+                .filter(|&i| {
+                    let s = &self.slots[i];
+                    s.target.is_some() && !s.dirty() && now - s.sent_at_us >= refresh_us
+                })
+                .collect();
+            stale.sort_unstable_by(|&a, &b| {
+                self.slots[a]
+                    .sent_at_us
+                    .total_cmp(&self.slots[b].sent_at_us)
+            });
+            out.extend(stale);
+        }
+        out
     }
 
     fn commit(
@@ -222,9 +286,11 @@ impl OutputScheduler {
         self.stats.wire_us += cost;
         self.stats.moves_sent += on_line.len() as u64;
         report.moves += on_line.len();
+        let now = self.stats.elapsed_us;
         for &index in on_line.iter() {
             let slot = &mut self.slots[index];
             slot.sent = slot.target;
+            slot.sent_at_us = now;
         }
         on_line.clear();
         let _ = report.lines.push(core::mem::take(line));

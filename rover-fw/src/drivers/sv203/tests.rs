@@ -119,7 +119,8 @@ fn each_line_waits_for_its_own_wire_time_and_the_three_millisecond_gap() {
     let (serial, delay) = sv.release();
     assert_eq!(serial.written, b"BD1SV3M85\r");
     // 10 characters of 10 bits at 9600 baud, then the board's gap (devices.md §1).
-    let expected = (10.0 * 10.0 * 1e6 / 9600.0 + 3000.0_f64).ceil() as u64;
+    let expected = (10.0 * 10.0 * 1e6 / 9600.0 + f64::from(DEFAULT_LINE_GAP_US)).ceil() as u64;
+    const { assert!(DEFAULT_LINE_GAP_US >= 3_000) };
     assert_eq!(delay.total_us(), expected);
 }
 

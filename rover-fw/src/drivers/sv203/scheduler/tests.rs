@@ -133,6 +133,33 @@ fn line_moves(line: &str, a: ServoAddress) -> bool {
 }
 
 #[test]
+fn unchanged_targets_are_refreshed_with_spare_wire_time_once_they_are_old() {
+    let mut s = scheduler();
+    s.set_target::<()>(addr(1, 5), ServoPosition(140)).unwrap();
+    assert_eq!(s.step(100_000.0).moves, 1);
+    for _ in 0..9 {
+        assert_eq!(s.step(100_000.0).moves, 0, "refreshed too early");
+    }
+    // One second after it went out, the idle line repeats it (a lost line heals).
+    assert_eq!(texts(&s.step(100_000.0)), ["BD1SV5M140"]);
+    assert_eq!(s.stats().refreshed, 1);
+}
+
+#[test]
+fn refreshes_never_take_wire_time_from_changed_targets() {
+    let mut s = scheduler();
+    let servos = rover_servos();
+    for cycle in 0..300u32 {
+        for (i, &a) in servos.iter().enumerate() {
+            s.set_target::<()>(a, ServoPosition(60 + ((cycle + i as u32) % 100) as u8))
+                .unwrap();
+        }
+        s.step(20_000.0);
+    }
+    assert_eq!(s.stats().refreshed, 0);
+}
+
+#[test]
 fn after_a_reconnect_every_target_is_sent_again() {
     let mut s = scheduler();
     s.set_target::<()>(addr(2, 1), ServoPosition(90)).unwrap();
@@ -140,6 +167,19 @@ fn after_a_reconnect_every_target_is_sent_again() {
     assert_eq!(s.step(100_000.0).moves, 0);
     s.resend_all();
     assert_eq!(texts(&s.step(100_000.0)), ["BD2SV1M90"]);
+}
+
+#[test]
+fn unsafe_speed_levels_are_refused_before_they_become_targets() {
+    let mut s = scheduler();
+    let cal = crate::drivers::sv203::DriveCalibration::default();
+    let fast = crate::drivers::sv203::SpeedLevel::new(-7).unwrap();
+    let err = s.set_speed::<()>(addr(1, 4), fast, &cal).unwrap_err();
+    assert_eq!(err, Sv203Error::UnsafeSpeed { level: 7, limit: 6 });
+    assert!(s.step(100_000.0).lines.is_empty());
+    let cruise = crate::drivers::sv203::SpeedLevel::new(4).unwrap();
+    s.set_speed::<()>(addr(1, 4), cruise, &cal).unwrap();
+    assert_eq!(texts(&s.step(100_000.0)), ["BD1SV4M152"]);
 }
 
 #[test]
