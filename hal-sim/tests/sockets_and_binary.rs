@@ -24,6 +24,15 @@ fn start(name: &str) -> Simulator {
     .expect("simulator starts")
 }
 
+/// Waits until `cond` holds, for at most two seconds (the machine may be loaded).
+fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while !cond() {
+        assert!(Instant::now() < deadline, "timed out waiting until {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 fn port_requests(stream: &mut UnixStream, reqs: &[[u8; 4]]) -> Vec<[u8; 2]> {
     let bytes: Vec<u8> = reqs.iter().flatten().copied().collect();
     stream.write_all(&bytes).expect("send");
@@ -167,10 +176,9 @@ fn control_socket_unplugs_and_replugs_the_counter_socket() {
     let path = sim.paths().counter.clone();
     let mut c = BufReader::new(UnixStream::connect(&sim.paths().control).expect("connect"));
     assert_eq!(control(&mut c, "unplug counter")["plugged"], false);
-    std::thread::sleep(Duration::from_millis(150));
-    assert!(UnixStream::connect(&path).is_err());
+    wait_until("the socket is gone", || UnixStream::connect(&path).is_err());
     assert_eq!(control(&mut c, "replug counter")["plugged"], true);
-    std::thread::sleep(Duration::from_millis(150));
+    wait_until("the socket is back", || UnixStream::connect(&path).is_ok());
     let mut s = UnixStream::connect(&path).expect("back");
     assert_eq!(port_requests(&mut s, &[r(0x302)]), vec![[0, 0]]);
 }
