@@ -29,11 +29,31 @@ enum Command {
         #[arg(long)]
         device_dir: Option<PathBuf>,
     },
+    /// Drive a path with the onboard stack (no obstacle avoidance); the last line
+    /// on stdout is a JSON report, the exit status non-zero when the path was not
+    /// completed.
+    Drive {
+        /// The rover's config file (see rover-fw/rover.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Take relative device paths of the config relative to this directory;
+        /// its `control.sock`, when present, gives the simulator's ground truth.
+        #[arg(long)]
+        device_dir: Option<PathBuf>,
+        /// Waypoints "x1,y1 x2,y2 ..." in metres, from a start at (0,0) facing +x.
+        #[arg(long, allow_hyphen_values = true)]
+        waypoints: String,
+    },
 }
 
 fn main() -> anyhow::Result<ExitCode> {
     match Cli::parse().command {
         Command::Check { config, device_dir } => run_check(&config, device_dir.as_deref()),
+        Command::Drive {
+            config,
+            device_dir,
+            waypoints,
+        } => run_drive(&config, device_dir.as_deref(), &waypoints),
     }
 }
 
@@ -53,4 +73,30 @@ fn run_check(
     } else {
         ExitCode::FAILURE
     })
+}
+
+fn run_drive(
+    config: &std::path::Path,
+    device_dir: Option<&std::path::Path>,
+    waypoints: &str,
+) -> anyhow::Result<ExitCode> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let goals = rover_fw::nav::drive::parse_waypoints(waypoints)?;
+    let config = Config::load(config, device_dir).context("cannot start the drive")?;
+    let summary = rover_fw::nav::drive_command::run_drive(&config, device_dir, &goals)?;
+    eprintln!("{}", serde_json::to_string(&summary.outcome.status)?);
+    println!("{}", serde_json::to_string(&summary.report)?);
+    match summary.outcome.failure {
+        None => Ok(ExitCode::SUCCESS),
+        Some(reason) => {
+            eprintln!("rover-fw drive: path not completed: {reason}");
+            Ok(ExitCode::FAILURE)
+        }
+    }
 }

@@ -97,7 +97,12 @@ fn speed_tracking() {
 
 fn cpu_per_cycle() {
     let run = drive_in_world(&NavConfig::default(), &square(), 1);
-    println!("CPU time per cycle (wall clock inside the loop body, square run, seed 1)");
+    println!(
+        "CPU time per cycle (wall clock inside the loop body, square run, seed 1; the localisation"
+    );
+    println!(
+        "loop also advances the simulated world, whichever loop touches it first at an instant pays it)"
+    );
     for stats in &run.outcome.status.loops {
         println!(
             "{:<13} {:>6} cycles  mean {:>7.2} us  max {:>7.2} us",
@@ -109,8 +114,46 @@ fn cpu_per_cycle() {
     }
 }
 
+/// The control cycle's algorithms alone (position controller, speed controller,
+/// Ackermann), without hardware, timed over many calls.
+fn control_algorithms_cpu() {
+    use rover_fw::nav::Pose;
+    use rover_fw::nav::ackermann::Ackermann;
+    use rover_fw::nav::position_control::PositionController;
+    use rover_fw::nav::speed_control::{SpeedController, SpeedInput};
+    let config = NavConfig::default();
+    let ackermann = Ackermann::new(&config.geometry);
+    let position = PositionController::new(&config.position, &config.geometry);
+    let mut speed = SpeedController::new(&config.speed, ackermann.clone());
+    let n = 200_000;
+    let start = std::time::Instant::now();
+    let mut sink = 0.0;
+    for i in 0..n {
+        let pose = Pose {
+            x: 0.001 * f64::from(i % 1000),
+            y: 0.0,
+            heading: 0.1,
+        };
+        let turn = position.step(pose, Point::new(2.0, 1.0));
+        let output = speed.step(
+            0.1,
+            SpeedInput {
+                desired_mps: 0.08,
+                measured_mps: 0.07,
+                curvature: turn.curvature,
+            },
+        );
+        sink += ackermann.steering_angles_rad(turn.curvature)[0] + f64::from(output.levels[0]);
+    }
+    let per_cycle = start.elapsed().as_secs_f64() / f64::from(n) * 1e9;
+    println!(
+        "control algorithms alone: {per_cycle:.0} ns per cycle over {n} cycles (checksum {sink:.1})"
+    );
+}
+
 fn main() {
     paths();
     speed_tracking();
     cpu_per_cycle();
+    control_algorithms_cpu();
 }

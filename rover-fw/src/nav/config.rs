@@ -72,7 +72,9 @@ pub struct HeadingConfig {
     /// keeps the same time constant.
     pub rate_filter_reference_hz: f64,
     /// +1 or -1: the IMU's yaw axis relative to the rover's (ours is mounted
-    /// reversed, spec/devices.md "Mounting").
+    /// reversed, spec/devices.md "Mounting"). Not read from `[nav]`: the rover
+    /// config fills it from `[imu] yaw_sign`, the one place it is configured.
+    #[serde(skip)]
     pub imu_yaw_sign: f64,
     /// Gyro yaw-rate bias in the IMU's axes, rad/s, subtracted before filtering;
     /// replaced by the standstill calibration when that is enabled.
@@ -157,6 +159,10 @@ pub struct PositionConfig {
     /// Turn at the minimum radius towards a waypoint behind the rover, instead of
     /// the thesis's tangent circle through it (a loop up to 4 m wide).
     pub tightest_when_behind: bool,
+    /// A waypoint counts as reachable only if its tangent circle is at least this
+    /// many minimum radii wide (1.0: the thesis's test); the margin absorbs servo
+    /// latency and turn slip, which otherwise leave the rover orbiting a waypoint.
+    pub approach_margin: f64,
 }
 
 impl Default for PositionConfig {
@@ -166,6 +172,7 @@ impl Default for PositionConfig {
             bisection_iterations: 10,
             straight_beyond_max_radius: true,
             tightest_when_behind: true,
+            approach_margin: 1.25,
         }
     }
 }
@@ -378,6 +385,12 @@ impl NavConfig {
             iterations,
             (1.0..=60.0).contains(&iterations),
             "must be in 1..=60",
+        )?;
+        check(
+            "position.approach_margin",
+            p.approach_margin,
+            (1.0..=3.0).contains(&p.approach_margin),
+            "must be in [1, 3]",
         )?;
         let s = &self.speed;
         check(

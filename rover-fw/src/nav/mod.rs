@@ -9,10 +9,12 @@
 //! them together.
 
 pub mod ackermann;
+pub mod adapters;
 pub mod clock;
 pub mod config;
 pub mod dead_reckoning;
 pub mod drive;
+pub mod drive_command;
 pub mod filter;
 pub mod goal;
 pub mod hardware;

@@ -23,6 +23,7 @@ pub struct PositionController {
     iterations: u32,
     straight_beyond_max: bool,
     tightest_when_behind: bool,
+    approach_margin: f64,
 }
 
 impl PositionController {
@@ -34,6 +35,7 @@ impl PositionController {
             iterations: position.bisection_iterations,
             straight_beyond_max: position.straight_beyond_max_radius,
             tightest_when_behind: position.tightest_when_behind,
+            approach_margin: position.approach_margin,
         }
     }
 
@@ -50,7 +52,10 @@ impl PositionController {
         let lateral = left.abs();
         let g = |radius: f64| ahead.hypot(lateral - radius) - radius;
         let tightest = Curvature(side / self.min_radius_m);
-        if g(self.min_radius_m) < -1e-9 {
+        // Inside the circle of the minimum radius no forward arc passes through the
+        // waypoint; within the approach margin one does, but with no authority left
+        // to correct the servo latency and turn slip, so the rover would orbit it.
+        if g(self.approach_margin * self.min_radius_m) < -1e-9 {
             return TurnSolution {
                 curvature: tightest,
                 reachable: false,
@@ -109,7 +114,7 @@ mod tests {
     #[test]
     fn bisection_finds_the_analytic_radius_within_its_resolution() {
         let resolution = (4.0 - 0.45) / 2f64.powi(11);
-        for (ahead, left) in [(1.0, 0.5), (0.6, 0.4), (1.5, -0.4), (0.3, 0.8), (0.1, -1.2)] {
+        for (ahead, left) in [(1.0, 0.5), (0.6, 0.4), (1.5, -0.4), (0.6, 0.8), (0.1, -1.2)] {
             let solution = controller().step(Pose::default(), Point::new(ahead, left));
             assert!(solution.reachable);
             let radius = solution.curvature.radius_m();
@@ -178,9 +183,22 @@ mod tests {
 
     #[test]
     fn a_waypoint_behind_turns_at_the_minimum_radius_towards_its_side() {
-        let solution = controller().step(Pose::default(), Point::new(-0.5, -1.0));
+        let solution = controller().step(Pose::default(), Point::new(-0.5, -1.2));
         assert!(solution.reachable);
         assert!((solution.curvature.radius_m() + 0.45).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_waypoint_just_outside_the_minimum_circle_is_unreachable_within_the_margin() {
+        // Tangent circle radius (0.09 + 0.64) / 1.6 = 0.456 m: on the edge.
+        let waypoint = Point::new(0.3, 0.8);
+        assert!(!controller().step(Pose::default(), waypoint).reachable);
+        let config = PositionConfig {
+            approach_margin: 1.0,
+            ..PositionConfig::default()
+        };
+        let controller = PositionController::new(&config, &GeometryConfig::default());
+        assert!(controller.step(Pose::default(), waypoint).reachable);
     }
 
     #[test]

@@ -8,3 +8,4 @@ mod drivers_faults;
 mod drivers_gx1;
 mod drivers_harness;
 mod drivers_sv203;
+mod nav_drive;

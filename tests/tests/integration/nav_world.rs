@@ -1,13 +1,17 @@
 //! The navigation stack closing the loop through hal-sim's world model (default
-//! slip, gyro noise and bias, encoder quantisation), on a simulated clock.
+//! slip, gyro noise, residual bias and bias random walk, encoder quantisation, a
+//! fixed servo-line latency), on a simulated clock.
 //!
-//! Bounds: at the simulator's default slip (8 % longitudinal loss per unit of
-//! curvature x track in turns, 2 % random rough-ground slip) dead reckoning
-//! over-counts travel by a few per cent and the turns lose some of it; after the
-//! 8.9 m square that is a few tens of centimetres. The thesis saw errors of the
-//! same order (its figure 6.20 b). The bound is set at roughly twice the largest
-//! error measured over the benchmark's seeds, so a regression in localisation
-//! (a lost wheel, a wrong sign, a broken integration rule) fails it.
+//! Bounds, from `cargo bench -p tests --bench nav_bench` over seeds 1-8 (square
+//! and out-and-back): the final believed-vs-true position error was at most 6.4 cm
+//! per metre travelled and the heading error at most 0.34 rad. The heading error
+//! dominates: the simulator's gyro bias walks (0.0002 rad/s per root second, about
+//! 0.1 rad of integrated heading after the square's two minutes) and indoors
+//! nothing corrects it, as in the thesis (its figure 6.20 b). Slip along the
+//! wheels makes dead reckoning over-count travel by a few per cent, which on a
+//! closed path largely cancels. The bounds are about 1.3 times the worst measured
+//! value: room for the random walk, while a regression in localisation (a lost
+//! wheel, a wrong sign, a broken integration rule) fails them.
 
 use rover_fw::nav::config::LevelQuantiser;
 use rover_fw::nav::goal::GoalMode;
@@ -16,11 +20,11 @@ use rover_fw::nav::{NavConfig, Point};
 use crate::nav_world_harness::{drive_in_world, out_and_back, square};
 
 /// Largest believed-vs-true final position error accepted, per metre travelled.
-const POSITION_ERROR_PER_METRE: f64 = 0.05;
+const POSITION_ERROR_PER_METRE: f64 = 0.08;
 /// Largest believed-vs-true final heading error accepted, radians.
-const HEADING_ERROR_RAD: f64 = 0.15;
+const HEADING_ERROR_RAD: f64 = 0.45;
 /// Largest RMS distance of the true track from the square's edges, metres.
-const CROSS_TRACK_RMS_M: f64 = 0.25;
+const CROSS_TRACK_RMS_M: f64 = 0.35;
 
 #[test]
 fn the_rover_drives_the_two_metre_square_and_reaches_every_corner() {
@@ -41,7 +45,7 @@ fn the_rover_drives_the_two_metre_square_and_reaches_every_corner() {
     assert!(run.position_error_m() < POSITION_ERROR_PER_METRE * travelled);
     assert!(run.heading_error_rad() < HEADING_ERROR_RAD);
     // Corners at the 0.45 m minimum radius take the rover off the square's
-    // edges; it stays within a quarter metre RMS of them.
+    // edges (0.27 m RMS at worst over the benchmark's seeds).
     let cross_track = run.cross_track_rms_m(&square());
     assert!(cross_track < CROSS_TRACK_RMS_M, "{cross_track}");
 }

@@ -1,0 +1,131 @@
+//! `rover-fw drive` end to end against hal-sim on ptys, in real time: the real
+//! drivers at the real baud rates, the threaded loops on the system clock, the
+//! truth from the simulator's control socket.
+//!
+//! Real time limits the paths to what fits in a test (about 20 s at the safe top
+//! speed, 0.12 m/s); the full 2 m square and the half turn run in `nav_world`
+//! against the same simulator physics on a simulated clock.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::time::Duration;
+
+use hal_sim::{Device, Simulator, StartOptions, World};
+use rover_fw::config::Config;
+use rover_fw::nav::Point;
+use rover_fw::nav::drive_command::run_drive;
+
+/// The example config for hal-sim, with the device paths relative to its directory.
+const SIM_CONFIG: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../rover-fw/examples/sim.toml"
+));
+
+struct Rig {
+    sim: Simulator,
+    dir: PathBuf,
+}
+
+impl Drop for Rig {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+fn start(name: &str) -> Rig {
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    let n = NEXT.fetch_add(1, Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("nav-drive-{}-{n}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("test directory can be created");
+    let sim = Simulator::start(StartOptions {
+        dir: dir.clone(),
+        world: World::default(),
+        seed: 5,
+    })
+    .expect("simulator starts");
+    Rig { sim, dir }
+}
+
+/// The sim config at the safe top speed, so a path fits in a test's time.
+fn config(rig: &Rig) -> Config {
+    let mut config = Config::parse(SIM_CONFIG).expect("the example sim config is valid");
+    config.relocate_devices(&rig.dir);
+    config.nav.goal.cruise_speed_mps = 0.12;
+    config.nav.heading.bias_calibration_s = 1.0;
+    config
+}
+
+#[test]
+fn drive_follows_a_turning_path_on_the_simulator_and_reports_believed_and_true_poses() {
+    let rig = start("turn");
+    let goals = [Point::new(1.0, 0.0), Point::new(1.8, 0.6)];
+    let summary = run_drive(&config(&rig), Some(&rig.dir), &goals).expect("drive runs");
+    let report = summary.report;
+    assert!(report.reached, "{:?}", summary.outcome.failure);
+    let truth = report.truth.expect("the simulator serves the truth");
+    let sim_truth = rig.sim.truth();
+    assert!((truth.x - sim_truth.x).abs() < 0.02 && (truth.y - sim_truth.y).abs() < 0.02);
+    let error = (report.believed.x - truth.x).hypot(report.believed.y - truth.y);
+    println!(
+        "pty drive: believed {:?} true {:?} error {error:.3} m",
+        report.believed, truth
+    );
+    // About 2 m of driving with one turn: the world tests' 5 % per metre bound.
+    assert!(
+        error < 0.10,
+        "believed {:?} true {truth:?}",
+        report.believed
+    );
+    assert!((truth.x - 1.8).hypot(truth.y - 0.6) < 0.2, "{truth:?}");
+    for stats in &summary.outcome.status.loops {
+        assert!(stats.cycles > 10, "{stats:?}");
+        assert_eq!(stats.hardware_errors, 0, "{stats:?}");
+        // Real threads on a shared machine: the mean period stays within 10 %.
+        assert!(
+            (stats.mean_period_s * stats.target_hz - 1.0).abs() < 0.1,
+            "{stats:?}"
+        );
+    }
+    let json = serde_json::to_value(report).expect("report serialises");
+    assert!(json["believed"]["heading"].is_number() && json["truth"]["x"].is_number());
+}
+
+#[test]
+fn without_a_control_socket_the_truth_is_null() {
+    let rig = start("no-truth");
+    let summary = run_drive(&config(&rig), None, &[Point::new(0.4, 0.0)]).expect("drive runs");
+    assert!(summary.report.reached, "{:?}", summary.outcome.failure);
+    assert_eq!(summary.report.truth, None);
+    let json = serde_json::to_value(summary.report).expect("report serialises");
+    assert!(json["truth"].is_null());
+}
+
+#[test]
+fn an_imu_unplugged_mid_path_stops_the_rover_and_the_drive_fails_saying_why() {
+    let rig = start("unplug");
+    let config = config(&rig);
+    let stopper = std::thread::scope(|scope| {
+        scope.spawn(|| {
+            std::thread::sleep(Duration::from_secs(4));
+            rig.sim.unplug(Device::Gx1);
+        });
+        run_drive(&config, Some(&rig.dir), &[Point::new(3.0, 0.0)])
+    });
+    let summary = stopper.expect("drive runs");
+    assert!(!summary.report.reached);
+    let failure = summary.outcome.failure.unwrap_or_default();
+    assert!(
+        failure.contains("failsafe") && failure.contains("localisation"),
+        "{failure}"
+    );
+    // Every drive wheel is at its stop position once the drive returns.
+    for servo in 1..=6 {
+        let position = rig.sim.servo_position(1, servo).unwrap_or(0);
+        assert!(
+            (118..=138).contains(&position),
+            "wheel {servo} at {position}"
+        );
+    }
+    let truth = rig.sim.truth();
+    assert!(truth.x < 2.0, "the rover stopped early: {truth:?}");
+}
