@@ -22,6 +22,9 @@ const LATERAL_WEIGHT: f64 = 100.0;
 /// Board index (in `ServoTargets`) of the drive / pan-tilt board and the steering board.
 const DRIVE_BOARD: usize = 0;
 const STEER_BOARD: usize = 1;
+/// Half length and half width of the rover's footprint beyond the wheel centres
+/// (wheel radius 44.5 mm ahead and behind, 30 mm of tyre outside the track).
+const FOOTPRINT_MARGIN_M: (f64, f64) = (0.0445, 0.03);
 /// Steering servo (1-4 on board 2) of each wheel, FL ML RL FR MR RR (devices.md servo map).
 const STEER_SERVO: [Option<usize>; 6] = [Some(1), None, Some(2), Some(3), None, Some(4)];
 
@@ -90,6 +93,8 @@ pub struct RoverWorld {
     slip_state: f64,
     yaw_state: f64,
     rng: ChaCha8Rng,
+    touching: Vec<usize>,
+    collisions: u64,
 }
 
 impl RoverWorld {
@@ -113,6 +118,8 @@ impl RoverWorld {
             slip_state: 0.0,
             yaw_state: 0.0,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            touching: Vec::new(),
+            collisions: 0,
         }
     }
 
@@ -178,7 +185,28 @@ impl RoverWorld {
         let (vx, vy, w) = self.fit_body_velocity();
         let (vx, vy, w) = self.apply_slip(dt, vx, vy, w);
         self.integrate(dt, vx, vy, w);
+        self.detect_contacts();
         self.count_encoders(dt)
+    }
+
+    /// Objects the rover's footprint overlaps; the rover does not push them or stop
+    /// (cups are light), but each new contact is counted so tests can check avoidance.
+    fn detect_contacts(&mut self) {
+        let half_len = self.geom.axle_spacing_m + FOOTPRINT_MARGIN_M.0;
+        let half_wid = self.geom.track_m / 2.0 + FOOTPRINT_MARGIN_M.1;
+        let (s, c) = self.kin.heading.sin_cos();
+        let mut now = Vec::new();
+        for (i, o) in self.objects.iter().enumerate() {
+            let (dx, dy) = (o.x - self.kin.x, o.y - self.kin.y);
+            // The object's centre in the rover frame, then the nearest footprint point.
+            let (fx, fy) = (c * dx + s * dy, -s * dx + c * dy);
+            let (nx, ny) = (fx.clamp(-half_len, half_len), fy.clamp(-half_wid, half_wid));
+            if (fx - nx).hypot(fy - ny) < o.radius_m {
+                now.push(i);
+            }
+        }
+        self.collisions += now.iter().filter(|i| !self.touching.contains(i)).count() as u64;
+        self.touching = now;
     }
 
     fn slew_servos(&mut self, dt: f64, targets: &ServoTargets) {
@@ -300,6 +328,8 @@ impl RoverWorld {
             pan_position: self.servo[DRIVE_BOARD][6],
             tilt_position: self.servo[DRIVE_BOARD][7],
             objects: self.objects.iter().map(ObjectTruth::from).collect(),
+            touching: self.touching.clone(),
+            collisions: self.collisions,
         }
     }
 

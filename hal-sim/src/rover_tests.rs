@@ -289,3 +289,31 @@ fn dead_reckoning_from_encoders_and_gyro_drifts_after_u_turns() {
         "dead reckoning error {error} m is beyond what the thesis saw"
     );
 }
+
+#[test]
+fn driving_through_a_cup_counts_one_collision_and_driving_past_counts_none() {
+    let world = |y: f64| World {
+        objects: vec![crate::world::ObstacleObject {
+            kind: crate::world::ObjectKind::Cup,
+            x: 1.0,
+            y,
+            radius_m: 0.045,
+            height_m: 0.11,
+            color: [200, 20, 25],
+        }],
+        ..ideal_world()
+    };
+    let mut t = ServoTargets::default();
+    t.positions[0][..6].fill(drive_position(5));
+    // 0.1 m/s for 15 s: the rover centre passes x = 1 m.
+    let mut through = RoverWorld::new(&world(0.1), 1);
+    run(&mut through, &t, 15.0);
+    assert_eq!(
+        (through.truth().collisions, through.truth().touching.len()),
+        (1, 0)
+    );
+    // 0.18 m half width + 0.045 m cup radius: a cup 0.3 m aside is missed.
+    let mut past = RoverWorld::new(&world(0.3), 1);
+    run(&mut past, &t, 15.0);
+    assert_eq!(past.truth().collisions, 0);
+}

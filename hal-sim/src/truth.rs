@@ -74,4 +74,8 @@ pub struct GroundTruth {
     pub tilt_position: f64,
     /// Objects on the ground.
     pub objects: Vec<ObjectTruth>,
+    /// Indices into `objects` of those the rover's footprint overlaps now.
+    pub touching: Vec<usize>,
+    /// Contacts with objects since start (a contact that lasts counts once).
+    pub collisions: u64,
 }
