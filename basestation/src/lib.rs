@@ -20,6 +20,11 @@ pub mod scenario;
 mod search_state;
 pub mod validate;
 
+pub mod executive;
+pub mod link;
+pub mod mission;
+pub mod mission_log;
+
 pub use plan::{Action, Plan, Score, Unassigned};
 pub use planner::{Branching, Budget, CancelToken, PlanError, PlanOutcome, Planner};
 pub use scenario::{Scenario, ScenarioError};

@@ -1,0 +1,212 @@
+//! Unexpected events (thesis 4.2.4): help requests, lateness, and the scenario a
+//! re-plan starts from.
+
+use protocol::HelpType;
+
+use super::core::Executive;
+use super::event::{ExecEvent, ReplanReason};
+use super::lateness::{Lateness, judge};
+use super::state::{Step, StepKind, TaskStatus};
+use crate::scenario::{HelpRequest, Scenario};
+
+impl Executive {
+    /// A new help request. An emergency redirects the nearest life-support agent at
+    /// once, before the emergency re-plan returns (thesis 4.2.4: the rescuer must not
+    /// wait for the planner); a tool request is planned with the normal budget.
+    pub(super) fn on_help(&mut self, i: usize, help: HelpType, at_s: f64) {
+        let id = self.agents[i].spec.id.clone();
+        let label = match &help {
+            HelpType::Emergency => "emergency".to_string(),
+            HelpType::Competence(c) => c.to_string(),
+        };
+        self.event(ExecEvent::HelpRequested {
+            astronaut: id.clone(),
+            help: label,
+        });
+        let emergency = help == HelpType::Emergency;
+        self.agents[i].help_open = Some((help, self.mission_s()));
+        if !emergency {
+            self.request_plan(ReplanReason::ToolHelp);
+            return;
+        }
+        self.abort_current(i);
+        self.agents[i].queue.clear();
+        if let Some(r) = self.nearest_rescuer(i) {
+            self.abort_current(r);
+            self.agents[r].queue.clear();
+            let now = self.mission_s();
+            let step = Step {
+                kind: StepKind::Rescue { target: id.clone() },
+                planned_start_s: now,
+                planned_end_s: now + self.agents[r].travel_s(self.agents[i].pos),
+            };
+            self.start_step(r, step);
+            let latency_ms = (self.now_s - at_s).max(0.0) * 1e3;
+            let agent = self.agents[r].spec.id.clone();
+            self.event(ExecEvent::HelperSent {
+                agent,
+                target: id,
+                latency_ms,
+            });
+        }
+        self.request_plan(ReplanReason::Emergency);
+    }
+
+    /// The life-support agent that reaches astronaut `i` first.
+    fn nearest_rescuer(&self, i: usize) -> Option<usize> {
+        let at = self.agents[i].pos;
+        (0..self.agents.len())
+            .filter(|&j| j != i && self.agents[j].spec.life_support && self.agents[j].available())
+            .min_by(|&a, &b| {
+                self.agents[a]
+                    .travel_s(at)
+                    .total_cmp(&self.agents[b].travel_s(at))
+            })
+    }
+
+    /// The helper `i` reached astronaut `t`.
+    pub(super) fn help_arrived(&mut self, i: usize, t: usize) {
+        let helper = self.agents[i].spec.id.clone();
+        let target = self.agents[t].spec.id.clone();
+        let Some((help, since)) = self.agents[t].help_open.clone() else {
+            return;
+        };
+        self.event(ExecEvent::HelpArrived {
+            agent: helper,
+            target,
+            wait_s: self.mission_s() - since,
+        });
+        if help == HelpType::Emergency {
+            // Spec "Rescue": the rescuer stays with the astronaut; neither acts again.
+            self.agents[i].holding = true;
+            self.agents[i].queue.clear();
+            self.agents[t].holding = true;
+            self.agents[t].queue.clear();
+        } else {
+            self.agents[t].help_open = None;
+        }
+    }
+
+    /// A help request was withdrawn: whoever was on the way stops.
+    pub(super) fn release_helpers_of(&mut self, astronaut: &str) {
+        for j in 0..self.agents.len() {
+            let helping = matches!(
+                self.agents[j].current.as_ref().map(|c| &c.step.kind),
+                Some(StepKind::Rescue { target }) if target == astronaut
+            );
+            if helping {
+                self.abort_current(j);
+            }
+        }
+    }
+
+    /// Late agents: small delays shift the schedule (dispatch already waits on
+    /// preconditions, so dependent actions simply start later); large ones re-plan.
+    pub(super) fn check_lateness(&mut self) {
+        let threshold = self.cfg.monitor.late_replan_s;
+        let now = self.mission_s();
+        for i in 0..self.agents.len() {
+            let Some(active) = &self.agents[i].current else {
+                continue;
+            };
+            if matches!(active.step.kind, StepKind::Task { .. }) {
+                continue;
+            }
+            // Judged on the step's own duration from when it actually started, so a
+            // late start caused by a partner is not counted twice.
+            let planned_end =
+                active.started_s + (active.step.planned_end_s - active.step.planned_start_s);
+            let verdict = judge(&self.agents[i].progress, planned_end, threshold);
+            let id = self.agents[i].spec.id.clone();
+            match verdict {
+                Lateness::OnTime => self.agents[i].delay_s = 0.0,
+                Lateness::Shift(d) => {
+                    if (d - self.agents[i].delay_s).abs() >= 5.0 {
+                        self.event(ExecEvent::Late {
+                            agent: id,
+                            delay_s: d,
+                            action: "shift".into(),
+                        });
+                    }
+                    if (d - self.agents[i].delay_s).abs() >= 5.0 || self.agents[i].delay_s == 0.0 {
+                        self.agents[i].delay_s = d;
+                    }
+                }
+                Lateness::Replan(d) => {
+                    self.agents[i].delay_s = d;
+                    if now - self.agents[i].late_replan_at_s > threshold {
+                        self.agents[i].late_replan_at_s = now;
+                        self.event(ExecEvent::Late {
+                            agent: id,
+                            delay_s: d.min(1e9),
+                            action: "replan".into(),
+                        });
+                        self.request_plan(ReplanReason::Late);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The scenario as the mission stands: current positions and energies, tasks done
+    /// (and those under way, which their agents finish first), agents that cannot act,
+    /// open help requests; abandoned tasks and those that need them are left out.
+    pub(super) fn replan_scenario(&self) -> Scenario {
+        let mut s = self.scenario.clone();
+        for (spec, a) in s.agents.iter_mut().zip(&self.agents) {
+            if a.reported {
+                spec.position = a.pos;
+                spec.energy = a.energy.max(0.0);
+            }
+        }
+        let abandoned = self.abandoned_closure();
+        s.tasks.retain(|t| !abandoned.contains(&t.id));
+        s.state.done = self
+            .tasks
+            .iter()
+            .filter(|t| !matches!(t.status, TaskStatus::Pending | TaskStatus::Abandoned))
+            .filter(|t| !abandoned.contains(&t.id))
+            .map(|t| t.id.clone())
+            .collect();
+        s.state.disabled = self.disabled_ids().into_iter().collect();
+        s.state.help = self
+            .agents
+            .iter()
+            .filter(|a| !a.holding && !a.left && !s.state.disabled.contains(&a.spec.id))
+            .filter_map(|a| {
+                let (help, _) = a.help_open.as_ref()?;
+                Some(HelpRequest {
+                    astronaut: a.spec.id.clone(),
+                    kind: match help {
+                        HelpType::Emergency => HelpRequest::EMERGENCY.to_string(),
+                        HelpType::Competence(c) => c.to_string(),
+                    },
+                })
+            })
+            .collect();
+        s
+    }
+
+    /// Abandoned tasks and every task that needs one of them.
+    fn abandoned_closure(&self) -> Vec<String> {
+        let mut out: Vec<String> = self
+            .tasks
+            .iter()
+            .filter(|t| t.status == TaskStatus::Abandoned)
+            .map(|t| t.id.clone())
+            .collect();
+        loop {
+            let more: Vec<String> = self
+                .scenario
+                .tasks
+                .iter()
+                .filter(|t| !out.contains(&t.id) && t.after.iter().any(|d| out.contains(d)))
+                .map(|t| t.id.clone())
+                .collect();
+            if more.is_empty() {
+                return out;
+            }
+            out.extend(more);
+        }
+    }
+}

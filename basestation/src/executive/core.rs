@@ -1,0 +1,668 @@
+//! The executive's decisions as a plain state machine: inputs in, effects out, time
+//! injected (copper-rs style). The tokio runner around it only moves bytes and runs
+//! the planner; every rule of thesis 3.3 and 4.2.4 lives here and in its sibling
+//! modules, and is unit-tested without sockets.
+
+use std::collections::{BTreeSet, HashMap, VecDeque};
+
+use protocol::image::Reassembler;
+use protocol::{HelpType, Outcome, ToAgent, ToExecutive};
+
+use super::event::{ExecEvent, MissionSummary, ReplanReason, TimedEvent};
+use super::state::{AgentState, LinkState, TaskState, TaskStatus};
+use crate::mission::{MonitorConfig, PlannerConfig};
+use crate::plan::Plan;
+use crate::planner::{Branching, Budget, PlanOutcome};
+use crate::scenario::Scenario;
+
+/// Events kept for the snapshot.
+const RECENT_EVENTS: usize = 64;
+/// Largest image accepted from an agent, bytes.
+const MAX_IMAGE: usize = 1 << 20;
+
+/// What the executive is told.
+#[derive(Debug)]
+pub enum Input {
+    /// An agent registered.
+    Connected {
+        /// Agent id.
+        agent: String,
+        /// Connection number.
+        conn: u64,
+        /// Where from.
+        peer: String,
+    },
+    /// An agent's connection closed.
+    Disconnected {
+        /// Agent id.
+        agent: String,
+        /// Connection number.
+        conn: u64,
+        /// Why.
+        reason: String,
+    },
+    /// A link was refused.
+    Refused {
+        /// Where from.
+        peer: String,
+        /// Why.
+        reason: String,
+    },
+    /// A message from an agent, decoded at wall time `at_s`.
+    Message {
+        /// Agent id.
+        agent: String,
+        /// The message.
+        message: ToExecutive,
+        /// When it was decoded, wall s since the executive started.
+        at_s: f64,
+    },
+    /// The monitor's 10 Hz tick.
+    Tick,
+    /// A planning request finished.
+    Planned {
+        /// The request's generation.
+        generation: u64,
+        /// The planner's result, or its error.
+        result: Result<PlanOutcome, String>,
+    },
+}
+
+/// A planning request for the runner.
+#[derive(Debug, Clone)]
+pub struct PlanRequest {
+    /// Results of older generations are ignored.
+    pub generation: u64,
+    /// The scenario as the mission stands.
+    pub scenario: Scenario,
+    /// Time limit and search settings.
+    pub budget: Budget,
+    /// Why.
+    pub reason: ReplanReason,
+}
+
+/// What the executive wants done.
+#[derive(Debug, Clone)]
+pub enum Effect {
+    /// Send a message to an agent.
+    Send {
+        /// Agent id.
+        agent: String,
+        /// The message.
+        message: ToAgent,
+    },
+    /// Start planning (cancelling any planning under way).
+    Plan(PlanRequest),
+    /// Something to log and show.
+    Event(TimedEvent),
+    /// A plan was applied: log it.
+    PlanApplied(Box<Plan>),
+    /// The mission is over.
+    Finished(MissionSummary),
+}
+
+/// Executive settings.
+#[derive(Debug, Clone)]
+pub struct ExecConfig {
+    /// Mission clock rate against the wall clock.
+    pub speedup: f64,
+    /// Planner budgets.
+    pub planner: PlannerConfig,
+    /// Monitor and link timing.
+    pub monitor: MonitorConfig,
+    /// Wait at most this long (wall s) for the whole team before planning without the
+    /// missing agents.
+    pub team_timeout_s: f64,
+}
+
+/// The coordination executive (thesis 3.3).
+pub struct Executive {
+    pub(super) cfg: ExecConfig,
+    pub(super) scenario: Scenario,
+    pub(super) agents: Vec<AgentState>,
+    pub(super) tasks: Vec<TaskState>,
+    pub(super) plan: Option<Plan>,
+    pub(super) planning: Option<(u64, ReplanReason, f64)>,
+    pub(super) pending_replan: Option<ReplanReason>,
+    pub(super) generation: u64,
+    pub(super) now_s: f64,
+    pub(super) effects: Vec<Effect>,
+    pub(super) recent: VecDeque<TimedEvent>,
+    pub(super) images: HashMap<String, Reassembler>,
+    pub(super) planned_makespan_s: Option<f64>,
+    pub(super) replans: Vec<(ReplanReason, f64)>,
+    pub(super) finished: bool,
+    last_heartbeat_s: f64,
+}
+
+impl Executive {
+    /// An executive for `scenario`, waiting for its team.
+    pub fn new(scenario: Scenario, cfg: ExecConfig) -> Self {
+        let window = cfg.monitor.late_window_s * cfg.speedup;
+        let agents = scenario
+            .agents
+            .iter()
+            .map(|a| AgentState::new(a.clone(), window))
+            .collect();
+        let tasks = scenario
+            .tasks
+            .iter()
+            .map(|t| TaskState {
+                id: t.id.clone(),
+                status: TaskStatus::Pending,
+                failures: 0,
+                planned_end_s: None,
+                actual_end_s: None,
+            })
+            .collect();
+        Self {
+            cfg,
+            scenario,
+            agents,
+            tasks,
+            plan: None,
+            planning: None,
+            pending_replan: None,
+            generation: 0,
+            now_s: 0.0,
+            effects: Vec::new(),
+            recent: VecDeque::new(),
+            images: HashMap::new(),
+            planned_makespan_s: None,
+            replans: Vec::new(),
+            finished: false,
+            last_heartbeat_s: 0.0,
+        }
+    }
+
+    /// Mission time, s: wall time times the speed-up.
+    pub fn mission_s(&self) -> f64 {
+        self.now_s * self.cfg.speedup
+    }
+
+    /// Whether the mission has ended.
+    pub fn is_finished(&self) -> bool {
+        self.finished
+    }
+
+    /// Handles one input at wall time `now_s` (seconds since the executive started)
+    /// and returns what must be done.
+    pub fn handle(&mut self, now_s: f64, input: Input) -> Vec<Effect> {
+        self.now_s = self.now_s.max(now_s);
+        match input {
+            Input::Connected { agent, conn, peer } => self.on_connected(&agent, conn, peer),
+            Input::Disconnected {
+                agent,
+                conn,
+                reason,
+            } => self.on_disconnected(&agent, conn, reason),
+            Input::Refused { peer, reason } => self.event(ExecEvent::LinkRefused { peer, reason }),
+            Input::Message {
+                agent,
+                message,
+                at_s,
+            } => self.on_message(&agent, message, at_s),
+            Input::Tick => self.on_tick(),
+            Input::Planned { generation, result } => self.on_planned(generation, result),
+        }
+        if !self.finished {
+            self.dispatch();
+            self.check_finished();
+        }
+        std::mem::take(&mut self.effects)
+    }
+
+    pub(super) fn event(&mut self, event: ExecEvent) {
+        let timed = TimedEvent {
+            t_s: self.mission_s(),
+            event,
+        };
+        if self.recent.len() == RECENT_EVENTS {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(timed.clone());
+        self.effects.push(Effect::Event(timed));
+    }
+
+    pub(super) fn send(&mut self, agent: &str, message: ToAgent) {
+        self.effects.push(Effect::Send {
+            agent: agent.to_string(),
+            message,
+        });
+    }
+
+    pub(super) fn agent_index(&self, id: &str) -> Option<usize> {
+        self.agents.iter().position(|a| a.spec.id == id)
+    }
+
+    fn on_connected(&mut self, agent: &str, conn: u64, peer: String) {
+        let Some(i) = self.agent_index(agent) else {
+            return;
+        };
+        let was = self.agents[i].link;
+        let a = &mut self.agents[i];
+        a.link = LinkState::Connected;
+        a.conn = Some(conn);
+        a.last_heard_s = self.now_s;
+        self.event(ExecEvent::AgentConnected {
+            agent: agent.into(),
+            peer,
+        });
+        match was {
+            LinkState::Lost => {
+                self.event(ExecEvent::AgentBack {
+                    agent: agent.into(),
+                });
+                self.request_plan(ReplanReason::AgentBack);
+            }
+            // Re-attached to its place: the command of its current step, sent afresh
+            // (nothing queued for the old link is replayed).
+            LinkState::Disconnected => self.resend_current(i),
+            _ => {}
+        }
+        if self.plan.is_none() && self.planning.is_none() && self.team_complete() {
+            self.request_plan(ReplanReason::Initial);
+        }
+    }
+
+    fn on_disconnected(&mut self, agent: &str, conn: u64, reason: String) {
+        let Some(i) = self.agent_index(agent) else {
+            return;
+        };
+        if self.agents[i].conn != Some(conn) {
+            return;
+        }
+        self.agents[i].conn = None;
+        if self.agents[i].link == LinkState::Connected {
+            self.agents[i].link = LinkState::Disconnected;
+        }
+        self.event(ExecEvent::AgentDisconnected {
+            agent: agent.into(),
+            reason,
+        });
+    }
+
+    fn team_complete(&self) -> bool {
+        self.agents.iter().all(|a| a.link == LinkState::Connected)
+    }
+
+    fn on_message(&mut self, agent: &str, message: ToExecutive, at_s: f64) {
+        let Some(i) = self.agent_index(agent) else {
+            return;
+        };
+        self.agents[i].last_heard_s = self.now_s;
+        if self.agents[i].link == LinkState::Lost {
+            self.agents[i].link = LinkState::Connected;
+            self.event(ExecEvent::AgentBack {
+                agent: agent.into(),
+            });
+            self.request_plan(ReplanReason::AgentBack);
+        }
+        match message {
+            ToExecutive::Update(u) => self.on_update(i, &u, at_s),
+            ToExecutive::Arrived { x, y } => {
+                self.agents[i].pos = [f64::from(x), f64::from(y)];
+                self.on_arrival(i, true);
+            }
+            ToExecutive::TaskCompletion { task, outcome, .. } => {
+                self.on_completion(i, task as usize, outcome)
+            }
+            ToExecutive::Image(chunk) => {
+                let now_ms = (self.now_s * 1e3) as u64;
+                let r = self
+                    .images
+                    .entry(agent.to_string())
+                    .or_insert_with(|| Reassembler::new(MAX_IMAGE, 30_000, 4));
+                if let Ok(Some(_)) = r.accept(&chunk, now_ms) {
+                    self.agents[i].last_image = Some(chunk.image);
+                }
+            }
+            ToExecutive::Answer { task, yes } => self.on_answer(i, task as usize, yes),
+            // A Hello on a live link changes nothing: registration happened already.
+            ToExecutive::Hello(_) => {}
+        }
+    }
+
+    fn on_update(&mut self, i: usize, u: &protocol::Update, at_s: f64) {
+        let a = &mut self.agents[i];
+        a.pos = [f64::from(u.x), f64::from(u.y)];
+        a.energy = f64::from(u.energy);
+        a.reported = true;
+        if let Some(status) = &u.astronaut {
+            let help = if status.require_help {
+                status.help.clone()
+            } else {
+                None
+            };
+            let left = status.disabled;
+            self.on_astronaut_status(i, help, left, at_s);
+        }
+        self.on_arrival(i, false);
+    }
+
+    fn on_astronaut_status(&mut self, i: usize, help: Option<HelpType>, left: bool, at_s: f64) {
+        if left && !self.agents[i].left {
+            self.agents[i].left = true;
+            let id = self.agents[i].spec.id.clone();
+            self.event(ExecEvent::AstronautLeft { astronaut: id });
+            self.abort_current(i);
+            self.agents[i].queue.clear();
+            self.request_plan(ReplanReason::AstronautLeft);
+        }
+        if help == self.agents[i].last_help {
+            return;
+        }
+        self.agents[i].last_help = help.clone();
+        match help {
+            Some(h) => self.on_help(i, h, at_s),
+            None => {
+                if self.agents[i].help_open.take().is_some() {
+                    let id = self.agents[i].spec.id.clone();
+                    self.event(ExecEvent::HelpCancelled {
+                        astronaut: id.clone(),
+                    });
+                    self.release_helpers_of(&id);
+                    self.request_plan(ReplanReason::HelpCancelled);
+                }
+            }
+        }
+    }
+
+    fn on_tick(&mut self) {
+        if self.now_s - self.last_heartbeat_s >= self.cfg.monitor.heartbeat_s {
+            self.last_heartbeat_s = self.now_s;
+            let time_ms = (self.mission_s() * 1e3) as u64;
+            let live: Vec<String> = self
+                .agents
+                .iter()
+                .filter(|a| a.link == LinkState::Connected)
+                .map(|a| a.spec.id.clone())
+                .collect();
+            for id in live {
+                self.send(&id, ToAgent::Heartbeat { time_ms });
+            }
+        }
+        if self.plan.is_none() && self.planning.is_none() && self.now_s >= self.cfg.team_timeout_s {
+            if self.agents.iter().any(|a| a.link == LinkState::Connected) {
+                self.request_plan(ReplanReason::Initial);
+            }
+            return;
+        }
+        self.check_timeouts();
+        self.check_lateness();
+    }
+
+    fn check_timeouts(&mut self) {
+        for i in 0..self.agents.len() {
+            let a = &self.agents[i];
+            let silent = self.now_s - a.last_heard_s;
+            if matches!(a.link, LinkState::Connected | LinkState::Disconnected)
+                && silent > self.cfg.monitor.agent_timeout_s
+            {
+                self.agents[i].link = LinkState::Lost;
+                let id = self.agents[i].spec.id.clone();
+                self.event(ExecEvent::AgentLost { agent: id.clone() });
+                self.abort_current(i);
+                self.agents[i].queue.clear();
+                if self.agents[i].is_astronaut() {
+                    self.release_helpers_of(&id);
+                }
+                self.request_plan(ReplanReason::AgentLost);
+            }
+        }
+    }
+
+    /// Starts planning, or remembers to re-plan once the planning under way ends; an
+    /// emergency never waits.
+    pub(super) fn request_plan(&mut self, reason: ReplanReason) {
+        if self.finished {
+            return;
+        }
+        if self.planning.is_some() && !reason.is_emergency() && reason != ReplanReason::Initial {
+            self.pending_replan = Some(reason);
+            return;
+        }
+        self.start_planning(reason);
+    }
+
+    pub(super) fn start_planning(&mut self, reason: ReplanReason) {
+        let limit_s = match reason {
+            ReplanReason::Initial => self.cfg.planner.initial_s,
+            ReplanReason::Emergency => self.cfg.planner.emergency_s,
+            _ => self.cfg.planner.replan_s,
+        };
+        self.generation += 1;
+        self.planning = Some((self.generation, reason.clone(), self.mission_s()));
+        let scenario = self.replan_scenario();
+        self.event(ExecEvent::PlanStarted {
+            reason: reason.clone(),
+            budget_s: limit_s,
+        });
+        let budget = Budget {
+            time_limit: crate::mission::Mission::budget(limit_s),
+            branching: Branching::Widening { max: usize::MAX },
+            seed: self.cfg.planner.seed.wrapping_add(self.generation),
+            threads: self.cfg.planner.threads,
+            max_expansions: None,
+        };
+        self.effects.push(Effect::Plan(PlanRequest {
+            generation: self.generation,
+            scenario,
+            budget,
+            reason,
+        }));
+    }
+
+    fn check_finished(&mut self) {
+        if self.plan.is_none() || self.planning.is_some() || self.pending_replan.is_some() {
+            return;
+        }
+        let busy = self
+            .agents
+            .iter()
+            .any(|a| a.available() && (a.current.is_some() || !a.queue.is_empty()));
+        let rescuing = self.agents.iter().any(|a| a.current.is_some());
+        let open = self.tasks.iter().any(|t| {
+            matches!(
+                t.status,
+                TaskStatus::Running { .. } | TaskStatus::AwaitingApproval { .. }
+            )
+        });
+        if busy || rescuing || open {
+            return;
+        }
+        self.finished = true;
+        let summary = self.summary();
+        self.event(ExecEvent::MissionComplete {
+            tasks_done: summary.tasks_done,
+            tasks_total: summary.tasks_total,
+        });
+        self.effects.push(Effect::Finished(summary));
+    }
+
+    /// The mission's figures so far.
+    pub fn summary(&self) -> MissionSummary {
+        MissionSummary {
+            tasks_done: self
+                .tasks
+                .iter()
+                .filter(|t| t.status == TaskStatus::Done)
+                .count(),
+            tasks_total: self.tasks.len(),
+            planned_makespan_s: self.planned_makespan_s.unwrap_or(0.0),
+            actual_makespan_s: self.mission_s(),
+            replans: self.replans.len(),
+            replan_budgets: self.replans.clone(),
+            abandoned: self
+                .tasks
+                .iter()
+                .filter(|t| t.status == TaskStatus::Abandoned)
+                .map(|t| t.id.clone())
+                .collect(),
+        }
+    }
+
+    pub(super) fn on_completion(&mut self, i: usize, task: usize, outcome: Outcome) {
+        let id = self.agents[i].spec.id.clone();
+        let Some(state) = self.tasks.get_mut(task) else {
+            return;
+        };
+        let TaskStatus::Running { members, reported } = &mut state.status else {
+            return;
+        };
+        if !members.contains(&id) {
+            return;
+        }
+        match outcome {
+            Outcome::Success => {
+                reported.insert(id);
+                if reported.len() == members.len() {
+                    let members = members.clone();
+                    self.task_finished(task, &members);
+                }
+            }
+            Outcome::Failure(reason) => {
+                let members = members.clone();
+                self.task_failed(task, &members, &id, reason.as_str());
+            }
+        }
+    }
+
+    /// Members' steps end; the task waits for approval or is done.
+    fn task_finished(&mut self, task: usize, members: &[String]) {
+        for m in members {
+            if let Some(j) = self.agent_index(m) {
+                self.agents[j].current = None;
+            }
+        }
+        let approval = self.scenario.tasks[task].approval;
+        if approval {
+            let image = members
+                .iter()
+                .filter_map(|m| self.agent_index(m))
+                .find_map(|j| self.agents[j].last_image)
+                .unwrap_or(0);
+            if let Some(k) = self.approver() {
+                let astronaut = self.agents[k].spec.id.clone();
+                self.tasks[task].status = TaskStatus::AwaitingApproval {
+                    astronaut: astronaut.clone(),
+                };
+                self.send(
+                    &astronaut,
+                    ToAgent::ApprovalRequest {
+                        task: task as u32,
+                        image,
+                    },
+                );
+                self.event(ExecEvent::ApprovalRequested {
+                    task: self.tasks[task].id.clone(),
+                    astronaut,
+                    image,
+                });
+                return;
+            }
+        }
+        self.mark_done(task);
+    }
+
+    fn approver(&self) -> Option<usize> {
+        self.agents.iter().position(|a| {
+            a.is_astronaut()
+                && a.link == LinkState::Connected
+                && !a.left
+                && !a.in_emergency()
+                && !a.holding
+        })
+    }
+
+    pub(super) fn mark_done(&mut self, task: usize) {
+        let t = &mut self.tasks[task];
+        t.status = TaskStatus::Done;
+        t.actual_end_s = Some(self.now_s * self.cfg.speedup);
+        let planned_end_s = t.planned_end_s.unwrap_or(0.0);
+        let id = t.id.clone();
+        self.event(ExecEvent::TaskDone {
+            task: id,
+            planned_end_s,
+        });
+    }
+
+    fn on_answer(&mut self, i: usize, task: usize, yes: bool) {
+        let id = self.agents[i].spec.id.clone();
+        let Some(t) = self.tasks.get(task) else {
+            return;
+        };
+        let TaskStatus::AwaitingApproval { astronaut } = &t.status else {
+            return;
+        };
+        if *astronaut != id {
+            return;
+        }
+        self.event(ExecEvent::ApprovalAnswered {
+            task: t.id.clone(),
+            yes,
+        });
+        if yes {
+            self.mark_done(task);
+        } else {
+            self.task_failed(task, &[], &id, "the astronaut refused the result");
+        }
+    }
+
+    /// A failed task goes back to pending (or is abandoned after the retries the
+    /// mission allows) and the team is re-planned. The agent keeps its competences: the
+    /// thesis's executive dropped them after one failure, which it names as a flaw.
+    pub(super) fn task_failed(&mut self, task: usize, members: &[String], who: &str, reason: &str) {
+        for m in members {
+            if let Some(j) = self.agent_index(m) {
+                if self.agents[j].current.is_some() && m != who {
+                    self.send(m, ToAgent::Stop);
+                }
+                self.agents[j].current = None;
+            }
+        }
+        let t = &mut self.tasks[task];
+        t.failures += 1;
+        let attempt = t.failures;
+        let give_up = attempt > self.cfg.monitor.max_task_retries;
+        t.status = if give_up {
+            TaskStatus::Abandoned
+        } else {
+            TaskStatus::Pending
+        };
+        let id = t.id.clone();
+        self.event(ExecEvent::TaskFailed {
+            task: id.clone(),
+            agent: who.into(),
+            reason: reason.into(),
+            attempt,
+        });
+        if give_up {
+            self.event(ExecEvent::TaskAbandoned { task: id });
+        }
+        self.request_plan(ReplanReason::TaskFailed);
+    }
+
+    /// Members of `task` that had started it, other than those listed as done.
+    pub(super) fn running_members(&self, task: usize) -> Vec<String> {
+        match &self.tasks[task].status {
+            TaskStatus::Running { members, reported } => members
+                .iter()
+                .filter(|m| !reported.contains(*m))
+                .cloned()
+                .collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// The ids of agents that must not act in a re-plan.
+    pub(super) fn disabled_ids(&self) -> BTreeSet<String> {
+        self.agents
+            .iter()
+            .filter(|a| {
+                matches!(a.link, LinkState::Lost | LinkState::Absent) || a.left || a.holding
+            })
+            .map(|a| a.spec.id.clone())
+            .collect()
+    }
+}

@@ -1,0 +1,27 @@
+//! The coordination executive (thesis 3.3): dispatches each agent's plan as its
+//! preconditions come true, monitors the team at 10 Hz, and re-plans when something
+//! goes wrong (thesis 4.2.4).
+//!
+//! - [`core`]: the decisions, as a plain state machine ([`Executive::handle`]).
+//! - [`dispatch`] and [`contingency`]: preconditions, arrivals, plan application; help
+//!   requests, lateness, the re-plan scenario.
+//! - [`runner`]: the tokio tasks around it ([`run_mission`]).
+//! - [`event`] and [`snapshot`]: what the log, the terminal and the UI see.
+
+pub mod contingency;
+pub mod core;
+pub mod dispatch;
+pub mod energy;
+pub mod event;
+pub mod lateness;
+pub mod runner;
+pub mod snapshot;
+pub mod state;
+
+pub use self::core::{Effect, ExecConfig, Executive, Input, PlanRequest};
+pub use event::{ExecEvent, MissionSummary, ReplanReason, TimedEvent};
+pub use runner::{Observers, RunError, run_mission};
+pub use snapshot::Snapshot;
+
+#[cfg(test)]
+mod tests;

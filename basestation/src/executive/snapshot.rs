@@ -1,0 +1,94 @@
+//! The live state the UI shows: positions, plan, schedule and energy planned against
+//! actual, recent events.
+
+use serde::Serialize;
+
+use super::core::Executive;
+use super::event::TimedEvent;
+use super::state::{LinkState, Step, TaskState};
+use crate::plan::Plan;
+
+/// One agent as the UI shows it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AgentView {
+    /// Agent id.
+    pub id: String,
+    /// Link state.
+    pub link: LinkState,
+    /// Last reported position, m.
+    pub position: [f64; 2],
+    /// Reported energy.
+    pub energy: f64,
+    /// Energy the plan expects it to have left at its end.
+    pub energy_planned_end: Option<f64>,
+    /// The step under way and when it started (mission s).
+    pub current: Option<(Step, f64)>,
+    /// Steps to come, with planned times.
+    pub queue: Vec<Step>,
+    /// Predicted delay of the step under way, mission s; later steps shift by it.
+    pub delay_s: f64,
+    /// Open help request, if any.
+    pub help: Option<String>,
+    /// Left the plan.
+    pub left: bool,
+    /// Out of the plan with a rescuer.
+    pub holding: bool,
+}
+
+/// Everything the UI needs at one instant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Snapshot {
+    /// Mission time, s.
+    pub mission_s: f64,
+    /// Planning under way.
+    pub planning: bool,
+    /// The mission is over.
+    pub finished: bool,
+    /// Agents.
+    pub agents: Vec<AgentView>,
+    /// Tasks with planned and actual ends.
+    pub tasks: Vec<TaskState>,
+    /// The plan applied last.
+    pub plan: Option<Plan>,
+    /// The most recent events.
+    pub events: Vec<TimedEvent>,
+}
+
+impl Executive {
+    /// The state now.
+    pub fn snapshot(&self) -> Snapshot {
+        let agents = self
+            .agents
+            .iter()
+            .map(|a| {
+                let planned_use: f64 = self
+                    .plan
+                    .as_ref()
+                    .map(|p| crate::executive::energy::planned_use(&self.scenario, p, &a.spec.id))
+                    .unwrap_or(0.0);
+                AgentView {
+                    id: a.spec.id.clone(),
+                    link: a.link,
+                    position: a.pos,
+                    energy: a.energy,
+                    energy_planned_end: self.plan.as_ref().map(|_| a.spec.energy - planned_use),
+                    current: a.current.as_ref().map(|c| (c.step.clone(), c.started_s)),
+                    queue: a.queue.iter().cloned().collect(),
+                    delay_s: a.delay_s,
+                    help: a.help_open.as_ref().map(|(h, _)| format!("{h:?}")),
+                    left: a.left,
+                    holding: a.holding,
+                }
+            })
+            .collect();
+        Snapshot {
+            mission_s: self.mission_s(),
+            planning: self.planning.is_some(),
+            finished: self.finished,
+            agents,
+            tasks: self.tasks.clone(),
+            plan: self.plan.clone(),
+            events: self.recent.iter().cloned().collect(),
+        }
+    }
+}

@@ -1,0 +1,11 @@
+//! The agent link on the base station (`spec/protocol.md`): an async connection type
+//! over TCP sockets and serial radios, the first-frame handshake, and the server that
+//! registers agents and moves their messages to and from the executive.
+
+mod connection;
+mod handshake;
+mod server;
+
+pub use connection::{Connection, Inbound, LinkError, SharedVerifier, signing_clock_us};
+pub use handshake::{Greeting, MAX_HANDSHAKE_BYTES, parse_greeting, read_greeting};
+pub use server::{EXECUTIVE_ID, LinkEvent, LinkServer, OUTBOX_LEN};

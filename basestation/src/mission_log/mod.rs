@@ -1,0 +1,233 @@
+//! The mission log: every message in and out and every executive decision, as an MCAP
+//! file that Foxglove, `mcap` CLI or the Python `mcap` reader open directly.
+//!
+//! Topics: `/link/in/<agent>` and `/link/out/<agent>` (the messages, JSON),
+//! `/executive/event` (decisions and what the monitor saw), `/executive/plan` (each
+//! plan applied, in the planning spec's JSON), `/executive/summary` (the end of the
+//! mission). Messages are JSON without a schema, which MCAP allows.
+//!
+//! Writing happens on its own thread behind a channel, so the executive never waits
+//! on the disk. The writer closes a chunk and flushes at least once a second, so a
+//! crash loses at most the last second; [`summary`] reads a file cut short by a crash
+//! up to its last whole chunk.
+
+mod summary;
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use serde::Serialize;
+
+pub use summary::{LogSummary, summarize, summarize_file};
+
+/// Longest time between two flushes to disk.
+pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
+
+/// Why the log could not be written.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LogError {
+    /// The file could not be created.
+    #[error(
+        "cannot create mission log {path}: {source} - check the directory exists and is writable"
+    )]
+    Create {
+        /// The file.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The MCAP writer failed.
+    #[error("mission log {path}: {source}")]
+    Mcap {
+        /// The file.
+        path: String,
+        /// What the writer said.
+        source: mcap::McapError,
+    },
+    /// The log file cannot be read back.
+    #[error("cannot read mission log {path}: {message}")]
+    Read {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+struct Record {
+    topic: String,
+    log_time_ns: u64,
+    json: Vec<u8>,
+}
+
+/// A cheap, cloneable handle to the mission log; a disabled log drops everything.
+#[derive(Clone)]
+pub struct MissionLog {
+    tx: Option<mpsc::Sender<Record>>,
+}
+
+/// The writer thread; [`LogWriter::finish`] closes the file properly.
+pub struct LogWriter {
+    handle: Option<JoinHandle<Result<u64, LogError>>>,
+}
+
+impl std::fmt::Debug for MissionLog {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if self.tx.is_some() {
+            "MissionLog(on)"
+        } else {
+            "MissionLog(off)"
+        })
+    }
+}
+
+fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+}
+
+impl MissionLog {
+    /// A log that records nothing.
+    pub fn disabled() -> Self {
+        Self { tx: None }
+    }
+
+    /// Creates `path` and starts the writer thread.
+    pub fn create(path: &Path) -> Result<(Self, LogWriter), LogError> {
+        let shown = path.display().to_string();
+        let file = File::create(path).map_err(|source| LogError::Create {
+            path: shown.clone(),
+            source,
+        })?;
+        let writer = mcap::WriteOptions::new()
+            .compression(None)
+            .profile("")
+            .create(BufWriter::new(file))
+            .map_err(|source| LogError::Mcap {
+                path: shown.clone(),
+                source,
+            })?;
+        let (tx, rx) = mpsc::channel();
+        let path = path.to_path_buf();
+        let handle = std::thread::Builder::new()
+            .name("mission-log".into())
+            .spawn(move || write_loop(writer, rx, &path))
+            .map_err(|source| LogError::Create {
+                path: shown,
+                source,
+            })?;
+        Ok((
+            Self { tx: Some(tx) },
+            LogWriter {
+                handle: Some(handle),
+            },
+        ))
+    }
+
+    /// Whether anything is recorded.
+    pub fn is_enabled(&self) -> bool {
+        self.tx.is_some()
+    }
+
+    /// Records `value` as JSON on `topic`, stamped now.
+    pub fn record(&self, topic: impl Into<String>, value: &impl Serialize) {
+        let Some(tx) = &self.tx else { return };
+        // Our own types always serialise; a failure would be a bug, not input.
+        let Ok(json) = serde_json::to_vec(value) else {
+            return;
+        };
+        let _ = tx.send(Record {
+            topic: topic.into(),
+            log_time_ns: now_ns(),
+            json,
+        });
+    }
+
+    /// A message received from `agent`.
+    pub fn link_in(&self, agent: &str, message: &impl Serialize) {
+        if self.is_enabled() {
+            self.record(format!("/link/in/{agent}"), message);
+        }
+    }
+
+    /// A message sent to `agent`.
+    pub fn link_out(&self, agent: &str, message: &impl Serialize) {
+        if self.is_enabled() {
+            self.record(format!("/link/out/{agent}"), message);
+        }
+    }
+}
+
+impl LogWriter {
+    /// Waits for the writer to drain and close the file (every [`MissionLog`] handle
+    /// must be dropped first); returns the number of messages written.
+    pub fn finish(mut self) -> Result<u64, LogError> {
+        match self.handle.take().map(JoinHandle::join) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => Err(LogError::Read {
+                path: "mission log".into(),
+                message: "the writer thread panicked".into(),
+            }),
+            None => Ok(0),
+        }
+    }
+}
+
+fn write_loop(
+    mut writer: mcap::Writer<BufWriter<File>>,
+    rx: mpsc::Receiver<Record>,
+    path: &PathBuf,
+) -> Result<u64, LogError> {
+    let shown = path.display().to_string();
+    let err = |source| LogError::Mcap {
+        path: shown.clone(),
+        source,
+    };
+    let mut channels: HashMap<String, u16> = HashMap::new();
+    let mut sequence = 0u32;
+    let mut written = 0u64;
+    let mut last_flush = Instant::now();
+    loop {
+        let wait = FLUSH_PERIOD.saturating_sub(last_flush.elapsed());
+        match rx.recv_timeout(wait) {
+            Ok(rec) => {
+                let id = match channels.get(&rec.topic) {
+                    Some(id) => *id,
+                    None => {
+                        let id = writer
+                            .add_channel(0, &rec.topic, "json", &BTreeMap::new())
+                            .map_err(err)?;
+                        channels.insert(rec.topic.clone(), id);
+                        id
+                    }
+                };
+                sequence = sequence.wrapping_add(1);
+                let header = mcap::records::MessageHeader {
+                    channel_id: id,
+                    sequence,
+                    log_time: rec.log_time_ns,
+                    publish_time: rec.log_time_ns,
+                };
+                writer
+                    .write_to_known_channel(&header, &rec.json)
+                    .map_err(err)?;
+                written += 1;
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        if last_flush.elapsed() >= FLUSH_PERIOD {
+            writer.flush().map_err(err)?;
+            last_flush = Instant::now();
+        }
+    }
+    writer.finish().map_err(err)?;
+    Ok(written)
+}
