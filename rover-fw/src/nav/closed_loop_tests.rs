@@ -8,7 +8,7 @@ use super::ackermann::Wheel;
 use super::clock::{Clock, ManualClock};
 use super::config::{LevelQuantiser, NavConfig};
 use super::goal::{GoalMode, Plan};
-use super::hardware::{HardwareError, ImuSource};
+use super::hardware::{HardwareError, ImuSource, WheelOdometry};
 use super::heading::{ImuSample, wrap_angle};
 use super::pose::{Point, Pose};
 use super::shared::{LoopStats, NavStatus, Shared};
@@ -205,6 +205,47 @@ fn repeated_hardware_errors_trigger_the_failsafe_and_stop_every_wheel() {
     assert_eq!(stats[0].hardware_errors, stats[0].cycles);
     let commands = plant.lock().map(|p| p.commands.clone()).unwrap_or_default();
     let last = commands.last().map(|(_, c)| c.wheel_levels);
+    assert_eq!(last, Some([0; 6]));
+}
+
+struct NoEncoders;
+
+impl WheelOdometry for NoEncoders {
+    fn read_travel(&mut self) -> Result<[Option<f64>; 6], HardwareError> {
+        Ok([None; 6])
+    }
+}
+
+#[test]
+fn driving_with_no_working_encoder_triggers_the_failsafe() {
+    let clock = Arc::new(ManualClock::new());
+    let plant = Plant::new(PlantConfig::default(), Arc::clone(&clock));
+    let config = NavConfig::default();
+    let mut stack = NavStack::new(
+        &config,
+        Pose::default(),
+        PlantImu(Arc::clone(&plant)),
+        NoEncoders,
+        PlantActuator(Arc::clone(&plant)),
+    );
+    let plan = Plan::through(Point::default(), &[Point::new(1.0, 0.0)], 0.15, 0.08);
+    stack.shared.publish_plan(plan);
+    stack
+        .loops
+        .run_lockstep(clock.as_ref(), &stack.shared, |shared, now| {
+            now > Duration::from_secs(10) || shared.failsafe().is_triggered()
+        });
+    let reason = stack.shared.failsafe().reason().unwrap_or_default();
+    assert!(reason.contains("no wheel encoder"), "{reason}");
+    assert!(
+        clock.now() < Duration::from_secs(2),
+        "stopped after {:?}",
+        clock.now()
+    );
+    let last = plant
+        .lock()
+        .ok()
+        .and_then(|p| p.commands.last().map(|(_, c)| c.wheel_levels));
     assert_eq!(last, Some([0; 6]));
 }
 

@@ -29,6 +29,16 @@ pub enum DriveError {
         /// The offending item.
         text: String,
     },
+    /// A waypoint is implausibly far for dead reckoning.
+    #[error(
+        "waypoint {index} is {distance_m:.0} m from the start; dead reckoning paths are limited to {MAX_WAYPOINT_DISTANCE_M} m"
+    )]
+    TooFar {
+        /// 1-based position in the list.
+        index: usize,
+        /// Its distance from the start, metres.
+        distance_m: f64,
+    },
     /// No waypoints were given.
     #[error("no waypoints given: pass --waypoints \"x1,y1 x2,y2 ...\"")]
     NoWaypoints,
@@ -36,6 +46,10 @@ pub enum DriveError {
     #[error("gyro bias calibration failed: {0}")]
     Calibration(HardwareError),
 }
+
+/// Farthest a waypoint may be from the start, metres: far beyond what dead
+/// reckoning can reach with useful accuracy, and it keeps time limits finite.
+pub const MAX_WAYPOINT_DISTANCE_M: f64 = 1000.0;
 
 /// Parses `"x1,y1 x2,y2 ..."` (metres, start frame).
 pub fn parse_waypoints(text: &str) -> Result<Vec<Point>, DriveError> {
@@ -57,6 +71,17 @@ pub fn parse_waypoints(text: &str) -> Result<Vec<Point>, DriveError> {
             }
         })
         .collect::<Result<Vec<_>, _>>()?;
+    if let Some((index, point)) = points
+        .iter()
+        .enumerate()
+        .find(|(_, p)| p.distance_to(Point::default()) > MAX_WAYPOINT_DISTANCE_M)
+    {
+        let distance_m = point.distance_to(Point::default());
+        return Err(DriveError::TooFar {
+            index: index + 1,
+            distance_m,
+        });
+    }
     if points.is_empty() {
         Err(DriveError::NoWaypoints)
     } else {
@@ -255,6 +280,8 @@ mod tests {
         let err = parse_waypoints("2,0 2;2").expect_err("bad");
         assert!(err.to_string().contains("waypoint 2 \"2;2\""), "{err}");
         assert!(parse_waypoints("1,nan").is_err());
+        let far = parse_waypoints("1,0 1e300,0").expect_err("too far");
+        assert!(far.to_string().contains("waypoint 2"), "{far}");
         assert!(matches!(
             parse_waypoints("  "),
             Err(DriveError::NoWaypoints)

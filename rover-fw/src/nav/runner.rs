@@ -31,7 +31,9 @@ impl LoopTimer {
     /// consecutive failed cycles trigger the failsafe.
     pub fn new(name: &'static str, hz: f64, failsafe_after_errors: u32) -> Self {
         Self {
-            period: Duration::from_secs_f64(1.0 / hz),
+            // Rates are validated at config load; the clamp keeps a bad caller
+            // from turning a zero rate into a panic.
+            period: Duration::from_secs_f64(1.0 / hz.clamp(1e-3, 1e4)),
             next_due: Duration::ZERO,
             last_start: None,
             consecutive_errors: 0,

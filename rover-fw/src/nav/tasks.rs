@@ -73,6 +73,11 @@ impl<I: ImuSource, O: WheelOdometry> NavLoop for LocalisationLoop<I, O> {
         state.pose = step.pose;
         state.odometer_m += step.distance_m;
         state.excluded_wheels = step.excluded;
+        if step.working_wheels == 0 && direction != 0.0 {
+            // Driving blind: counted like a failed read, so the failsafe stops the
+            // rover when it persists.
+            return Err("no wheel encoder is working while driving - check the counter board and its wiring".into());
+        }
         Ok(())
     }
 }
