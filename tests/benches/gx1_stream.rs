@@ -5,7 +5,9 @@
 use std::time::{Duration, Instant};
 
 use hal_sim::{Simulator, StartOptions, World};
-use rover_fw::drivers::gx1::{FACTORY_BAUD, Gx1, Gx1Config, cmd};
+use rover_fw::drivers::gx1::{
+    EulerAccelRate, FACTORY_BAUD, FrameReader, GainScales, Gx1, Gx1Config, TickClock, checksum, cmd,
+};
 use rover_fw::drivers::serial::{SerialPort, StdDelay};
 
 const RUN: Duration = Duration::from_secs(10);
@@ -83,5 +85,44 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     sim.stop();
     let _ = std::fs::remove_dir_all(&dir);
+    decode_only();
     Ok(())
+}
+
+/// The resynchronising reader and the SI decode alone, on frames in memory with
+/// one corrupted byte in every hundred frames: the cost without the serial port.
+fn decode_only() {
+    const FRAMES: usize = 200_000;
+    let mut bytes = Vec::with_capacity(FRAMES * 23);
+    for i in 0..FRAMES {
+        let mut f = vec![cmd::EULER_ACCEL_RATE];
+        for w in 0..10u16 {
+            f.extend_from_slice(&((i as u16).wrapping_mul(7).wrapping_add(w * 977)).to_be_bytes());
+        }
+        let sum = checksum(&f);
+        f.extend_from_slice(&sum.to_be_bytes());
+        if i % 100 == 50 {
+            f[7] ^= 0x10;
+        }
+        bytes.extend(f);
+    }
+    let mut reader =
+        FrameReader::new(cmd::EULER_ACCEL_RATE).unwrap_or_else(|| unreachable!("0x31 has a reply"));
+    let gains = GainScales::default();
+    let mut clock = TickClock::new(0.006_553_6);
+    let start = Instant::now();
+    let mut sum = 0.0;
+    for &b in &bytes {
+        if let Some(frame) = reader.push(b) {
+            sum += EulerAccelRate::decode(&frame, &gains, &mut clock).euler.yaw;
+        }
+    }
+    let ns = start.elapsed().as_secs_f64() * 1e9;
+    let stats = reader.stats();
+    println!(
+        "decode only (in memory):   {:.0} ns per frame, {} frames, {} bad checksums (checksum {sum:.1})",
+        ns / stats.frames.max(1) as f64,
+        stats.frames,
+        stats.bad_checksums
+    );
 }

@@ -6,7 +6,6 @@
 //! how many targets were coalesced away, and the share of the line's physical
 //! capacity the scheduler used. Run: `cargo bench -p tests --bench sv203_latency`.
 
-use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use hal_sim::{Simulator, StartOptions, World};
