@@ -5,6 +5,10 @@ use super::ackermann::{Ackermann, Curvature, WHEEL_COUNT};
 use super::config::{LevelQuantiser, SpeedConfig};
 use super::filter::FirstOrderFilter;
 
+/// Share of the desired speed the filtered speed must reach after a start before
+/// eq. 6.28 starts trimming the command.
+const START_FRACTION: f64 = 0.9;
+
 /// A drive-servo speed level: -max..=max, sign is direction (spec/devices.md: rim
 /// speed = level * 0.02 m/s).
 pub type SpeedLevel = i8;
@@ -40,6 +44,8 @@ pub struct SpeedController {
     command: f64,
     direction: f64,
     residue: [f64; WHEEL_COUNT],
+    /// Accelerating from a stop, not yet near the desired speed.
+    starting: bool,
 }
 
 impl SpeedController {
@@ -52,6 +58,7 @@ impl SpeedController {
             command: 0.0,
             direction: 0.0,
             residue: [0.0; WHEEL_COUNT],
+            starting: false,
         }
     }
 
@@ -60,6 +67,7 @@ impl SpeedController {
         self.command = 0.0;
         self.direction = 0.0;
         self.residue = [0.0; WHEEL_COUNT];
+        self.starting = false;
     }
 
     /// One control step `dt_s` after the previous one.
@@ -78,7 +86,13 @@ impl SpeedController {
                 // level) instead of from zero, so eq. 6.28 only trims the error.
                 self.command = desired / self.config.mps_per_level;
                 self.direction = direction;
+                self.starting = true;
+            } else if self.starting && filtered < START_FRACTION * desired {
+                // While the wheels spin up (servo line latency, servo slew and the
+                // eq. 6.27 filter's lag) the error says nothing about the level:
+                // adding it would wind the command up and overshoot.
             } else {
+                self.starting = false;
                 // Thesis eq. 6.28: the error term is added to the command.
                 self.command += self.config.kp_levels_per_mps * (desired - filtered);
             }
@@ -150,6 +164,20 @@ mod tests {
         let output = c.step(0.1, input(0.08, 0.04));
         assert!((output.filtered_mps - 0.074).abs() < 1e-12);
         assert!((output.command_levels - 4.048).abs() < 1e-12);
+    }
+
+    #[test]
+    fn starting_from_rest_holds_the_predicted_level_until_the_wheels_are_up_to_speed() {
+        let mut c = controller(LevelQuantiser::Nearest);
+        c.step(0.1, input(0.08, 0.0));
+        for _ in 0..5 {
+            assert_eq!(c.step(0.1, input(0.08, 0.0)).command_levels, 4.0);
+        }
+        // Up to speed (the filter starts at the first measurement): trimming resumes.
+        let mut c = controller(LevelQuantiser::Nearest);
+        c.step(0.1, input(0.08, 0.08));
+        let output = c.step(0.1, input(0.08, 0.075));
+        assert!(output.command_levels > 4.0);
     }
 
     #[test]
