@@ -45,9 +45,9 @@ fn counted_travel_matches_the_simulated_wheels_while_driving_and_reversing() {
     let mut wheels = EncoderWheels::new(rig.counter_board(), encoders()).expect("board set up");
     let mut boards = rig.servos();
     let cal = DriveCalibration::default();
-    let start_truth = rig.sim.truth();
-    wheels.sample().expect("first sample");
-    for (direction, level) in [(Direction::Forward, 5), (Direction::Reverse, -3)] {
+    let mut truth_before = rig.sim.truth();
+    let mut counted_before = wheels.sample().expect("first sample");
+    for (direction, level, sign) in [(Direction::Forward, 5, 1), (Direction::Reverse, -3, -1)] {
         for wheel in Wheel::ALL {
             wheels.set_direction(wheel, direction);
         }
@@ -61,19 +61,28 @@ fn counted_travel_matches_the_simulated_wheels_while_driving_and_reversing() {
             .map(|n| (servo(1, n), cal.position(SpeedLevel::STOP)))
             .collect();
         boards.move_servos(&stop).expect("drive servos stopped");
-        wheels.set_direction(Wheel::FrontLeft, Direction::Stopped);
-        std::thread::sleep(Duration::from_millis(500));
-        wheels.sample().expect("sample after the leg");
-    }
-    let travel = wheels.sample().expect("final sample");
-    let truth = rig.sim.truth();
-    for i in 0..WHEELS {
-        let pulses = truth.wheels[i].encoder_count - start_truth.wheels[i].encoder_count;
-        assert!(pulses > 100, "wheel {i} barely moved: {pulses}");
-        // Forward then back at a lower level: net travel forward, all pulses accounted for.
-        assert!(
-            travel.counts[i] > 0 && travel.counts[i].unsigned_abs() < pulses,
-            "wheel {i}: {travel:?}"
-        );
+        // Commanded stop: pulses still coming while the wheel coasts keep the sign.
+        for wheel in Wheel::ALL {
+            wheels.set_direction(wheel, Direction::Stopped);
+        }
+        std::thread::sleep(Duration::from_millis(700));
+        let counted = wheels.sample().expect("sample after the leg");
+        let truth = rig.sim.truth();
+        for i in 0..WHEELS {
+            let pulses =
+                (truth.wheels[i].encoder_count - truth_before.wheels[i].encoder_count) as i64;
+            assert!(pulses > 30, "wheel {i} barely moved: {pulses}");
+            let counts = counted.counts[i] - counted_before.counts[i];
+            assert_eq!(counts, sign * pulses, "wheel {i}, leg {direction:?}");
+            // The truth counts rolled distance without a sign.
+            let rolled = truth.wheels[i].distance_m - truth_before.wheels[i].distance_m;
+            let metres = counted.metres[i] - counted_before.metres[i];
+            assert!(
+                (metres.abs() - rolled.abs()).abs() <= 2.0 * METRES_PER_COUNT,
+                "wheel {i}: {metres} m vs {rolled} m"
+            );
+        }
+        truth_before = truth;
+        counted_before = counted;
     }
 }
