@@ -230,6 +230,21 @@ mod tests {
     }
 
     #[test]
+    fn the_dev_port_backend_reads_and_writes_at_the_offset_of_the_port_number() {
+        // A plain file laid out like /dev/port: byte n is port n.
+        let path = std::env::temp_dir().join(format!("devport-test-{}", std::process::id()));
+        std::fs::write(&path, vec![0xFFu8; 0x400]).unwrap();
+        let mut bus = DevPort::open(&path).unwrap();
+        bus.write(0x301, 0xA1).unwrap();
+        bus.write(0x300, 0x2C).unwrap();
+        assert_eq!(bus.read(0x301), Ok(0xA1));
+        assert_eq!(bus.read(0x302), Ok(0xFF));
+        let bytes = std::fs::read(&path).unwrap();
+        assert_eq!(&bytes[0x300..0x303], &[0x2C, 0xA1, 0xFF]);
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
     fn a_refused_dev_port_names_the_missing_privilege() {
         assert!(
             PortError::NoPermission

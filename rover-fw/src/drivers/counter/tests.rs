@@ -68,6 +68,41 @@ fn the_sign_of_motion_comes_from_the_commanded_direction() {
     assert_eq!(travel.counts[Wheel::RearRight.index()], 160);
 }
 
+/// A quadrature board: signed counts, direction from the encoder itself.
+struct QuadratureFake {
+    counts: [i64; WHEELS],
+}
+
+impl WheelCounter for QuadratureFake {
+    type Error = core::convert::Infallible;
+
+    fn sample(&mut self) -> Result<WheelTravel, Self::Error> {
+        Ok(WheelTravel {
+            metres: self.counts.map(|c| c as f64 * MM_PER_COUNT),
+            counts: self.counts,
+        })
+    }
+}
+
+/// Odometry code written against the trait only.
+fn left_minus_right<W: WheelCounter>(w: &mut W) -> Result<f64, W::Error> {
+    let t = w.sample()?;
+    Ok(t.metres[Wheel::MiddleLeft.index()] - t.metres[Wheel::MiddleRight.index()])
+}
+
+#[test]
+fn a_quadrature_counter_fits_behind_the_same_interface() {
+    let mut quad = QuadratureFake {
+        counts: [0, -100, 0, 0, 100, 0],
+    };
+    quad.set_direction(Wheel::MiddleLeft, Direction::Forward);
+    let turn = left_minus_right(&mut quad).unwrap();
+    assert!((turn + 200.0 * MM_PER_COUNT).abs() < 1e-12);
+    let mut encoders = wheels();
+    queue_sample(&mut encoders.board_mut().io, [0, 100, 0, 0, 100, 0]);
+    assert_eq!(left_minus_right(&mut encoders), Ok(0.0));
+}
+
 #[test]
 fn all_six_wheels_are_latched_by_one_save_per_chip() {
     let mut w = wheels();
