@@ -203,20 +203,22 @@ where
         Ok(lines)
     }
 
-    /// Moves several servos, packing `SVn Mp` pairs into full lines and restating
-    /// the board only when it changes; returns how many lines went out.
+    /// Moves several servos, packing `SVn Mp` pairs into full lines; each line
+    /// starts with its board and restates it when it changes; returns how many
+    /// lines went out.
     pub fn move_servos(
         &mut self,
         moves: &[(ServoAddress, ServoPosition)],
     ) -> Result<usize, Sv203Error<S::Error>> {
         let mut lines = 0;
         let mut line = Line::new();
-        let mut board = self.selected;
+        // Every line that moves a servo names its board: if a line is lost on the
+        // wire, the next one still cannot move a servo of the wrong board.
+        let mut board = None;
         for &(address, position) in moves {
             let pair = [Command::SelectServo(address.servo), Command::Move(position)];
             let select = Command::SelectBoard(address.board);
-            let needs_board = board != Some(address.board);
-            let fits = if needs_board {
+            let fits = if board != Some(address.board) {
                 line.fits(&[select, pair[0], pair[1]])
             } else {
                 line.fits(&pair)
@@ -225,8 +227,9 @@ where
                 self.send_line(&line)?;
                 lines += 1;
                 line = Line::new();
+                board = None;
             }
-            if needs_board {
+            if board != Some(address.board) {
                 push_all(&mut line, &[select])?;
                 board = Some(address.board);
             }
@@ -254,13 +257,13 @@ where
         address: ServoAddress,
         step: i8,
     ) -> Result<(), Sv203Error<S::Error>> {
-        self.on_board(
-            address.board,
-            &[
-                Command::SelectServo(address.servo),
-                Command::MoveRelative(step),
-            ],
-        )
+        // Self-contained like every moving line: board, servo, step.
+        self.send(&[
+            Command::SelectBoard(address.board),
+            Command::SelectServo(address.servo),
+            Command::MoveRelative(step),
+        ])
+        .map(drop)
     }
 
     /// Drives a wheel servo at a speed level, refusing unsafe levels unless configured.

@@ -97,7 +97,7 @@ fn driver_writes_exactly_the_vector_lines_and_parses_the_vector_replies() {
 }
 
 #[test]
-fn moves_that_exceed_one_line_are_split_at_the_twenty_character_limit() {
+fn moves_that_exceed_one_line_are_split_at_the_twenty_character_limit_each_naming_its_board() {
     let cases = vectors::load("sv203.json");
     let over_limit = cases["cases"][9]["send"][0].as_str().unwrap();
     assert!(
@@ -109,7 +109,7 @@ fn moves_that_exceed_one_line_are_split_at_the_twenty_character_limit() {
         .map(|n| (addr(1, n), ServoPosition(10 * n)))
         .collect();
     assert_eq!(sv.move_servos(&moves).unwrap(), 2);
-    assert_eq!(written(sv), "BD1SV1M10SV2M20\rSV3M30SV4M40\r");
+    assert_eq!(written(sv), "BD1SV1M10SV2M20\rBD1SV3M30SV4M40\r");
 }
 
 #[test]
@@ -204,4 +204,14 @@ fn pins_delays_spi_and_eeprom_commands_go_out_as_spelled() {
         written(sv),
         "BD1PS2\rPT2\rD250\rBD2SO171\rWE8190 9\rRE8190\rSI\r"
     );
+}
+
+#[test]
+fn every_moving_line_names_its_board_even_when_it_is_already_selected() {
+    let mut sv = driver_with_replies(Vec::new());
+    sv.move_servo(addr(2, 1), ServoPosition(90)).unwrap();
+    sv.move_servo(addr(2, 2), ServoPosition(95)).unwrap();
+    sv.move_relative(addr(2, 2), 3).unwrap();
+    // Were the second line lost, the third would still move board 2's servo.
+    assert_eq!(written(sv), "BD2SV1M90\rBD2SV2M95\rBD2SV2I3\r");
 }
