@@ -6,7 +6,9 @@
 //! [`position_control`], [`speed_control`], [`goal`]. The loops that run them at
 //! their rates, the state they share and the hardware they need are in
 //! [`tasks`], [`runner`], [`shared`] and [`hardware`]; [`stack`] puts
-//! them together.
+//! them together. `rover-fw drive` is [`drive`] (hardware-independent) and
+//! [`drive_command`] (the real drivers through [`adapters`], the simulator's
+//! ground truth through [`truth`]).
 
 pub mod ackermann;
 pub mod adapters;

@@ -106,5 +106,6 @@ fn every_loop_keeps_its_rate_and_reports_no_overruns_on_the_simulated_clock() {
             "{stats:?}"
         );
         assert_eq!(stats.hardware_errors, 0, "{stats:?}");
+        assert_eq!(stats.overruns, 0, "{stats:?}");
     }
 }
