@@ -50,10 +50,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "line chars",
         "with gaps"
     );
-    for hz in RATES_HZ {
+    let runs = RATES_HZ
+        .iter()
+        .map(|&hz| (hz, Output::Scheduled))
+        .chain([(20, Output::EveryServo)]);
+    for (hz, output) in runs {
+        if output == Output::EveryServo {
+            println!(
+                "without the scheduler: every servo every cycle, each line waiting for the wire"
+            );
+        }
         let port = SerialPort::open(&sim.paths().sv203, line.baud)?;
         let mut boards = Sv203::new(port, StdDelay, line);
-        let r = run_rate(&sim, &mut boards, hz)?;
+        let r = run_rate(&sim, &mut boards, hz, output)?;
         let elapsed_us = r.elapsed.as_secs_f64() * 1e6;
         let stats = boards.stats();
         let char_share = stats.chars as f64 * line.char_time_us() / elapsed_us;
@@ -115,10 +124,21 @@ fn target(cycle: u64, index: usize) -> u8 {
     40 + ((cycle + index as u64 * 17) % 170) as u8
 }
 
+/// How a cycle's targets reach the line.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Output {
+    /// Through the rate-aware scheduler.
+    Scheduled,
+    /// Every servo every cycle, packed, each line waiting for the wire: the
+    /// straightforward loop the scheduler replaces.
+    EveryServo,
+}
+
 fn run_rate(
     sim: &Simulator,
     boards: &mut Sv203<SerialPort, StdDelay>,
     hz: u32,
+    output: Output,
 ) -> Result<RateResult, Box<dyn std::error::Error>> {
     let servos = servos();
     let mut scheduler = OutputScheduler::new::<()>(SchedulerConfig::default(), &servos)
@@ -142,8 +162,17 @@ fn run_rate(
         // The loop's real period, so a late cycle earns the wire time it really had.
         let dt = now.duration_since(last).max(period);
         last = now;
-        for line in scheduler.step(dt.as_secs_f64() * 1e6).lines {
-            boards.send_line(&line)?;
+        if output == Output::Scheduled {
+            for line in scheduler.step(dt.as_secs_f64() * 1e6).lines {
+                boards.send_line(&line)?;
+            }
+        } else {
+            let moves: Vec<_> = servos
+                .iter()
+                .enumerate()
+                .map(|(i, &a)| (a, ServoPosition(target(cycle, i))))
+                .collect();
+            boards.move_servos(&moves)?;
         }
         let next = start + period * u32::try_from(asked.len())?;
         std::thread::sleep(next.saturating_duration_since(Instant::now()));
