@@ -94,6 +94,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     sim.stop();
     let _ = std::fs::remove_dir_all(&dir);
+    step_cost()
+}
+
+/// CPU cost of one scheduler step (ten new targets and the packing), in memory.
+fn step_cost() -> Result<(), Box<dyn std::error::Error>> {
+    const STEPS: u64 = 100_000;
+    let servos = servos();
+    let mut scheduler = OutputScheduler::new::<()>(SchedulerConfig::default(), &servos)
+        .map_err(|e| format!("{e:?}"))?;
+    let start = Instant::now();
+    let mut lines = 0;
+    for cycle in 0..STEPS {
+        for (i, &address) in servos.iter().enumerate() {
+            let p = ServoPosition(target(cycle, i));
+            scheduler
+                .set_target::<()>(address, p)
+                .map_err(|e| format!("{e:?}"))?;
+        }
+        lines += scheduler.step(20_000.0).lines.len();
+    }
+    let per_step_us = start.elapsed().as_secs_f64() * 1e6 / STEPS as f64;
+    println!(
+        "scheduler step (10 targets + packing), in memory: {per_step_us:.2} us per step ({lines} lines planned)"
+    );
     Ok(())
 }
 
@@ -154,9 +178,11 @@ fn run_rate(
         let cycle = asked.len() as u64;
         for (i, &address) in servos.iter().enumerate() {
             let p = ServoPosition(target(cycle, i));
-            scheduler
-                .set_target::<()>(address, p)
-                .map_err(|e| format!("{e:?}"))?;
+            if output == Output::Scheduled {
+                scheduler
+                    .set_target::<()>(address, p)
+                    .map_err(|e| format!("{e:?}"))?;
+            }
         }
         asked.push(now);
         // The loop's real period, so a late cycle earns the wire time it really had.
