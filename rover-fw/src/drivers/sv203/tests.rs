@@ -113,7 +113,7 @@ fn moves_that_exceed_one_line_are_split_at_the_twenty_character_limit_each_namin
 }
 
 #[test]
-fn each_line_waits_for_its_own_wire_time_and_the_three_millisecond_gap() {
+fn each_line_waits_for_its_own_wire_time_and_the_board_gap() {
     let mut sv = driver_with_replies(Vec::new());
     sv.move_servo(addr(1, 3), ServoPosition(85)).unwrap();
     let (serial, delay) = sv.release();
