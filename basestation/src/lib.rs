@@ -6,11 +6,13 @@
 //! - [`model`]: the compiled model the search works on.
 //! - [`planner`]: the library API, [`Planner::plan`] with a [`Budget`].
 //! - [`plan`]: the plan output format and its score; [`validate`] checks any plan.
+//! - [`mission_state`]: the state part-way through a plan, to re-plan from.
 //! - [`plot`]: the map and Gantt chart of a plan as SVG.
 
 mod anytime_search;
 pub mod builtin;
 mod emergency;
+pub mod mission_state;
 pub mod model;
 pub mod plan;
 pub mod planner;
@@ -20,10 +22,12 @@ pub mod scenario;
 mod search_state;
 pub mod validate;
 
+pub mod demo;
 pub mod executive;
 pub mod link;
 pub mod mission;
 pub mod mission_log;
+pub mod sim_agent;
 
 pub use plan::{Action, Plan, Score, Unassigned};
 pub use planner::{Branching, Budget, CancelToken, PlanError, PlanOutcome, Planner};

@@ -35,6 +35,38 @@ enum Command {
     /// Built-in scenarios and the scenario generator.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
+    /// Run a mission: listen for agents, plan when the team is complete, execute.
+    Run {
+        /// Mission file (see basestation/examples/mission.toml).
+        #[arg(long)]
+        mission: PathBuf,
+    },
+    /// Run one simulated agent of a mission as its own process.
+    SimAgent {
+        /// Mission file.
+        #[arg(long)]
+        mission: PathBuf,
+        /// Agent id.
+        #[arg(long)]
+        agent: String,
+        /// Executive address to connect to (default: the mission's `listen`).
+        #[arg(long)]
+        connect: Option<std::net::SocketAddr>,
+    },
+    /// Mission logs.
+    #[command(subcommand)]
+    Log(LogCommand),
+    /// Run a whole mission with simulated agents on this machine.
+    Demo(DemoArgs),
+}
+
+#[derive(Subcommand)]
+enum LogCommand {
+    /// Print what happened in a mission log.
+    Summary {
+        /// The MCAP file.
+        file: PathBuf,
+    },
 }
 
 #[derive(clap::Args)]
@@ -97,6 +129,10 @@ fn main() -> anyhow::Result<()> {
         Command::Plan(args) => plan(&args),
         Command::CheckPlan { scenario, plan } => check_plan(&scenario, &plan),
         Command::Scenario(cmd) => scenario_command(cmd),
+        Command::Run { mission } => run_mission(&mission),
+        Command::SimAgent { mission, agent, connect } => sim_agent(&mission, &agent, connect),
+        Command::Log(LogCommand::Summary { file }) => log_summary(&file),
+        Command::Demo(args) => demo(&args),
     }
 }
 
@@ -269,4 +305,125 @@ fn scenario_command(cmd: ScenarioCommand) -> anyhow::Result<()> {
             print(&builtin::generate(&cfg), json)
         }
     }
+}
+
+#[derive(clap::Args)]
+struct DemoArgs {
+    /// Built-in scenario name or scenario file.
+    #[arg(long, default_value = "thesis-base")]
+    scenario: String,
+    /// Seed of the simulated agents and the planner.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Mission clock speed-up of every simulated agent.
+    #[arg(long, default_value_t = 10.0)]
+    speedup: f64,
+    /// Mission time of the astronaut's emergency, s (negative: none).
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
+    emergency_at: f64,
+    /// Write the mission log (MCAP) here.
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Print only the summary, its last line one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")
+}
+
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+fn run_mission(path: &Path) -> anyhow::Result<()> {
+    use basestation::mission::Mission;
+    init_tracing();
+    let mission = Mission::load(path)?;
+    runtime()?.block_on(async {
+        let listener = tokio::net::TcpListener::bind(mission.listen)
+            .await
+            .with_context(|| format!("cannot listen for agents on {}", mission.listen))?;
+        let (log, writer) = match &mission.log {
+            Some(p) => {
+                let (l, w) = basestation::mission_log::MissionLog::create(p)?;
+                (l, Some(w))
+            }
+            None => (basestation::mission_log::MissionLog::disabled(), None),
+        };
+        tracing::info!("listening for agents on {}", mission.listen);
+        let shutdown = async {
+            let _ = tokio::signal::ctrl_c().await;
+        };
+        let summary = basestation::executive::run_mission(&mission, listener, log, shutdown, |obs| {
+            let mut rx = obs.events.subscribe();
+            tokio::spawn(async move {
+                while let Ok(e) = rx.recv().await {
+                    println!("{}", basestation::demo::render(&e));
+                }
+            });
+        })
+        .await?;
+        for line in basestation::demo::summary_lines(&summary) {
+            println!("{line}");
+        }
+        if let Some(w) = writer {
+            w.finish()?;
+        }
+        Ok(())
+    })
+}
+
+fn sim_agent(path: &Path, agent: &str, connect: Option<std::net::SocketAddr>) -> anyhow::Result<()> {
+    init_tracing();
+    let mission = basestation::mission::Mission::load(path)?;
+    let addr = connect.unwrap_or(mission.listen);
+    runtime()?.block_on(async {
+        let stop = async {
+            let _ = tokio::signal::ctrl_c().await;
+        };
+        let exit = basestation::sim_agent::run(&mission, agent, addr, stop).await?;
+        tracing::info!("{agent}: {exit:?}");
+        Ok(())
+    })
+}
+
+fn log_summary(file: &Path) -> anyhow::Result<()> {
+    let summary = basestation::mission_log::summarize_file(file)?;
+    print!("{}", summary.render());
+    Ok(())
+}
+
+fn demo(args: &DemoArgs) -> anyhow::Result<()> {
+    let opts = basestation::demo::DemoOptions {
+        scenario: args.scenario.clone(),
+        seed: args.seed,
+        speedup: args.speedup,
+        emergency_at_s: (args.emergency_at >= 0.0).then_some(args.emergency_at),
+        log: args.log.clone(),
+        verbose: !args.json,
+        wall_limit: Duration::from_secs(300),
+    };
+    if !(opts.speedup.is_finite() && opts.speedup >= 0.1 && opts.speedup <= 1000.0) {
+        bail!("--speedup must be between 0.1 and 1000");
+    }
+    let json = args.json;
+    let summary = runtime()?.block_on(basestation::demo::run_demo(&opts, |line| {
+        if !json {
+            println!("{line}");
+        }
+    }))?;
+    for line in basestation::demo::summary_lines(&summary) {
+        println!("{line}");
+    }
+    if json {
+        println!("{}", basestation::demo::summary_json(&summary));
+    }
+    Ok(())
 }

@@ -561,6 +561,8 @@ impl Executive {
                 });
                 return;
             }
+            let id = self.tasks[task].id.clone();
+            self.event(ExecEvent::ApprovalSkipped { task: id });
         }
         self.mark_done(task);
     }

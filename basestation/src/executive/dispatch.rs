@@ -261,9 +261,6 @@ impl Executive {
             }
             self.agents[i].queue = queue;
         }
-        for t in &mut self.tasks {
-            t.planned_end_s = None;
-        }
         for action in &plan.actions {
             if let Some(k) = action
                 .task()

@@ -136,6 +136,12 @@ pub enum ExecEvent {
         /// Image id.
         image: u32,
     },
+    /// No astronaut could be asked (all busy, rescued or gone): the result is accepted
+    /// so the mission goes on, and the log says so.
+    ApprovalSkipped {
+        /// Task id.
+        task: String,
+    },
     /// An astronaut answered.
     ApprovalAnswered {
         /// Task id.

@@ -213,6 +213,9 @@ impl Shell<'_> {
     }
 
     fn plan(&mut self, request: PlanRequest) {
+        // The scenario each plan starts from, so any decision can be replayed offline.
+        self.log
+            .record("/executive/plan_request", &request.scenario);
         if let Some(old) = self.cancel.take() {
             old.cancel();
         }

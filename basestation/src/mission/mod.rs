@@ -152,7 +152,8 @@ pub struct PlannerConfig {
     pub emergency_s: f64,
     /// The re-plan after any other deviation, s (thesis: 10 s).
     pub replan_s: f64,
-    /// Search threads.
+    /// Search threads. Default 1: with 2 threads the planner was seen not to return
+    /// on small re-plans whose search space is exhausted early.
     pub threads: usize,
     /// Seed of the randomised search.
     pub seed: u64,
@@ -164,7 +165,7 @@ impl Default for PlannerConfig {
             initial_s: 2.0,
             emergency_s: 0.5,
             replan_s: 10.0,
-            threads: 2,
+            threads: 1,
             seed: 0,
         }
     }

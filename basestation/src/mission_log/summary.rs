@@ -59,7 +59,9 @@ pub fn summarize(bytes: &[u8]) -> Result<LogSummary, String> {
         match topic.as_str() {
             "/executive/event" => {
                 if let Some(v) = parsed() {
-                    out.events.push((t_s, v));
+                    // The executive's mission clock, when the event carries it.
+                    let t = v.get("t_s").and_then(Value::as_f64).unwrap_or(t_s);
+                    out.events.push((t, v));
                 }
             }
             "/executive/plan" => out.plans.extend(parsed()),
@@ -122,7 +124,7 @@ fn render_event(e: &Value) -> String {
         .unwrap_or("?")
         .to_string();
     for (k, v) in obj {
-        if k == "kind" {
+        if k == "kind" || k == "t_s" {
             continue;
         }
         let v = match v {

@@ -1,0 +1,267 @@
+//! `basestation demo`: a whole mission on this machine with nothing to install — the
+//! executive, the planner and a simulated agent for every agent of the scenario, over
+//! real loopback sockets. By default the thesis's base case with an astronaut
+//! emergency part-way (thesis 4.2.4).
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use tokio::net::TcpListener;
+
+use crate::builtin;
+use crate::executive::{ExecEvent, MissionSummary, TimedEvent, run_mission};
+use crate::mission::{Mission, SimEvent, SimEventKind};
+use crate::mission_log::MissionLog;
+use crate::scenario::{AgentKind, Scenario};
+use crate::sim_agent;
+
+/// What `demo` runs.
+#[derive(Debug, Clone)]
+pub struct DemoOptions {
+    /// Built-in scenario name or scenario file.
+    pub scenario: String,
+    /// Seed of the simulated agents and the planner.
+    pub seed: u64,
+    /// Mission clock speed-up applied to every simulated agent.
+    pub speedup: f64,
+    /// Mission time of the first astronaut's emergency, s; `None` for none.
+    pub emergency_at_s: Option<f64>,
+    /// Mission log file, if any.
+    pub log: Option<PathBuf>,
+    /// Print every event as it happens.
+    pub verbose: bool,
+    /// Give up after this much wall time.
+    pub wall_limit: Duration,
+}
+
+impl Default for DemoOptions {
+    fn default() -> Self {
+        Self {
+            scenario: "thesis-base".into(),
+            seed: 1,
+            speedup: 10.0,
+            emergency_at_s: Some(20.0),
+            log: None,
+            verbose: true,
+            wall_limit: Duration::from_secs(120),
+        }
+    }
+}
+
+/// Why the demo could not run to its end.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DemoError {
+    /// No such scenario.
+    #[error("no scenario file {0} and no built-in scenario of that name - built-ins are: {names}", names = builtin::NAMES.join(", "))]
+    UnknownScenario(String),
+    /// The scenario file is bad.
+    #[error(transparent)]
+    Scenario(#[from] crate::scenario::ScenarioError),
+    /// Loopback sockets are unavailable.
+    #[error("cannot listen on loopback: {0}")]
+    Listen(std::io::Error),
+    /// The log could not be created.
+    #[error(transparent)]
+    Log(#[from] crate::mission_log::LogError),
+    /// The mission did not end in time.
+    #[error("the mission did not end within {0:?} of wall time")]
+    Timeout(Duration),
+    /// The executive failed.
+    #[error(transparent)]
+    Run(#[from] crate::executive::RunError),
+}
+
+/// The scenario named by `arg`: a built-in, or a file.
+pub fn load_scenario(arg: &str) -> Result<Scenario, DemoError> {
+    if let Some(s) = builtin::scenario(arg) {
+        return Ok(s);
+    }
+    let path = std::path::Path::new(arg);
+    if !path.exists() {
+        return Err(DemoError::UnknownScenario(arg.into()));
+    }
+    Ok(Scenario::load(path)?)
+}
+
+/// The demo's mission: loopback TCP, short planner budgets, the scripted emergency.
+pub fn demo_mission(opts: &DemoOptions, scenario: Scenario) -> Mission {
+    let mut mission = Mission::loopback(scenario, opts.speedup);
+    mission.planner.initial_s = 1.0;
+    mission.planner.replan_s = 1.0;
+    mission.planner.seed = opts.seed;
+    mission.sim.seed = opts.seed;
+    if let (Some(at_s), Some(astronaut)) = (
+        opts.emergency_at_s,
+        mission
+            .scenario
+            .agents
+            .iter()
+            .find(|a| a.kind == AgentKind::Astronaut),
+    ) {
+        mission.sim.events.push(SimEvent {
+            agent: astronaut.id.clone(),
+            at_s,
+            kind: SimEventKind::Emergency,
+        });
+    }
+    mission
+}
+
+/// Runs the demo; progress goes to `out` line by line.
+pub async fn run_demo(
+    opts: &DemoOptions,
+    mut out: impl FnMut(&str),
+) -> Result<MissionSummary, DemoError> {
+    let mission = demo_mission(opts, load_scenario(&opts.scenario)?);
+    out(&format!(
+        "demo: scenario {} ({} agents, {} tasks), speed-up {}x, seed {}",
+        mission.scenario.name,
+        mission.scenario.agents.len(),
+        mission.scenario.tasks.len(),
+        opts.speedup,
+        opts.seed
+    ));
+    run_with_sim_agents(&mission, opts.log.as_deref(), opts.wall_limit, |e| {
+        if opts.verbose
+            || !matches!(
+                e.event,
+                ExecEvent::Dispatched { .. } | ExecEvent::Arrived { .. }
+            )
+        {
+            out(&render(e));
+        }
+    })
+    .await
+}
+
+/// Runs `mission` with a simulated agent for each of its agents over loopback TCP,
+/// handing every event to `on_event`.
+pub async fn run_with_sim_agents(
+    mission: &Mission,
+    log_path: Option<&std::path::Path>,
+    wall_limit: Duration,
+    mut on_event: impl FnMut(&TimedEvent),
+) -> Result<MissionSummary, DemoError> {
+    let listener = TcpListener::bind(("127.0.0.1", 0))
+        .await
+        .map_err(DemoError::Listen)?;
+    let addr = listener.local_addr().map_err(DemoError::Listen)?;
+    let (log, writer) = match log_path {
+        Some(p) => {
+            let (l, w) = MissionLog::create(p)?;
+            (l, Some(w))
+        }
+        None => (MissionLog::disabled(), None),
+    };
+    let (events_tx, mut events_rx) = tokio::sync::mpsc::unbounded_channel();
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let mut agents = Vec::new();
+    for a in &mission.scenario.agents {
+        let (m, id, mut stop) = (mission.clone(), a.id.clone(), stop_rx.clone());
+        agents.push(tokio::spawn(async move {
+            sim_agent::run(&m, &id, addr, async move {
+                let _ = stop.changed().await;
+            })
+            .await
+        }));
+    }
+    let run = run_mission(
+        mission,
+        listener,
+        log.clone(),
+        std::future::pending(),
+        |obs| {
+            let mut rx = obs.events.subscribe();
+            tokio::spawn(async move {
+                while let Ok(e) = rx.recv().await {
+                    if events_tx.send(e).is_err() {
+                        break;
+                    }
+                }
+            });
+        },
+    );
+    tokio::pin!(run);
+    let deadline = tokio::time::sleep(wall_limit);
+    tokio::pin!(deadline);
+    let result = loop {
+        tokio::select! {
+            r = &mut run => break r.map_err(DemoError::from),
+            Some(e) = events_rx.recv() => on_event(&e),
+            () = &mut deadline => break Err(DemoError::Timeout(wall_limit)),
+        }
+    };
+    while let Ok(e) = events_rx.try_recv() {
+        on_event(&e);
+    }
+    let _ = stop_tx.send(true);
+    for a in agents {
+        let _ = a.await;
+    }
+    drop(log);
+    if let Some(w) = writer {
+        w.finish()?;
+    }
+    result
+}
+
+/// One event as a terminal line.
+pub fn render(e: &TimedEvent) -> String {
+    let what = match &e.event {
+        ExecEvent::PlanStarted { reason, budget_s } => {
+            format!("planning ({reason:?}, {budget_s} s budget)")
+        }
+        ExecEvent::PlanApplied {
+            reason,
+            tasks,
+            makespan_s,
+            planning_ms,
+        } => {
+            format!(
+                "plan ({reason:?}): {tasks} tasks, makespan {makespan_s:.1} s, found in {planning_ms:.0} ms"
+            )
+        }
+        ExecEvent::Dispatched { agent, command, .. } => format!("{agent}: {command}"),
+        ExecEvent::HelperSent {
+            agent,
+            target,
+            latency_ms,
+        } => {
+            format!("{agent} sent to {target} ({latency_ms:.1} ms after the help message)")
+        }
+        other => serde_json::to_string(other).unwrap_or_default(),
+    };
+    format!("[{:>7.1} s] {what}", e.t_s)
+}
+
+/// The summary lines that end the demo.
+pub fn summary_lines(s: &MissionSummary) -> Vec<String> {
+    let mut lines = vec![
+        format!("tasks done: {} of {}", s.tasks_done, s.tasks_total),
+        format!(
+            "makespan: planned {:.1} s, actual {:.1} s",
+            s.planned_makespan_s, s.actual_makespan_s
+        ),
+        format!("re-plans: {}", s.replans),
+    ];
+    for (reason, budget) in &s.replan_budgets {
+        lines.push(format!("  {reason:?} with a {budget} s budget"));
+    }
+    if !s.abandoned.is_empty() {
+        lines.push(format!("given up: {}", s.abandoned.join(", ")));
+    }
+    lines
+}
+
+/// The `--json` last line.
+pub fn summary_json(s: &MissionSummary) -> String {
+    serde_json::json!({
+        "tasks_done": s.tasks_done,
+        "tasks_total": s.tasks_total,
+        "planned_makespan_s": s.planned_makespan_s,
+        "actual_makespan_s": s.actual_makespan_s,
+        "replans": s.replans,
+    })
+    .to_string()
+}
