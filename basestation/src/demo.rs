@@ -141,11 +141,22 @@ pub async fn run_with_sim_agents(
     mission: &Mission,
     log_path: Option<&std::path::Path>,
     wall_limit: Duration,
-    mut on_event: impl FnMut(&TimedEvent),
+    on_event: impl FnMut(&TimedEvent),
 ) -> Result<MissionSummary, DemoError> {
     let listener = TcpListener::bind(("127.0.0.1", 0))
         .await
         .map_err(DemoError::Listen)?;
+    run_with_sim_agents_on(listener, mission, log_path, wall_limit, on_event).await
+}
+
+/// [`run_with_sim_agents`] on a listener the caller bound (to know its address).
+pub async fn run_with_sim_agents_on(
+    listener: TcpListener,
+    mission: &Mission,
+    log_path: Option<&std::path::Path>,
+    wall_limit: Duration,
+    mut on_event: impl FnMut(&TimedEvent),
+) -> Result<MissionSummary, DemoError> {
     let addr = listener.local_addr().map_err(DemoError::Listen)?;
     let (log, writer) = match log_path {
         Some(p) => {

@@ -9,3 +9,6 @@ mod drivers_gx1;
 mod drivers_harness;
 mod drivers_sv203;
 mod nav_drive;
+mod executive_harness;
+mod executive_links;
+mod executive_missions;
