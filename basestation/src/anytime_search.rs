@@ -74,13 +74,15 @@ pub(crate) struct Worker<'s, 'a> {
     unflushed: u64,
     partial_plans: u64,
     interleave: bool,
+    max_width: usize,
     levels: Vec<Vec<Child>>,
     dive_children: Vec<Child>,
 }
 
 impl<'s, 'a> Worker<'s, 'a> {
-    /// A worker; `interleave` mixes dives into the walk (single-worker mode).
-    pub fn new(shared: &'s Shared<'a>, seed: u64, interleave: bool) -> Self {
+    /// A worker; `interleave` mixes dives into the walk (single-worker mode), and no
+    /// dive branches wider than `max_width`.
+    pub fn new(shared: &'s Shared<'a>, seed: u64, interleave: bool, max_width: usize) -> Self {
         Worker {
             shared,
             rng: SplitMix64::new(seed),
@@ -89,6 +91,7 @@ impl<'s, 'a> Worker<'s, 'a> {
             unflushed: 0,
             partial_plans: 0,
             interleave,
+            max_width: max_width.max(1),
             levels: Vec::new(),
             dive_children: Vec::new(),
         }
@@ -108,26 +111,16 @@ impl<'s, 'a> Worker<'s, 'a> {
                 self.shared.stop.store(true, Ordering::Relaxed);
             }
         }
-        self.finish();
     }
 
     /// Dives until time is up; the width follows the walk's, doubled.
-    pub fn run_dives(mut self, max_width: usize) {
+    pub fn run_dives(mut self) {
         loop {
             let now = self.shared.width_now.load(Ordering::Relaxed);
-            let w = (now * 2).clamp(2, max_width.max(1));
-            if self.dive(w) {
+            if self.dive(self.dive_width(now)) {
                 break;
             }
         }
-        self.finish();
-    }
-
-    fn finish(&mut self) {
-        self.flush();
-        self.shared.partial_plans.fetch_add(self.partial_plans, Ordering::Relaxed);
-        self.shared.running.fetch_sub(1, Ordering::AcqRel);
-        self.shared.improved.notify_all();
     }
 
     fn flush(&mut self) {
@@ -263,17 +256,32 @@ impl<'s, 'a> Worker<'s, 'a> {
     /// A burst of dives inside the walk; true when the search must stop.
     fn dive_burst(&mut self, width: usize) -> bool {
         let until = self.expansions + DIVE_BURST;
-        while self.expansions < until {
-            if self.dive(width.saturating_mul(2).max(2)) {
+        // Bounded by dives too, since a pruned dive expands nothing.
+        for _ in 0..DIVE_BURST {
+            if self.expansions >= until {
+                break;
+            }
+            if self.dive(self.dive_width(width)) {
                 return true;
             }
         }
         false
     }
 
+    /// Dives look a little wider than the walk, within the budget's branching factor.
+    fn dive_width(&self, walk_width: usize) -> usize {
+        walk_width.saturating_mul(2).max(2).min(self.max_width)
+    }
+
     /// One randomised dive from a random root to a leaf; true when the search must stop.
     fn dive(&mut self, width: usize) -> bool {
         let shared = self.shared;
+        // A dive pruned at its root expands nothing, so the stop flag is read here
+        // too: otherwise a worker could dive forever once the walk has finished.
+        if shared.stop.load(Ordering::Relaxed) || Instant::now() >= shared.deadline {
+            shared.stop.store(true, Ordering::Relaxed);
+            return true;
+        }
         let root = self.rng.below(shared.roots.len());
         let mut state = SearchState::new(shared.model, &shared.roots[root]);
         let mut children = std::mem::take(&mut self.dive_children);
@@ -298,5 +306,16 @@ impl<'s, 'a> Worker<'s, 'a> {
         };
         self.dive_children = children;
         stop
+    }
+}
+
+impl Drop for Worker<'_, '_> {
+    /// Hands in the counts and signs off, even when the worker unwinds, so the caller
+    /// waiting in `report_improvements` never waits for a worker that is gone.
+    fn drop(&mut self) {
+        self.flush();
+        self.shared.partial_plans.fetch_add(self.partial_plans, Ordering::Relaxed);
+        self.shared.running.fetch_sub(1, Ordering::AcqRel);
+        self.shared.improved.notify_all();
     }
 }

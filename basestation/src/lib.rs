@@ -6,11 +6,13 @@
 //! - [`model`]: the compiled model the search works on.
 //! - [`planner`]: the library API, [`Planner::plan`] with a [`Budget`].
 //! - [`plan`]: the plan output format and its score; [`validate`] checks any plan.
+//! - [`mission_state`]: the state part-way through a plan, to re-plan from.
 //! - [`plot`]: the map and Gantt chart of a plan as SVG.
 
 mod anytime_search;
 pub mod builtin;
 mod emergency;
+pub mod mission_state;
 pub mod model;
 pub mod plan;
 pub mod planner;

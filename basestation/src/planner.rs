@@ -158,10 +158,10 @@ impl Planner {
         std::thread::scope(|scope| {
             let shared = &shared;
             let widths = &widths;
-            scope.spawn(move || Worker::new(shared, budget.seed, threads == 1).run_walk(widths));
+            scope.spawn(move || Worker::new(shared, budget.seed, threads == 1, max_width).run_walk(widths));
             for i in 1..threads {
                 let seed = budget.seed.wrapping_add(i as u64);
-                scope.spawn(move || Worker::new(shared, seed, false).run_dives(max_width));
+                scope.spawn(move || Worker::new(shared, seed, false, max_width).run_dives());
             }
             report_improvements(shared, &roots, &stats, &mut on_improve);
         });

@@ -96,7 +96,7 @@ pub(crate) struct SearchState<'m> {
     makespan: f64,
     last: Option<(f64, usize)>,
     ready: Vec<(usize, f64)>,
-    per_agent: Vec<(f64, Child)>,
+    closest: Vec<(f64, usize)>,
 }
 
 impl<'m> SearchState<'m> {
@@ -115,7 +115,7 @@ impl<'m> SearchState<'m> {
             makespan: root.makespan,
             last: None,
             ready: Vec::with_capacity(model.tasks.len()),
-            per_agent: Vec::new(),
+            closest: Vec::new(),
         }
     }
 
@@ -178,7 +178,11 @@ impl<'m> SearchState<'m> {
     /// The applicable next steps, best g first, for a branching factor of `width`.
     ///
     /// Branching control (thesis 3.3.2): for each agent only the `width` closest
-    /// applicable tasks are kept, with every minimal coalition of that agent for them.
+    /// applicable tasks are kept (applicable: its `after` tasks are done, the agent can
+    /// afford to go there and do it, and it belongs to a coalition of agents still
+    /// active), each with every minimal coalition of that agent for it. Steps out of
+    /// canonical order are dropped after that choice, so the order never changes which
+    /// tasks count as closest.
     pub fn children(&mut self, width: usize, out: &mut Vec<Child>) {
         out.clear();
         self.collect_ready();
@@ -186,39 +190,35 @@ impl<'m> SearchState<'m> {
         for a in members(self.active) {
             let here = self.timelines[a];
             let agent = &model.agents[a];
-            self.per_agent.clear();
-            for &(t, pred_end) in &self.ready {
+            self.closest.clear();
+            for (k, &(t, _)) in self.ready.iter().enumerate() {
                 let task = &model.tasks[t];
                 let d = here.pos.distance(task.position);
-                if here.energy_left + ENERGY_EPS < agent.travel_energy(d) + task.energy {
-                    continue;
+                let affordable = here.energy_left + ENERGY_EPS >= agent.travel_energy(d) + task.energy;
+                let has_coalition =
+                    task.coalitions.iter().any(|&c| c & (1 << a) != 0 && c & !self.active == 0);
+                if affordable && has_coalition {
+                    self.closest.push((d, k));
                 }
-                for &c in &task.coalitions {
+            }
+            if self.closest.len() > width {
+                self.closest
+                    .select_nth_unstable_by(width, |x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+                self.closest.truncate(width);
+            }
+            for i in 0..self.closest.len() {
+                let (t, pred_end) = self.ready[self.closest[i].1];
+                for &c in &model.tasks[t].coalitions {
                     if c & (1 << a) == 0 || c & !self.active != 0 {
                         continue;
                     }
+                    let dup = out.iter().any(|o| o.task == t && o.coalition == c);
+                    if dup {
+                        continue;
+                    }
                     if let Some(child) = self.evaluate(t, c, pred_end) {
-                        self.per_agent.push((d, child));
+                        out.push(child);
                     }
-                }
-            }
-            self.per_agent
-                .sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.task.cmp(&y.1.task)));
-            let mut distinct = 0;
-            let mut last_task = usize::MAX;
-            for &(_, child) in &self.per_agent {
-                if child.task != last_task {
-                    distinct += 1;
-                    last_task = child.task;
-                    if distinct > width {
-                        break;
-                    }
-                }
-                let dup = out
-                    .iter()
-                    .any(|o| o.task == child.task && o.coalition == child.coalition);
-                if !dup {
-                    out.push(child);
                 }
             }
         }

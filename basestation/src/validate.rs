@@ -140,10 +140,12 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
     }
     for (h, help) in model.help.iter().enumerate() {
         if help.need == Need::Emergency && !served[h] {
-            errs.push(format!(
-                "the emergency of \"{}\" is not served by any rescue action",
-                model.agents[help.astronaut].id
-            ));
+            if let Some(r) = possible_rescuer(model, help.astronaut) {
+                errs.push(format!(
+                    "the emergency of \"{}\" is not served by any rescue action, though \"{r}\" could reach it",
+                    model.agents[help.astronaut].id
+                ));
+            }
         }
     }
     for (i, r) in agents.iter().enumerate() {
@@ -166,6 +168,19 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
     } else {
         Err(errs)
     }
+}
+
+/// An enabled agent with life support that has the energy to reach `astronaut`.
+fn possible_rescuer(model: &Model, astronaut: usize) -> Option<&str> {
+    let target = model.agents[astronaut].start;
+    model
+        .agents
+        .iter()
+        .enumerate()
+        .filter(|&(i, a)| i != astronaut && a.life_support && !a.disabled)
+        .filter(|&(i, _)| !model.help.iter().any(|h| h.astronaut == i && h.need == Need::Emergency))
+        .find(|(_, a)| a.travel_energy(a.start.distance(target)) <= a.energy + ENERGY_TOL)
+        .map(|(_, a)| a.id.as_str())
 }
 
 fn describe(action: &Action) -> String {

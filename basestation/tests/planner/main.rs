@@ -1,0 +1,27 @@
+//! Integration tests of the planner: optimality against an exhaustive solver, property
+//! tests over random scenarios, the thesis's cases, emergencies and the command line.
+
+mod cli;
+mod emergency;
+mod exhaustive;
+mod optimality;
+mod properties;
+mod scenario_files;
+
+use std::time::Duration;
+
+use basestation::{Branching, Budget, CancelToken, Plan, Planner, Scenario};
+
+/// Plans with one thread until the search is exhausted (or `secs` pass).
+pub fn plan_exhaustively(s: &Scenario, branching: Branching, secs: u64) -> Plan {
+    let budget = Budget {
+        time_limit: Duration::from_secs(secs),
+        branching,
+        seed: 1,
+        threads: 1,
+        max_expansions: None,
+    };
+    Planner::plan(s, &budget, &CancelToken::new(), |_| {})
+        .expect("test scenarios are valid")
+        .plan
+}

@@ -1,0 +1,91 @@
+//! The planner with enough time finds the exhaustive optimum; the thesis's two-rover
+//! case shows what the branching factor does.
+
+use basestation::builtin;
+use basestation::model::Model;
+use basestation::scenario::Scenario;
+use basestation::validate::check_plan;
+use basestation::{Branching, Plan};
+use proptest::prelude::*;
+
+use super::exhaustive::optimum;
+use super::plan_exhaustively;
+use super::properties::small_scenario;
+
+fn assert_optimal(s: &Scenario, plan: &Plan) {
+    let model = Model::new(s).unwrap();
+    let (value, makespan) = optimum(&model);
+    assert!(plan.exhausted, "{}: search did not finish", s.name);
+    assert!((plan.value - value).abs() < 1e-9, "{}: value {} vs optimum {value}", s.name, plan.value);
+    assert!(
+        (plan.makespan_s - makespan).abs() < 1e-5,
+        "{}: makespan {} vs optimum {makespan}",
+        s.name,
+        plan.makespan_s
+    );
+    check_plan(&model, plan).unwrap();
+}
+
+#[test]
+fn branching_one_gives_the_poor_two_rover_plan_and_two_the_optimal_one() {
+    let s = builtin::scenario("thesis-two-rovers").unwrap();
+    let narrow = plan_exhaustively(&s, Branching::Fixed(1), 5);
+    let wide = plan_exhaustively(&s, Branching::Fixed(2), 5);
+    assert_eq!((narrow.tasks_done, wide.tasks_done), (3, 3));
+    assert!(narrow.exhausted && wide.exhausted);
+    assert!(
+        narrow.makespan_s > wide.makespan_s + 5.0,
+        "branching 1: {} s, branching 2: {} s",
+        narrow.makespan_s,
+        wide.makespan_s
+    );
+    assert_optimal(&s, &wide);
+    // The good plan: one rover does both near tasks, the other goes straight out.
+    let far_task_by = wide
+        .actions
+        .iter()
+        .find(|a| a.task() == Some("drill_c"))
+        .map(|a| a.agents().to_vec())
+        .unwrap();
+    let near_by: Vec<Vec<String>> = wide
+        .actions
+        .iter()
+        .filter(|a| matches!(a.task(), Some("drill_a" | "drill_b")))
+        .map(|a| a.agents().to_vec())
+        .collect();
+    assert_eq!(near_by[0], near_by[1]);
+    assert_ne!(near_by[0], far_task_by);
+}
+
+#[test]
+fn the_base_case_and_the_field_case_are_planned_optimally() {
+    for name in ["thesis-base", "field-7"] {
+        let s = builtin::scenario(name).unwrap();
+        let plan = plan_exhaustively(&s, Branching::Widening { max: usize::MAX }, 20);
+        assert_eq!(plan.tasks_done, s.tasks.len(), "{name}");
+        assert_optimal(&s, &plan);
+    }
+}
+
+#[test]
+fn a_nine_task_energy_limited_case_matches_the_exhaustive_optimum() {
+    let mut s = builtin::generate(&builtin::GeneratorConfig {
+        side_m: 40.0,
+        energy: 60.0,
+        ..builtin::GeneratorConfig::thesis_kind("nine", 9, 99)
+    });
+    s.agents.truncate(3);
+    let plan = plan_exhaustively(&s, Branching::Widening { max: usize::MAX }, 25);
+    assert!(plan.tasks_done < 9, "the case should be energy-limited");
+    assert_optimal(&s, &plan);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    #[test]
+    fn the_planner_finds_the_optimum_of_small_random_cases(s in small_scenario(6, false)) {
+        let plan = plan_exhaustively(&s, Branching::Widening { max: usize::MAX }, 10);
+        assert_optimal(&s, &plan);
+    }
+}

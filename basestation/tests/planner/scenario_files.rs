@@ -1,0 +1,105 @@
+//! Loading scenario files: both formats, and errors that name the file, entry and rule.
+
+use std::path::PathBuf;
+
+use basestation::builtin;
+use basestation::scenario::{Scenario, ScenarioError};
+
+fn temp_file(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("basestation-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+const GOOD: &str = r#"
+name = "hand-written"
+
+[[agent]]
+id = "astronaut0"
+kind = "astronaut"
+position = [0.0, 0.0]
+speed = 3.0
+energy = 400.0
+energy_per_meter = 1.0
+competences = ["GRABBING", "ROCK_RECOGNITION"]
+life_support = true
+
+[[task]]
+id = "t0"
+type = "ROCK_SAMPLING"
+position = [12.5, -3.0]
+competences = ["GRABBING"]
+duration = 5.0
+energy = 10.0
+
+[[task]]
+id = "t1"
+type = "TAKE_PICTURE"
+position = [1.0, 1.0]
+duration = 2.0
+energy = 1.0
+after = ["t0"]
+value = 2.5
+
+[state]
+done = ["t0"]
+"#;
+
+#[test]
+fn a_toml_file_and_its_json_twin_load_to_the_same_scenario() {
+    let toml_path = temp_file("good.toml", GOOD);
+    let from_toml = Scenario::load(&toml_path).unwrap();
+    assert_eq!(from_toml.tasks[1].value, 2.5);
+    assert_eq!(from_toml.tasks[0].value, 1.0, "value defaults to 1.0");
+    assert_eq!(from_toml.state.done, vec!["t0".to_string()]);
+    let json_path = temp_file("good.json", &serde_json::to_string(&from_toml).unwrap());
+    assert_eq!(Scenario::load(&json_path).unwrap(), from_toml);
+}
+
+#[test]
+fn every_broken_rule_is_reported_with_the_file_and_the_entry() {
+    let bad = GOOD
+        .replace("speed = 3.0", "speed = -1.0")
+        .replace("after = [\"t0\"]", "after = [\"t9\"]")
+        .replace("done = [\"t0\"]", "done = [\"t0\"]\ndisabled = [\"rover7\"]");
+    let path = temp_file("bad.toml", &bad);
+    let err = Scenario::load(&path).unwrap_err();
+    let text = err.to_string();
+    assert!(text.starts_with(&path.display().to_string()), "{text}");
+    let ScenarioError::Invalid { violations, .. } = err else { panic!("{text}") };
+    let found: Vec<(String, String)> = violations.into_iter().map(|v| (v.entry, v.rule)).collect();
+    assert_eq!(found.len(), 3, "{found:?}");
+    assert_eq!(found[0].0, "agent \"astronaut0\"");
+    assert!(found[0].1.contains("speed must be a number > 0"));
+    assert_eq!(found[1].0, "task \"t1\"");
+    assert!(found[1].1.contains("unknown task \"t9\""));
+    assert!(found[2].1.contains("unknown agent \"rover7\""));
+}
+
+#[test]
+fn cycles_duplicates_and_unknown_kinds_are_rejected() {
+    let mut s = builtin::scenario("thesis-base").unwrap();
+    for (from, to) in [(0, 1), (1, 2), (2, 0)] {
+        let id = s.tasks[to].id.clone();
+        s.tasks[from].after.push(id);
+    }
+    let twin = s.agents[1].id.clone();
+    s.agents[2].id = twin;
+    let rules: Vec<String> = s.violations().into_iter().map(|v| v.rule).collect();
+    assert!(rules.iter().any(|r| r.contains("cycle: t0 -> t1 -> t2 -> t0")), "{rules:?}");
+    assert!(rules.iter().any(|r| r.contains("ids must be unique")), "{rules:?}");
+    let text = GOOD.replace("kind = \"astronaut\"", "kind = \"robot\"");
+    let err = Scenario::from_toml_str(&text, "kinds.toml").unwrap_err().to_string();
+    assert!(err.starts_with("kinds.toml: not a valid scenario") && err.contains("robot"), "{err}");
+}
+
+#[test]
+fn a_missing_file_or_an_unknown_extension_says_what_to_do() {
+    let missing = Scenario::load(std::path::Path::new("no/such/file.toml")).unwrap_err();
+    assert!(missing.to_string().contains("cannot read scenario file no/such/file.toml"));
+    let path = temp_file("scenario.yaml", GOOD);
+    let err = Scenario::load(&path).unwrap_err().to_string();
+    assert!(err.contains("name the file *.toml or *.json"), "{err}");
+}
