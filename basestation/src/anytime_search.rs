@@ -61,7 +61,9 @@ pub(crate) struct Shared<'a> {
 fn better(value: f64, makespan: f64, than: Option<(f64, f64)>) -> bool {
     match than {
         None => true,
-        Some((bv, bm)) => value > bv + VALUE_EPS || (value >= bv - VALUE_EPS && makespan < bm - TIME_EPS),
+        Some((bv, bm)) => {
+            value > bv + VALUE_EPS || (value >= bv - VALUE_EPS && makespan < bm - TIME_EPS)
+        }
     }
 }
 
@@ -124,7 +126,9 @@ impl<'s, 'a> Worker<'s, 'a> {
     }
 
     fn flush(&mut self) {
-        self.shared.expansions.fetch_add(self.unflushed, Ordering::Relaxed);
+        self.shared
+            .expansions
+            .fetch_add(self.unflushed, Ordering::Relaxed);
         self.unflushed = 0;
     }
 
@@ -132,11 +136,11 @@ impl<'s, 'a> Worker<'s, 'a> {
     fn tick(&mut self) -> bool {
         self.expansions += 1;
         self.unflushed += 1;
-        if self.expansions % CHECK_EVERY != 0 {
+        if !self.expansions.is_multiple_of(CHECK_EVERY) {
             return false;
         }
         self.flush();
-        if self.expansions % SYNC_EVERY == 0 {
+        if self.expansions.is_multiple_of(SYNC_EVERY) {
             self.sync_best();
         }
         let s = self.shared;
@@ -150,12 +154,13 @@ impl<'s, 'a> Worker<'s, 'a> {
     }
 
     fn sync_best(&mut self) {
-        if let Ok(guard) = self.shared.best.lock() {
-            if let Some(b) = guard.as_ref() {
-                if better(b.value, b.makespan, self.best) {
-                    self.best = Some((b.value, b.makespan));
-                }
-            }
+        let Ok(guard) = self.shared.best.lock() else {
+            return;
+        };
+        if let Some(b) = guard.as_ref()
+            && better(b.value, b.makespan, self.best)
+        {
+            self.best = Some((b.value, b.makespan));
         }
     }
 
@@ -166,7 +171,9 @@ impl<'s, 'a> Worker<'s, 'a> {
             return;
         }
         self.best = Some((v, m));
-        let Ok(mut guard) = self.shared.best.lock() else { return };
+        let Ok(mut guard) = self.shared.best.lock() else {
+            return;
+        };
         let shared_best = guard.as_ref().map(|b| (b.value, b.makespan));
         if better(v, m, shared_best) {
             let version = guard.as_ref().map_or(1, |b| b.version + 1);
@@ -184,7 +191,9 @@ impl<'s, 'a> Worker<'s, 'a> {
 
     /// True when no completion of `state` can beat the best plan so far.
     fn hopeless(&self, state: &SearchState<'_>) -> bool {
-        let Some((bv, bm)) = self.best else { return false };
+        let Some((bv, bm)) = self.best else {
+            return false;
+        };
         let (ub, lb) = state.bound();
         ub < bv - VALUE_EPS || (ub <= bv + VALUE_EPS && lb >= bm - TIME_EPS)
     }
@@ -230,7 +239,10 @@ impl<'s, 'a> Worker<'s, 'a> {
             } else {
                 state.undo();
             }
-            if self.interleave && self.expansions % WALK_SLICE == 0 && self.dive_burst(width) {
+            if self.interleave
+                && self.expansions.is_multiple_of(WALK_SLICE)
+                && self.dive_burst(width)
+            {
                 return false;
             }
         }
@@ -314,7 +326,9 @@ impl Drop for Worker<'_, '_> {
     /// waiting in `report_improvements` never waits for a worker that is gone.
     fn drop(&mut self) {
         self.flush();
-        self.shared.partial_plans.fetch_add(self.partial_plans, Ordering::Relaxed);
+        self.shared
+            .partial_plans
+            .fetch_add(self.partial_plans, Ordering::Relaxed);
         self.shared.running.fetch_sub(1, Ordering::AcqRel);
         self.shared.improved.notify_all();
     }

@@ -10,16 +10,28 @@ use crate::rng::SplitMix64;
 use crate::scenario::{AgentKind, AgentSpec, MissionState, Scenario, TaskSpec};
 
 /// Names of the built-in scenarios, as `basestation scenario list` prints them.
-pub const NAMES: [&str; 5] = ["thesis-base", "thesis-two-rovers", "thesis-24", "thesis-100", "field-7"];
+pub const NAMES: [&str; 5] = [
+    "thesis-base",
+    "thesis-two-rovers",
+    "thesis-24",
+    "thesis-100",
+    "field-7",
+];
 
 /// One line per built-in scenario, for `scenario list`.
 pub fn describe(name: &str) -> Option<&'static str> {
     Some(match name {
-        "thesis-base" => "thesis 4.2.1.1: 1 astronaut + 3 rovers (Table 4.4), 6 tasks of Table 4.5 over 10 locations",
-        "thesis-two-rovers" => "thesis 4.2.1.2: 2 rovers, 3 drilling tasks; branching 1 gives the poor plan, 2 the good one",
+        "thesis-base" => {
+            "thesis 4.2.1.1: 1 astronaut + 3 rovers (Table 4.4), 6 tasks of Table 4.5 over 10 locations"
+        }
+        "thesis-two-rovers" => {
+            "thesis 4.2.1.2: 2 rovers, 3 drilling tasks; branching 1 gives the poor plan, 2 the good one"
+        }
         "thesis-24" => "thesis 4.2.3: 24 tasks, energy-limited so not every task can be done",
         "thesis-100" => "thesis 4.2.2: 100 tasks, energy-limited",
-        "field-7" => "thesis 7.3: lab rover, astronaut and 2 simulated rovers, 7 tasks, one collaborative rock sample",
+        "field-7" => {
+            "thesis 7.3: lab rover, astronaut and 2 simulated rovers, 7 tasks, one collaborative rock sample"
+        }
         _ => return None,
     })
 }
@@ -80,7 +92,9 @@ impl TaskType {
     fn spec(self) -> (&'static str, &'static [&'static str], f64, f64, bool) {
         match self {
             TaskType::TakePicture => ("TAKE_PICTURE", &["TAKING_PICTURE"], 2.0, 2.0, false),
-            TaskType::TakePictureApproval => ("TAKE_PICTURE_APPROVAL", &["TAKING_PICTURE"], 3.0, 2.0, true),
+            TaskType::TakePictureApproval => {
+                ("TAKE_PICTURE_APPROVAL", &["TAKING_PICTURE"], 3.0, 2.0, true)
+            }
             TaskType::RockSampling => (
                 "ROCK_SAMPLING",
                 &["ROCK_RECOGNITION", "GRABBING", "STORAGE"],
@@ -88,7 +102,13 @@ impl TaskType {
                 5.0,
                 false,
             ),
-            TaskType::WaterTest => ("WATER_TEST", &["ROCK_RECOGNITION", "WATER_ANALYSIS"], 5.0, 4.0, false),
+            TaskType::WaterTest => (
+                "WATER_TEST",
+                &["ROCK_RECOGNITION", "WATER_ANALYSIS"],
+                5.0,
+                4.0,
+                false,
+            ),
             TaskType::DrillRock => ("DRILL_ROCK", &["DRILLING"], 7.0, 8.0, false),
         }
     }
@@ -130,7 +150,14 @@ impl GeneratorConfig {
     }
 }
 
-fn agent(id: &str, kind: AgentKind, position: [f64; 2], speed: f64, energy: f64, comps: &[&str]) -> AgentSpec {
+fn agent(
+    id: &str,
+    kind: AgentKind,
+    position: [f64; 2],
+    speed: f64,
+    energy: f64,
+    comps: &[&str],
+) -> AgentSpec {
     AgentSpec {
         id: id.to_string(),
         kind,
@@ -161,12 +188,45 @@ fn task(id: String, ty: TaskType, position: [f64; 2]) -> TaskSpec {
 
 /// The thesis's team (Table 4.4) around the base at the origin.
 fn thesis_team(rng: &mut SplitMix64, energy: f64) -> Vec<AgentSpec> {
-    let mut near_base = || [round(rng.range_f64(-10.0, 10.0)), round(rng.range_f64(-10.0, 10.0))];
+    let mut near_base = || {
+        [
+            round(rng.range_f64(-10.0, 10.0)),
+            round(rng.range_f64(-10.0, 10.0)),
+        ]
+    };
     vec![
-        agent("astronaut0", AgentKind::Astronaut, near_base(), 3.0, energy, &["GRABBING", "ROCK_RECOGNITION"]),
-        agent("rover1", AgentKind::Rover, near_base(), 3.0, energy, &["TAKING_PICTURE", "STORAGE", "WATER_ANALYSIS"]),
-        agent("rover2", AgentKind::Rover, near_base(), 3.0, energy, &["DRILLING", "STORAGE", "ROCK_RECOGNITION"]),
-        agent("rover3", AgentKind::Rover, near_base(), 3.0, energy, &["DRILLING", "TAKING_PICTURE", "WATER_ANALYSIS"]),
+        agent(
+            "astronaut0",
+            AgentKind::Astronaut,
+            near_base(),
+            3.0,
+            energy,
+            &["GRABBING", "ROCK_RECOGNITION"],
+        ),
+        agent(
+            "rover1",
+            AgentKind::Rover,
+            near_base(),
+            3.0,
+            energy,
+            &["TAKING_PICTURE", "STORAGE", "WATER_ANALYSIS"],
+        ),
+        agent(
+            "rover2",
+            AgentKind::Rover,
+            near_base(),
+            3.0,
+            energy,
+            &["DRILLING", "STORAGE", "ROCK_RECOGNITION"],
+        ),
+        agent(
+            "rover3",
+            AgentKind::Rover,
+            near_base(),
+            3.0,
+            energy,
+            &["DRILLING", "TAKING_PICTURE", "WATER_ANALYSIS"],
+        ),
     ]
 }
 
@@ -186,11 +246,15 @@ pub fn generate(cfg: &GeneratorConfig) -> Scenario {
             Some(types) => types[i % types.len().max(1)],
             None => TaskType::ALL[rng.below(TaskType::ALL.len())],
         };
-        let pos = [round(rng.range_f64(-half, half)), round(rng.range_f64(-half, half))];
+        let pos = [
+            round(rng.range_f64(-half, half)),
+            round(rng.range_f64(-half, half)),
+        ];
         let mut t = task(format!("t{i}"), ty, pos);
         if ty == TaskType::WaterTest && rng.next_f64() < cfg.precedence_probability {
             // Thesis 3.3.2: "a rock sample ... must be completed before a water test".
-            let samples: Vec<&TaskSpec> = tasks.iter().filter(|t| t.kind == "ROCK_SAMPLING").collect();
+            let samples: Vec<&TaskSpec> =
+                tasks.iter().filter(|t| t.kind == "ROCK_SAMPLING").collect();
             if !samples.is_empty() {
                 t.after.push(samples[rng.below(samples.len())].id.clone());
             }
@@ -233,10 +297,38 @@ fn two_rovers() -> Scenario {
 /// Speeds and durations are the field values, not the sped-up simulation's.
 fn field_7() -> Scenario {
     let mut agents = vec![
-        agent("astronaut0", AgentKind::Astronaut, [0.0, 0.0], 1.0, 300.0, &["ROCK_RECOGNITION", "GRABBING"]),
-        agent("lab_rover", AgentKind::Rover, [1.0, 0.0], 0.2, 120.0, &["TAKING_PICTURE", "STORAGE"]),
-        agent("sim_rover1", AgentKind::Rover, [0.0, 2.0], 0.3, 150.0, &["DRILLING", "TAKING_PICTURE"]),
-        agent("sim_rover2", AgentKind::Rover, [2.0, 2.0], 0.3, 150.0, &["DRILLING", "WATER_ANALYSIS", "ROCK_RECOGNITION"]),
+        agent(
+            "astronaut0",
+            AgentKind::Astronaut,
+            [0.0, 0.0],
+            1.0,
+            300.0,
+            &["ROCK_RECOGNITION", "GRABBING"],
+        ),
+        agent(
+            "lab_rover",
+            AgentKind::Rover,
+            [1.0, 0.0],
+            0.2,
+            120.0,
+            &["TAKING_PICTURE", "STORAGE"],
+        ),
+        agent(
+            "sim_rover1",
+            AgentKind::Rover,
+            [0.0, 2.0],
+            0.3,
+            150.0,
+            &["DRILLING", "TAKING_PICTURE"],
+        ),
+        agent(
+            "sim_rover2",
+            AgentKind::Rover,
+            [2.0, 2.0],
+            0.3,
+            150.0,
+            &["DRILLING", "WATER_ANALYSIS", "ROCK_RECOGNITION"],
+        ),
     ];
     agents[1].life_support = false;
     let t = |id: &str, ty: TaskType, pos: [f64; 2], duration: f64| {

@@ -27,20 +27,30 @@ pub fn expected_state(scenario: &Scenario, plan: &Plan, at_s: f64) -> Scenario {
             1.0
         } else {
             let span = action.end_s() - action.start_s();
-            if span > 0.0 { (at_s - action.start_s()) / span } else { 1.0 }
+            if span > 0.0 {
+                (at_s - action.start_s()) / span
+            } else {
+                1.0
+            }
         };
         match action {
             Action::Goto { agents, to, .. } => {
                 for id in agents {
-                    let Some(i) = scenario.agents.iter().position(|a| &a.id == id) else { continue };
+                    let Some(i) = scenario.agents.iter().position(|a| &a.id == id) else {
+                        continue;
+                    };
                     move_towards(&mut next, &mut pos, i, (*to).into(), fraction);
                 }
             }
             Action::Rescue { agents, target, .. } => {
-                let Some(t) = scenario.agents.iter().position(|a| &a.id == target) else { continue };
+                let Some(t) = scenario.agents.iter().position(|a| &a.id == target) else {
+                    continue;
+                };
                 let dest = pos[t];
                 for id in agents {
-                    let Some(i) = scenario.agents.iter().position(|a| &a.id == id) else { continue };
+                    let Some(i) = scenario.agents.iter().position(|a| &a.id == id) else {
+                        continue;
+                    };
                     move_towards(&mut next, &mut pos, i, dest, fraction);
                 }
             }
@@ -48,7 +58,9 @@ pub fn expected_state(scenario: &Scenario, plan: &Plan, at_s: f64) -> Scenario {
                 if !finished {
                     continue;
                 }
-                let Some(spec) = scenario.tasks.iter().find(|t| &t.id == task) else { continue };
+                let Some(spec) = scenario.tasks.iter().find(|t| &t.id == task) else {
+                    continue;
+                };
                 for id in agents {
                     if let Some(a) = next.agents.iter_mut().find(|a| &a.id == id) {
                         a.energy = (a.energy - spec.energy).max(0.0);

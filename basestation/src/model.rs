@@ -188,18 +188,25 @@ impl Model {
                 disabled: scenario.state.disabled.contains(&a.id),
             });
         }
-        let task_ix: HashMap<&str, usize> =
-            scenario.tasks.iter().enumerate().map(|(i, t)| (t.id.as_str(), i)).collect();
+        let task_ix: HashMap<&str, usize> = scenario
+            .tasks
+            .iter()
+            .enumerate()
+            .map(|(i, t)| (t.id.as_str(), i))
+            .collect();
         let mut tasks = Vec::with_capacity(scenario.tasks.len());
         for t in &scenario.tasks {
             let after = t
                 .after
                 .iter()
                 .map(|d| {
-                    task_ix.get(d.as_str()).copied().ok_or_else(|| ModelError::UnknownId {
-                        what: "task",
-                        id: d.clone(),
-                    })
+                    task_ix
+                        .get(d.as_str())
+                        .copied()
+                        .ok_or_else(|| ModelError::UnknownId {
+                            what: "task",
+                            id: d.clone(),
+                        })
                 })
                 .collect::<Result<Vec<_>, _>>()?;
             tasks.push(Task {
@@ -217,12 +224,13 @@ impl Model {
         }
         let mut help = Vec::new();
         for h in &scenario.state.help {
-            let astronaut = agents.iter().position(|a| a.id == h.astronaut).ok_or_else(|| {
-                ModelError::UnknownId {
+            let astronaut = agents
+                .iter()
+                .position(|a| a.id == h.astronaut)
+                .ok_or_else(|| ModelError::UnknownId {
                     what: "agent",
                     id: h.astronaut.clone(),
-                }
-            })?;
+                })?;
             let need = if h.is_emergency() {
                 Need::Emergency
             } else {
@@ -302,8 +310,11 @@ fn minimal_coalitions(required: Competences, agents: &[(usize, Competences)]) ->
     if required == 0 {
         return agents.iter().map(|&(i, _)| 1 << i).collect();
     }
-    let useful: Vec<(usize, Competences)> =
-        agents.iter().copied().filter(|&(_, c)| c & required != 0).collect();
+    let useful: Vec<(usize, Competences)> = agents
+        .iter()
+        .copied()
+        .filter(|&(_, c)| c & required != 0)
+        .collect();
     let max_size = (required.count_ones() as usize).min(useful.len());
     let mut found: Vec<AgentSet> = Vec::new();
     let mut pick = Vec::with_capacity(max_size);
@@ -314,7 +325,7 @@ fn minimal_coalitions(required: Competences, agents: &[(usize, Competences)]) ->
                 return;
             }
             let set = combo.iter().fold(0u64, |s, &(i, _)| s | (1 << i));
-            if !found.iter().any(|&f| f & set == f) {
+            if !found.iter().any(|&f| contains_all(set, f)) {
                 found.push(set);
             }
         });
@@ -322,8 +333,13 @@ fn minimal_coalitions(required: Competences, agents: &[(usize, Competences)]) ->
     found
 }
 
-fn combinations<'a>(
-    items: &'a [(usize, Competences)],
+/// Whether `set` holds every agent of `sub`.
+fn contains_all(set: AgentSet, sub: AgentSet) -> bool {
+    set & sub == sub
+}
+
+fn combinations(
+    items: &[(usize, Competences)],
     size: usize,
     from: usize,
     pick: &mut Vec<(usize, Competences)>,

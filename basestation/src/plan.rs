@@ -246,9 +246,19 @@ pub(crate) fn build_plan(
         }
         let (agents, start_s, end_s) = (ids(model, coalition), round_s(start), round_s(end));
         actions.push(if coalition.count_ones() == 1 {
-            Action::Execute { agents, task: task.id.clone(), start_s, end_s }
+            Action::Execute {
+                agents,
+                task: task.id.clone(),
+                start_s,
+                end_s,
+            }
         } else {
-            Action::Cooperate { agents, task: task.id.clone(), start_s, end_s }
+            Action::Cooperate {
+                agents,
+                task: task.id.clone(),
+                start_s,
+                end_s,
+            }
         });
         done[t] = true;
         task_end[t] = end;
@@ -314,7 +324,10 @@ fn unassigned(
         } else if !affordable(t, &root.timelines) {
             "not enough energy in any capable agent or coalition even with no other work - recharge or move it closer".to_string()
         } else if !blocked.is_empty() {
-            format!("needs {} done first, which this plan does not do", blocked.join(", "))
+            format!(
+                "needs {} done first, which this plan does not do",
+                blocked.join(", ")
+            )
         } else if !affordable(t, end) {
             "not enough energy left in any capable agent after its planned work - recharge or drop lower-value tasks".to_string()
         } else if stats.exhausted {
@@ -325,7 +338,10 @@ fn unassigned(
         } else {
             "the search ran out of time before scheduling it - raise --time-limit-ms".to_string()
         };
-        out.push(Unassigned { task: task.id.clone(), reason });
+        out.push(Unassigned {
+            task: task.id.clone(),
+            reason,
+        });
     }
     out
 }
@@ -338,7 +354,9 @@ pub fn energy_profile(model: &Model, plan: &Plan) -> Vec<Vec<(f64, f64)>> {
         model.agents.iter().map(|a| vec![(0.0, a.energy)]).collect();
     for action in &plan.actions {
         for id in action.agents() {
-            let Some(i) = model.agent_index(id) else { continue };
+            let Some(i) = model.agent_index(id) else {
+                continue;
+            };
             let agent = &model.agents[i];
             let used = match action {
                 Action::Goto { to, .. } => {
@@ -347,14 +365,16 @@ pub fn energy_profile(model: &Model, plan: &Plan) -> Vec<Vec<(f64, f64)>> {
                     agent.travel_energy(d)
                 }
                 Action::Rescue { target, .. } => {
-                    let Some(j) = model.agent_index(target) else { continue };
+                    let Some(j) = model.agent_index(target) else {
+                        continue;
+                    };
                     let d = pos[i].distance(pos[j]);
                     pos[i] = pos[j];
                     agent.travel_energy(d)
                 }
-                Action::Execute { task, .. } | Action::Cooperate { task, .. } => {
-                    model.task_index(task).map_or(0.0, |t| model.tasks[t].energy)
-                }
+                Action::Execute { task, .. } | Action::Cooperate { task, .. } => model
+                    .task_index(task)
+                    .map_or(0.0, |t| model.tasks[t].energy),
             };
             let last = series[i].last().map_or(agent.energy, |p| p.1);
             series[i].push((action.end_s(), last - used));

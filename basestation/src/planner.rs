@@ -158,7 +158,9 @@ impl Planner {
         std::thread::scope(|scope| {
             let shared = &shared;
             let widths = &widths;
-            scope.spawn(move || Worker::new(shared, budget.seed, threads == 1, max_width).run_walk(widths));
+            scope.spawn(move || {
+                Worker::new(shared, budget.seed, threads == 1, max_width).run_walk(widths)
+            });
             for i in 1..threads {
                 let seed = budget.seed.wrapping_add(i as u64);
                 scope.spawn(move || Worker::new(shared, seed, false, max_width).run_dives());
@@ -176,7 +178,12 @@ impl Planner {
                 .load(Ordering::Relaxed)
                 .max(shared.width_now.load(Ordering::Relaxed)),
         };
-        let plan = build_plan(model, &roots[best.root.min(roots.len() - 1)], &best.steps, final_stats);
+        let plan = build_plan(
+            model,
+            &roots[best.root.min(roots.len() - 1)],
+            &best.steps,
+            final_stats,
+        );
         Ok(PlanOutcome { plan, warnings })
     }
 }
@@ -190,21 +197,29 @@ fn report_improvements(
 ) {
     let mut seen = 0u64;
     loop {
-        let Ok(guard) = shared.best.lock() else { return };
-        let (guard, _) = match shared
-            .improved
-            .wait_timeout_while(guard, Duration::from_millis(50), |b| {
-                b.as_ref().is_none_or(|b| b.version == seen)
-                    && shared.running.load(Ordering::Acquire) > 0
-            }) {
-            Ok(r) => r,
-            Err(_) => return,
+        let Ok(guard) = shared.best.lock() else {
+            return;
         };
+        let (guard, _) =
+            match shared
+                .improved
+                .wait_timeout_while(guard, Duration::from_millis(50), |b| {
+                    b.as_ref().is_none_or(|b| b.version == seen)
+                        && shared.running.load(Ordering::Acquire) > 0
+                }) {
+                Ok(r) => r,
+                Err(_) => return,
+            };
         let fresh: Option<Incumbent> = guard.as_ref().filter(|b| b.version != seen).cloned();
         drop(guard);
         if let Some(best) = fresh {
             seen = best.version;
-            on_improve(&build_plan(shared.model, &roots[best.root], &best.steps, stats(shared)));
+            on_improve(&build_plan(
+                shared.model,
+                &roots[best.root],
+                &best.steps,
+                stats(shared),
+            ));
         }
         if shared.running.load(Ordering::Acquire) == 0 {
             return;
@@ -219,9 +234,9 @@ fn widths(branching: Branching, tasks: usize) -> Result<Vec<usize>, PlanError> {
     match branching {
         Branching::Fixed(0) => Err(PlanError::Budget("the branching factor must be at least 1")),
         Branching::Fixed(b) => Ok(vec![b.min(full)]),
-        Branching::Widening { max: 0 } => {
-            Err(PlanError::Budget("the widest branching factor must be at least 1"))
-        }
+        Branching::Widening { max: 0 } => Err(PlanError::Budget(
+            "the widest branching factor must be at least 1",
+        )),
         Branching::Widening { max } => {
             let top = max.min(full);
             let mut out = vec![1];

@@ -42,7 +42,11 @@ pub fn draw(model: &Model, plan: &Plan, path: &Path) -> Result<(), PlotError> {
     root.present().map_err(err)
 }
 
-fn draw_map<DB: DrawingBackend>(model: &Model, plan: &Plan, area: &DrawingArea<DB, plotters::coord::Shift>) -> Result<(), PlotError>
+fn draw_map<DB: DrawingBackend>(
+    model: &Model,
+    plan: &Plan,
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
@@ -53,22 +57,39 @@ where
         .chain(model.tasks.iter().map(|t| t.position))
         .collect();
     let (mut x0, mut x1, mut y0, mut y1) = points.iter().fold(
-        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY),
+        (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ),
         |(a, b, c, d), p| (a.min(p.x), b.max(p.x), c.min(p.y), d.max(p.y)),
     );
     let pad = ((x1 - x0).max(y1 - y0) * 0.05).max(1.0);
     (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
     let mut chart = ChartBuilder::on(area)
-        .caption(format!("{}: map and traverses", plan.scenario), ("sans-serif", 18))
+        .caption(
+            format!("{}: map and traverses", plan.scenario),
+            ("sans-serif", 18),
+        )
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(40)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(err)?;
-    chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("x (m)")
+        .y_desc("y (m)")
+        .draw()
+        .map_err(err)?;
     for (i, agent) in model.agents.iter().enumerate() {
         let mut route = vec![(agent.start.x, agent.start.y)];
-        for a in plan.actions.iter().filter(|a| a.agents().iter().any(|id| *id == agent.id)) {
+        for a in plan
+            .actions
+            .iter()
+            .filter(|a| a.agents().contains(&agent.id))
+        {
             match a {
                 Action::Goto { to, .. } => route.push((to[0], to[1])),
                 Action::Rescue { target, .. } => {
@@ -85,19 +106,31 @@ where
             .label(agent.id.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], colour(i)));
         chart
-            .draw_series(std::iter::once(TriangleMarker::new((agent.start.x, agent.start.y), 7, colour(i).filled())))
+            .draw_series(std::iter::once(TriangleMarker::new(
+                (agent.start.x, agent.start.y),
+                7,
+                colour(i).filled(),
+            )))
             .map_err(err)?;
     }
     let done: Vec<&str> = plan.actions.iter().filter_map(Action::task).collect();
     chart
         .draw_series(model.tasks.iter().map(|t| {
-            let style = if done.contains(&t.id.as_str()) { BLACK.filled() } else { RGBColor(170, 170, 170).filled() };
+            let style = if done.contains(&t.id.as_str()) {
+                BLACK.filled()
+            } else {
+                RGBColor(170, 170, 170).filled()
+            };
             Circle::new((t.position.x, t.position.y), 4, style)
         }))
         .map_err(err)?;
     chart
         .draw_series(model.tasks.iter().map(|t| {
-            Text::new(t.id.clone(), (t.position.x, t.position.y), ("sans-serif", 11))
+            Text::new(
+                t.id.clone(),
+                (t.position.x, t.position.y),
+                ("sans-serif", 11),
+            )
         }))
         .map_err(err)?;
     chart
@@ -108,14 +141,21 @@ where
         .map_err(err)
 }
 
-fn draw_gantt<DB: DrawingBackend>(model: &Model, plan: &Plan, area: &DrawingArea<DB, plotters::coord::Shift>) -> Result<(), PlotError>
+fn draw_gantt<DB: DrawingBackend>(
+    model: &Model,
+    plan: &Plan,
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
     let n = model.agents.len() as f64;
     let horizon = plan.makespan_s.max(1.0) * 1.02;
     let mut chart = ChartBuilder::on(area)
-        .caption("schedule (grey: traverse, colour: task, red: rescue)", ("sans-serif", 18))
+        .caption(
+            "schedule (grey: traverse, colour: task, red: rescue)",
+            ("sans-serif", 18),
+        )
         .margin(10)
         .x_label_area_size(30)
         .y_label_area_size(90)
@@ -128,13 +168,19 @@ where
         .y_labels(model.agents.len() * 2 + 1)
         .y_label_formatter(&|y| {
             let i = y.floor() as usize;
-            if (y - y.floor() - 0.5).abs() < 0.26 { names.get(i).cloned().unwrap_or_default() } else { String::new() }
+            if (y - y.floor() - 0.5).abs() < 0.26 {
+                names.get(i).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
         })
         .draw()
         .map_err(err)?;
     for a in &plan.actions {
         for id in a.agents() {
-            let Some(i) = model.agent_index(id) else { continue };
+            let Some(i) = model.agent_index(id) else {
+                continue;
+            };
             let style = match a {
                 Action::Goto { .. } => RGBColor(190, 190, 190).filled(),
                 Action::Rescue { .. } => RED.filled(),
@@ -142,11 +188,18 @@ where
             };
             let y = i as f64;
             chart
-                .draw_series(std::iter::once(Rectangle::new([(a.start_s(), y + 0.2), (a.end_s(), y + 0.8)], style)))
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(a.start_s(), y + 0.2), (a.end_s(), y + 0.8)],
+                    style,
+                )))
                 .map_err(err)?;
             if let Some(task) = a.task() {
                 chart
-                    .draw_series(std::iter::once(Text::new(task.to_string(), (a.start_s(), y + 0.9), ("sans-serif", 10))))
+                    .draw_series(std::iter::once(Text::new(
+                        task.to_string(),
+                        (a.start_s(), y + 0.9),
+                        ("sans-serif", 10),
+                    )))
                     .map_err(err)?;
             }
         }
@@ -154,7 +207,11 @@ where
     Ok(())
 }
 
-fn draw_energy<DB: DrawingBackend>(model: &Model, plan: &Plan, area: &DrawingArea<DB, plotters::coord::Shift>) -> Result<(), PlotError>
+fn draw_energy<DB: DrawingBackend>(
+    model: &Model,
+    plan: &Plan,
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+) -> Result<(), PlotError>
 where
     DB::ErrorType: 'static,
 {
@@ -168,7 +225,12 @@ where
         .y_label_area_size(50)
         .build_cartesian_2d(0.0..horizon, 0.0..top)
         .map_err(err)?;
-    chart.configure_mesh().x_desc("time (s)").y_desc("energy").draw().map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("energy")
+        .draw()
+        .map_err(err)?;
     for (i, points) in series.into_iter().enumerate() {
         let mut line = points;
         if let Some(&(_, e)) = line.last() {

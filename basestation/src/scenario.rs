@@ -236,7 +236,8 @@ impl Scenario {
     pub fn to_toml_string(&self) -> String {
         // The structure only holds strings, numbers, arrays and tables, which TOML
         // always represents, so a failure here is a broken invariant.
-        toml::to_string(self).unwrap_or_else(|e| panic!("scenario is always TOML-representable: {e}"))
+        toml::to_string(self)
+            .unwrap_or_else(|e| panic!("scenario is always TOML-representable: {e}"))
     }
 
     /// Checks every rule of the spec; `origin` names the source in the error.
@@ -262,17 +263,26 @@ impl Scenario {
             })
         };
         if self.agents.is_empty() {
-            bad("scenario".into(), "has no [[agent]]: add at least one agent");
+            bad(
+                "scenario".into(),
+                "has no [[agent]]: add at least one agent",
+            );
         }
         if self.agents.len() > crate::model::MAX_AGENTS {
-            bad("scenario".into(), "has more than 64 agents, the planner's limit");
+            bad(
+                "scenario".into(),
+                "has more than 64 agents, the planner's limit",
+            );
         }
         let mut agent_ids = HashSet::new();
         for agent in &self.agents {
             let entry = format!("agent \"{}\"", agent.id);
             check_id(&agent.id, &entry, &mut bad);
             if !agent_ids.insert(agent.id.as_str()) {
-                bad(entry.clone(), "id is used by another agent: ids must be unique");
+                bad(
+                    entry.clone(),
+                    "id is used by another agent: ids must be unique",
+                );
             }
             check_point(agent.position, &entry, &mut bad);
             if !(agent.speed.is_finite() && agent.speed > 0.0) {
@@ -299,7 +309,10 @@ impl Scenario {
             let entry = format!("task \"{}\"", task.id);
             check_id(&task.id, &entry, &mut bad);
             if !task_ids.insert(task.id.as_str()) {
-                bad(entry.clone(), "id is used by another task: ids must be unique");
+                bad(
+                    entry.clone(),
+                    "id is used by another task: ids must be unique",
+                );
             }
             check_point(task.position, &entry, &mut bad);
             if !(task.duration.is_finite() && task.duration >= 0.0) {
@@ -318,14 +331,20 @@ impl Scenario {
                 if dep == &task.id {
                     bad(entry.clone(), "lists itself in `after`");
                 } else if !task_index.contains_key(dep.as_str()) {
-                    bad(entry.clone(), &format!("`after` names unknown task \"{dep}\""));
+                    bad(
+                        entry.clone(),
+                        &format!("`after` names unknown task \"{dep}\""),
+                    );
                 }
             }
         }
         if let Some(cycle) = self.find_cycle(&task_index) {
             bad(
                 format!("task \"{}\"", cycle[0]),
-                &format!("`after` forms a cycle: {} - no order can satisfy it", cycle.join(" -> ")),
+                &format!(
+                    "`after` forms a cycle: {} - no order can satisfy it",
+                    cycle.join(" -> ")
+                ),
             );
         }
         self.state_violations(&agent_ids, &task_index, &mut bad);
@@ -345,21 +364,30 @@ impl Scenario {
         }
         for id in &self.state.disabled {
             if !agent_ids.contains(id.as_str()) {
-                bad("state.disabled".into(), &format!("names unknown agent \"{id}\""));
+                bad(
+                    "state.disabled".into(),
+                    &format!("names unknown agent \"{id}\""),
+                );
             }
         }
         let mut in_need = HashSet::new();
         for (i, help) in self.state.help.iter().enumerate() {
             let entry = format!("state.help[{i}]");
             match self.agents.iter().find(|a| a.id == help.astronaut) {
-                None => bad(entry.clone(), &format!("names unknown agent \"{}\"", help.astronaut)),
+                None => bad(
+                    entry.clone(),
+                    &format!("names unknown agent \"{}\"", help.astronaut),
+                ),
                 Some(a) if a.kind != AgentKind::Astronaut => {
                     bad(entry.clone(), "only an astronaut can ask for help")
                 }
                 Some(_) => {}
             }
             if !in_need.insert(help.astronaut.as_str()) {
-                bad(entry.clone(), "this astronaut already has an open request: keep one");
+                bad(
+                    entry.clone(),
+                    "this astronaut already has an open request: keep one",
+                );
             }
             if !help.is_emergency() {
                 check_competence(&help.kind, &entry, bad);
@@ -392,8 +420,10 @@ impl Scenario {
                     let Some(&d) = index.get(dep) else { continue };
                     if colour[d] == 1 {
                         let start = stack.iter().position(|&(s, _)| s == d).unwrap_or(0);
-                        let mut ids: Vec<String> =
-                            stack[start..].iter().map(|&(s, _)| self.tasks[s].id.clone()).collect();
+                        let mut ids: Vec<String> = stack[start..]
+                            .iter()
+                            .map(|&(s, _)| self.tasks[s].id.clone())
+                            .collect();
                         ids.push(self.tasks[d].id.clone());
                         return Some(ids);
                     }
@@ -417,13 +447,19 @@ fn check_id(id: &str, entry: &str, bad: &mut impl FnMut(String, &str)) {
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
     if !ok {
-        bad(entry.to_string(), "id must be non-empty and use only A-Z a-z 0-9 _ -");
+        bad(
+            entry.to_string(),
+            "id must be non-empty and use only A-Z a-z 0-9 _ -",
+        );
     }
 }
 
 fn check_point(p: [f64; 2], entry: &str, bad: &mut impl FnMut(String, &str)) {
     if !(p[0].is_finite() && p[1].is_finite()) {
-        bad(entry.to_string(), "position must be two finite numbers [x, y]");
+        bad(
+            entry.to_string(),
+            "position must be two finite numbers [x, y]",
+        );
     }
 }
 

@@ -131,7 +131,10 @@ impl<'m> SearchState<'m> {
 
     /// The steps planned so far as (task, coalition).
     pub fn step_list(&self) -> Vec<(usize, AgentSet)> {
-        self.steps.iter().map(|s| (s.child.task, s.child.coalition)).collect()
+        self.steps
+            .iter()
+            .map(|s| (s.child.task, s.child.coalition))
+            .collect()
     }
 
     /// Plans `child` (one produced by [`Self::children`] at this node).
@@ -194,9 +197,12 @@ impl<'m> SearchState<'m> {
             for (k, &(t, _)) in self.ready.iter().enumerate() {
                 let task = &model.tasks[t];
                 let d = here.pos.distance(task.position);
-                let affordable = here.energy_left + ENERGY_EPS >= agent.travel_energy(d) + task.energy;
-                let has_coalition =
-                    task.coalitions.iter().any(|&c| c & (1 << a) != 0 && c & !self.active == 0);
+                let affordable =
+                    here.energy_left + ENERGY_EPS >= agent.travel_energy(d) + task.energy;
+                let has_coalition = task
+                    .coalitions
+                    .iter()
+                    .any(|&c| c & (1 << a) != 0 && c & !self.active == 0);
                 if affordable && has_coalition {
                     self.closest.push((d, k));
                 }
@@ -266,10 +272,10 @@ impl<'m> SearchState<'m> {
             }
             start = start.max(tl.free_at + agent.travel_s(d));
         }
-        if let Some((last_start, last_task)) = self.last {
-            if start < last_start || (start == last_start && t <= last_task) {
-                return None;
-            }
+        if let Some((last_start, last_task)) = self.last
+            && (start < last_start || (start == last_start && t <= last_task))
+        {
+            return None;
         }
         let end = start + task.duration_s;
         Some(Child {

@@ -48,7 +48,8 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
     for (n, action) in plan.actions.iter().enumerate() {
         let at = format!("action {n} ({})", describe(action));
         let (start, end) = (action.start_s(), action.end_s());
-        if !(start.is_finite() && end.is_finite() && start >= -TIME_TOL && end >= start - TIME_TOL) {
+        if !(start.is_finite() && end.is_finite() && start >= -TIME_TOL && end >= start - TIME_TOL)
+        {
             errs.push(format!("{at}: times must be finite with 0 <= start <= end"));
             continue;
         }
@@ -61,7 +62,9 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
         for id in action.agents() {
             match model.agent_index(id) {
                 None => errs.push(format!("{at}: unknown agent \"{id}\"")),
-                Some(i) if ix.contains(&i) => errs.push(format!("{at}: agent \"{id}\" listed twice")),
+                Some(i) if ix.contains(&i) => {
+                    errs.push(format!("{at}: agent \"{id}\" listed twice"))
+                }
                 Some(i) => ix.push(i),
             }
         }
@@ -75,10 +78,16 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
             let a = &model.agents[i];
             let r = &agents[i];
             if a.disabled {
-                errs.push(format!("{at}: agent \"{}\" is disabled and cannot act", a.id));
+                errs.push(format!(
+                    "{at}: agent \"{}\" is disabled and cannot act",
+                    a.id
+                ));
             }
             if in_emergency.contains(&i) {
-                errs.push(format!("{at}: astronaut \"{}\" is in an emergency and cannot act", a.id));
+                errs.push(format!(
+                    "{at}: astronaut \"{}\" is in an emergency and cannot act",
+                    a.id
+                ));
             }
             if let Some(t) = r.stopped_at {
                 errs.push(format!(
@@ -101,7 +110,17 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
                 let i = ix[0];
                 let dest = Point::from(*to);
                 let d = agents[i].pos.distance(dest);
-                travel(model, &mut agents[i], i, dest, d, start, end, &at, &mut errs);
+                travel(
+                    model,
+                    &mut agents[i],
+                    i,
+                    dest,
+                    d,
+                    start,
+                    end,
+                    &at,
+                    &mut errs,
+                );
             }
             Action::Rescue { target, .. } => {
                 let i = ix[0];
@@ -119,33 +138,58 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
                     Need::Competence(c) => helper.competences & c == c,
                 };
                 if !ok || ix.len() != 1 {
-                    errs.push(format!("{at}: \"{}\" cannot serve this help request", helper.id));
+                    errs.push(format!(
+                        "{at}: \"{}\" cannot serve this help request",
+                        helper.id
+                    ));
                 }
                 if served[h] {
-                    errs.push(format!("{at}: the help request of \"{target}\" is already served"));
+                    errs.push(format!(
+                        "{at}: the help request of \"{target}\" is already served"
+                    ));
                 }
                 served[h] = true;
                 let dest = agents[t].pos;
                 let d = agents[i].pos.distance(dest);
-                travel(model, &mut agents[i], i, dest, d, start, end, &at, &mut errs);
+                travel(
+                    model,
+                    &mut agents[i],
+                    i,
+                    dest,
+                    d,
+                    start,
+                    end,
+                    &at,
+                    &mut errs,
+                );
                 if model.help[h].need == Need::Emergency {
                     agents[i].stopped_at = Some(end);
                     rescue_arrival = Some(rescue_arrival.map_or(end, |r: f64| r.min(end)));
                 }
             }
             Action::Execute { task, .. } | Action::Cooperate { task, .. } => {
-                check_task(model, &mut agents, &ix, action, task, &mut task_end, &at, &mut errs);
+                check_task(
+                    model,
+                    &mut agents,
+                    &ix,
+                    action,
+                    task,
+                    &mut task_end,
+                    &at,
+                    &mut errs,
+                );
             }
         }
     }
     for (h, help) in model.help.iter().enumerate() {
-        if help.need == Need::Emergency && !served[h] {
-            if let Some(r) = possible_rescuer(model, help.astronaut) {
-                errs.push(format!(
-                    "the emergency of \"{}\" is not served by any rescue action, though \"{r}\" could reach it",
-                    model.agents[help.astronaut].id
-                ));
-            }
+        if help.need == Need::Emergency
+            && !served[h]
+            && let Some(r) = possible_rescuer(model, help.astronaut)
+        {
+            errs.push(format!(
+                "the emergency of \"{}\" is not served by any rescue action, though \"{r}\" could reach it",
+                model.agents[help.astronaut].id
+            ));
         }
     }
     for (i, r) in agents.iter().enumerate() {
@@ -158,7 +202,14 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
         }
     }
     let value: f64 = task_end.keys().map(|&t| model.tasks[t].value).sum();
-    summary_checks(plan, task_end.len(), value, makespan, rescue_arrival, &mut errs);
+    summary_checks(
+        plan,
+        task_end.len(),
+        value,
+        makespan,
+        rescue_arrival,
+        &mut errs,
+    );
     if errs.is_empty() {
         Ok(Score {
             rescue_arrival_s: rescue_arrival,
@@ -178,7 +229,12 @@ fn possible_rescuer(model: &Model, astronaut: usize) -> Option<&str> {
         .iter()
         .enumerate()
         .filter(|&(i, a)| i != astronaut && a.life_support && !a.disabled)
-        .filter(|&(i, _)| !model.help.iter().any(|h| h.astronaut == i && h.need == Need::Emergency))
+        .filter(|&(i, _)| {
+            !model
+                .help
+                .iter()
+                .any(|h| h.astronaut == i && h.need == Need::Emergency)
+        })
         .find(|(_, a)| a.travel_energy(a.start.distance(target)) <= a.energy + ENERGY_TOL)
         .map(|(_, a)| a.id.as_str())
 }
@@ -237,16 +293,18 @@ fn check_task(
     let task = &model.tasks[t];
     let (start, end) = (action.start_s(), action.end_s());
     match action {
-        Action::Execute { .. } if ix.len() != 1 => {
-            errs.push(format!("{at}: an execute action has exactly one agent; use cooperate"))
-        }
-        Action::Cooperate { .. } if ix.len() < 2 => {
-            errs.push(format!("{at}: a cooperate action needs two or more agents; use execute"))
-        }
+        Action::Execute { .. } if ix.len() != 1 => errs.push(format!(
+            "{at}: an execute action has exactly one agent; use cooperate"
+        )),
+        Action::Cooperate { .. } if ix.len() < 2 => errs.push(format!(
+            "{at}: a cooperate action needs two or more agents; use execute"
+        )),
         _ => {}
     }
     if task.already_done {
-        errs.push(format!("{at}: task \"{task_id}\" is already done (state.done)"));
+        errs.push(format!(
+            "{at}: task \"{task_id}\" is already done (state.done)"
+        ));
     }
     if task_end.contains_key(&t) {
         errs.push(format!("{at}: task \"{task_id}\" is done twice"));
@@ -311,7 +369,10 @@ fn summary_checks(
         ));
     }
     if (plan.value - value).abs() > 1e-6 {
-        errs.push(format!("value says {} but the tasks done are worth {value}", plan.value));
+        errs.push(format!(
+            "value says {} but the tasks done are worth {value}",
+            plan.value
+        ));
     }
     if (plan.makespan_s - makespan).abs() > 1e-3 {
         errs.push(format!(

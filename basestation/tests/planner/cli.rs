@@ -3,7 +3,10 @@
 use std::process::Command;
 
 fn basestation(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_basestation")).args(args).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_basestation"))
+        .args(args)
+        .output()
+        .unwrap();
     (
         out.status.success(),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -13,12 +16,28 @@ fn basestation(args: &[&str]) -> (bool, String, String) {
 
 #[test]
 fn plan_json_is_the_spec_output_and_check_plan_accepts_it() {
-    let (ok, stdout, stderr) = basestation(&["plan", "--scenario", "thesis-base", "--time-limit-ms", "200", "--json"]);
+    let (ok, stdout, stderr) = basestation(&[
+        "plan",
+        "--scenario",
+        "thesis-base",
+        "--time-limit-ms",
+        "200",
+        "--json",
+    ]);
     assert!(ok, "{stderr}");
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     for key in [
-        "scenario", "tasks_done", "value", "makespan_s", "rescue_arrival_s", "elapsed_ms", "expansions",
-        "partial_plans", "exhausted", "unassigned", "actions",
+        "scenario",
+        "tasks_done",
+        "value",
+        "makespan_s",
+        "rescue_arrival_s",
+        "elapsed_ms",
+        "expansions",
+        "partial_plans",
+        "exhausted",
+        "unassigned",
+        "actions",
     ] {
         assert!(v.get(key).is_some(), "missing {key}");
     }
@@ -28,12 +47,24 @@ fn plan_json_is_the_spec_output_and_check_plan_accepts_it() {
     let plan_path = dir.join("plan.json");
     std::fs::write(&plan_path, &stdout).unwrap();
     let plan_arg = plan_path.to_str().unwrap();
-    let (ok, out, err) = basestation(&["check-plan", "--scenario", "thesis-base", "--plan", plan_arg]);
+    let (ok, out, err) = basestation(&[
+        "check-plan",
+        "--scenario",
+        "thesis-base",
+        "--plan",
+        plan_arg,
+    ]);
     assert!(ok && out.starts_with("valid: 6 tasks"), "{out}{err}");
     // Breaking the plan makes check-plan name the rule and fail.
     let broken = stdout.replacen("\"rover1\"", "\"rover9\"", 1);
     std::fs::write(&plan_path, broken).unwrap();
-    let (ok, out, _) = basestation(&["check-plan", "--scenario", "thesis-base", "--plan", plan_arg]);
+    let (ok, out, _) = basestation(&[
+        "check-plan",
+        "--scenario",
+        "thesis-base",
+        "--plan",
+        plan_arg,
+    ]);
     assert!(!ok && out.contains("unknown agent \"rover9\""), "{out}");
 }
 
@@ -42,10 +73,20 @@ fn the_readable_schedule_and_the_plot_are_written() {
     let dir = std::env::temp_dir().join(format!("basestation-plot-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let svg = dir.join("plan.svg");
-    let (ok, stdout, stderr) =
-        basestation(&["plan", "--scenario", "field-7", "--time-limit-ms", "100", "--plot", svg.to_str().unwrap()]);
+    let (ok, stdout, stderr) = basestation(&[
+        "plan",
+        "--scenario",
+        "field-7",
+        "--time-limit-ms",
+        "100",
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
     assert!(ok, "{stderr}");
-    assert!(stdout.contains("cooperate on rock_sample with astronaut0, lab_rover"), "{stdout}");
+    assert!(
+        stdout.contains("cooperate on rock_sample with astronaut0, lab_rover"),
+        "{stdout}"
+    );
     let picture = std::fs::read_to_string(&svg).unwrap();
     assert!(picture.starts_with("<svg") && picture.contains("lab_rover"));
 }
@@ -60,9 +101,26 @@ fn scenario_show_prints_a_file_that_plans_the_same_as_the_name() {
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("two.toml");
     std::fs::write(&file, toml).unwrap();
-    let by_file = basestation(&["plan", "--scenario", file.to_str().unwrap(), "--branching", "2", "--json"]).1;
-    let by_name = basestation(&["plan", "--scenario", "thesis-two-rovers", "--branching", "2", "--json"]).1;
-    let makespan = |s: &str| serde_json::from_str::<serde_json::Value>(s).unwrap()["makespan_s"].clone();
+    let by_file = basestation(&[
+        "plan",
+        "--scenario",
+        file.to_str().unwrap(),
+        "--branching",
+        "2",
+        "--json",
+    ])
+    .1;
+    let by_name = basestation(&[
+        "plan",
+        "--scenario",
+        "thesis-two-rovers",
+        "--branching",
+        "2",
+        "--json",
+    ])
+    .1;
+    let makespan =
+        |s: &str| serde_json::from_str::<serde_json::Value>(s).unwrap()["makespan_s"].clone();
     assert_eq!(makespan(&by_file), makespan(&by_name));
     let (ok, random, _) = basestation(&["scenario", "random", "--tasks", "9", "--seed", "4"]);
     assert!(ok && random.matches("[[task]]").count() == 9);

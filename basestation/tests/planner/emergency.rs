@@ -22,24 +22,44 @@ fn budget(ms: u64) -> Budget {
 #[test]
 fn an_emergency_mid_mission_sends_the_nearest_rescuer_and_replans_the_rest() {
     let s = builtin::scenario("thesis-24").unwrap();
-    let first = Planner::plan(&s, &budget(200), &CancelToken::new(), |_| {}).unwrap().plan;
+    let first = Planner::plan(&s, &budget(200), &CancelToken::new(), |_| {})
+        .unwrap()
+        .plan;
     let mut mid = expected_state(&s, &first, first.makespan_s / 2.0);
     assert!(!mid.state.done.is_empty());
-    mid.state.help.push(HelpRequest { astronaut: "astronaut0".into(), kind: HelpRequest::EMERGENCY.into() });
-    let replan = Planner::plan(&mid, &budget(20), &CancelToken::new(), |_| {}).unwrap().plan;
+    mid.state.help.push(HelpRequest {
+        astronaut: "astronaut0".into(),
+        kind: HelpRequest::EMERGENCY.into(),
+    });
+    let replan = Planner::plan(&mid, &budget(20), &CancelToken::new(), |_| {})
+        .unwrap()
+        .plan;
     let model = Model::new(&mid).unwrap();
     check_plan(&model, &replan).unwrap();
-    let Some(Action::Rescue { agents, start_s, end_s, .. }) = replan.actions.first() else {
-        panic!("the re-plan must start with the rescue: {:?}", replan.actions.first());
+    let Some(Action::Rescue {
+        agents,
+        start_s,
+        end_s,
+        ..
+    }) = replan.actions.first()
+    else {
+        panic!(
+            "the re-plan must start with the rescue: {:?}",
+            replan.actions.first()
+        );
     };
     assert_eq!(*start_s, 0.0);
     let astronaut = mid.agents.iter().find(|a| a.id == "astronaut0").unwrap();
     let arrival = |id: &str| {
         let a = mid.agents.iter().find(|a| a.id == id).unwrap();
-        (a.position[0] - astronaut.position[0]).hypot(a.position[1] - astronaut.position[1]) / a.speed
+        (a.position[0] - astronaut.position[0]).hypot(a.position[1] - astronaut.position[1])
+            / a.speed
     };
     for other in ["rover1", "rover2", "rover3"] {
-        assert!(*end_s <= arrival(other) + 1e-5, "{other} would arrive sooner");
+        assert!(
+            *end_s <= arrival(other) + 1e-5,
+            "{other} would arrive sooner"
+        );
     }
     assert_eq!(replan.rescue_arrival_s, Some(*end_s));
     // The rescuer and the astronaut do nothing else; the others go on working.
@@ -49,21 +69,38 @@ fn an_emergency_mid_mission_sends_the_nearest_rescuer_and_replans_the_rest() {
     }
     assert!(replan.tasks_done > 0);
     for done in &mid.state.done {
-        assert!(replan.actions.iter().all(|a| a.task() != Some(done.as_str())));
+        assert!(
+            replan
+                .actions
+                .iter()
+                .all(|a| a.task() != Some(done.as_str()))
+        );
     }
 }
 
 #[test]
 fn a_competence_request_sends_a_holder_that_is_then_free_for_other_work() {
     let mut s = builtin::scenario("thesis-base").unwrap();
-    s.state.help.push(HelpRequest { astronaut: "astronaut0".into(), kind: "WATER_ANALYSIS".into() });
-    let plan = Planner::plan(&s, &budget(100), &CancelToken::new(), |_| {}).unwrap().plan;
+    s.state.help.push(HelpRequest {
+        astronaut: "astronaut0".into(),
+        kind: "WATER_ANALYSIS".into(),
+    });
+    let plan = Planner::plan(&s, &budget(100), &CancelToken::new(), |_| {})
+        .unwrap()
+        .plan;
     check_plan(&Model::new(&s).unwrap(), &plan).unwrap();
-    let Some(Action::Rescue { agents, .. }) = plan.actions.iter().find(|a| matches!(a, Action::Rescue { .. })) else {
+    let Some(Action::Rescue { agents, .. }) = plan
+        .actions
+        .iter()
+        .find(|a| matches!(a, Action::Rescue { .. }))
+    else {
         panic!("the request must be served");
     };
     assert!(agents[0] == "rover1" || agents[0] == "rover3");
-    assert_eq!(plan.rescue_arrival_s, None, "only an emergency has a rescue arrival");
+    assert_eq!(
+        plan.rescue_arrival_s, None,
+        "only an emergency has a rescue arrival"
+    );
     assert_eq!(plan.tasks_done, 6);
 }
 
@@ -73,16 +110,29 @@ fn an_emergency_nobody_can_reach_is_reported_not_hidden() {
     for a in &mut s.agents {
         a.life_support = false;
     }
-    s.state.help.push(HelpRequest { astronaut: "astronaut0".into(), kind: HelpRequest::EMERGENCY.into() });
+    s.state.help.push(HelpRequest {
+        astronaut: "astronaut0".into(),
+        kind: HelpRequest::EMERGENCY.into(),
+    });
     let outcome = Planner::plan(&s, &budget(50), &CancelToken::new(), |_| {}).unwrap();
     assert!(outcome.warnings[0].contains("emergency of astronaut0 cannot be served"));
     assert_eq!(outcome.plan.rescue_arrival_s, None);
     // Valid (nobody could do better) but the operator is told.
-    assert_eq!(check_plan(&Model::new(&s).unwrap(), &outcome.plan).unwrap().rescue_arrival_s, None);
+    assert_eq!(
+        check_plan(&Model::new(&s).unwrap(), &outcome.plan)
+            .unwrap()
+            .rescue_arrival_s,
+        None
+    );
     // A plan that ignores a reachable emergency breaks a rule.
     s.agents[1].life_support = true;
     let errors = check_plan(&Model::new(&s).unwrap(), &outcome.plan).unwrap_err();
-    assert!(errors.iter().any(|e| e.contains("not served by any rescue action, though \"rover1\"")), "{errors:?}");
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.contains("not served by any rescue action, though \"rover1\"")),
+        "{errors:?}"
+    );
 }
 
 #[test]
@@ -97,9 +147,15 @@ fn cancelling_returns_the_best_plan_so_far_promptly() {
             std::thread::sleep(Duration::from_millis(100));
             trigger.cancel();
         });
-        Planner::plan(&s, &budget(20_000), &cancel, |_| improvements += 1).unwrap().plan
+        Planner::plan(&s, &budget(20_000), &cancel, |_| improvements += 1)
+            .unwrap()
+            .plan
     });
-    assert!(started.elapsed() < Duration::from_secs(2), "took {:?}", started.elapsed());
+    assert!(
+        started.elapsed() < Duration::from_secs(2),
+        "took {:?}",
+        started.elapsed()
+    );
     assert!(improvements >= 1 && plan.tasks_done > 0 && !plan.exhausted);
 }
 
@@ -108,7 +164,9 @@ fn the_time_limit_is_kept_to_within_a_few_milliseconds() {
     let s = builtin::scenario("thesis-100").unwrap();
     for ms in [5u64, 50] {
         let started = std::time::Instant::now();
-        let plan = Planner::plan(&s, &budget(ms), &CancelToken::new(), |_| {}).unwrap().plan;
+        let plan = Planner::plan(&s, &budget(ms), &CancelToken::new(), |_| {})
+            .unwrap()
+            .plan;
         let took = started.elapsed().as_secs_f64() * 1e3;
         assert!(took < ms as f64 + 25.0, "limit {ms} ms took {took:.1} ms");
         assert!(plan.tasks_done > 0);

@@ -24,7 +24,10 @@ pub fn optimum(model: &Model) -> (f64, f64) {
     // Every subset of usable agents that covers the task and has no covering proper
     // subset (the spec allows minimal coalitions only: extra members only cost).
     let covers = |m: u32, need: u64| {
-        (0..usable.len()).filter(|i| m & (1 << i) != 0).fold(0, |c, i| c | model.agents[usable[i]].competences) & need
+        (0..usable.len())
+            .filter(|i| m & (1 << i) != 0)
+            .fold(0, |c, i| c | model.agents[usable[i]].competences)
+            & need
             == need
     };
     let covering: Vec<Vec<Vec<usize>>> = model
@@ -33,20 +36,39 @@ pub fn optimum(model: &Model) -> (f64, f64) {
         .map(|t| {
             (1u32..(1 << usable.len()))
                 .filter(|&m| covers(m, t.competences))
-                .filter(|&m| (0..usable.len()).all(|i| m & (1 << i) == 0 || m == 1 << i || !covers(m & !(1 << i), t.competences)))
-                .map(|m| (0..usable.len()).filter(|i| m & (1 << i) != 0).map(|i| usable[i]).collect())
+                .filter(|&m| {
+                    (0..usable.len()).all(|i| {
+                        m & (1 << i) == 0 || m == 1 << i || !covers(m & !(1 << i), t.competences)
+                    })
+                })
+                .map(|m| {
+                    (0..usable.len())
+                        .filter(|i| m & (1 << i) != 0)
+                        .map(|i| usable[i])
+                        .collect()
+                })
                 .collect()
         })
         .collect();
     let agents: Vec<Agent> = model
         .agents
         .iter()
-        .map(|a| Agent { pos: a.start, free: 0.0, energy: a.energy })
+        .map(|a| Agent {
+            pos: a.start,
+            free: 0.0,
+            energy: a.energy,
+        })
         .collect();
-    let done: Vec<Option<f64>> = model.tasks.iter().map(|t| t.already_done.then_some(0.0)).collect();
+    let done: Vec<Option<f64>> = model
+        .tasks
+        .iter()
+        .map(|t| t.already_done.then_some(0.0))
+        .collect();
     let mut best = (0.0, 0.0);
     let mut seen = HashSet::new();
-    search(model, &covering, &agents, &done, 0.0, 0.0, &mut best, &mut seen);
+    search(
+        model, &covering, &agents, &done, 0.0, 0.0, &mut best, &mut seen,
+    );
     best
 }
 
@@ -64,7 +86,14 @@ fn search(
     let key: Vec<u64> = done
         .iter()
         .map(|d| d.map_or(u64::MAX, f64::to_bits))
-        .chain(agents.iter().flat_map(|a| [a.pos.x.to_bits(), a.pos.y.to_bits(), a.free.to_bits(), a.energy.to_bits()]))
+        .chain(agents.iter().flat_map(|a| {
+            [
+                a.pos.x.to_bits(),
+                a.pos.y.to_bits(),
+                a.free.to_bits(),
+                a.energy.to_bits(),
+            ]
+        }))
         .collect();
     if !seen.insert(key) {
         return;
@@ -76,7 +105,11 @@ fn search(
         if done[t].is_some() || task.after.iter().any(|&p| done[p].is_none()) {
             continue;
         }
-        let pred_end = task.after.iter().filter_map(|&p| done[p]).fold(0.0, f64::max);
+        let pred_end = task
+            .after
+            .iter()
+            .filter_map(|&p| done[p])
+            .fold(0.0, f64::max);
         'sets: for set in &covering[t] {
             let mut next = agents.to_vec();
             let mut start = pred_end;
@@ -97,7 +130,16 @@ fn search(
             }
             let mut done2 = done.to_vec();
             done2[t] = Some(end);
-            search(model, covering, &next, &done2, value + task.value, makespan.max(end), best, seen);
+            search(
+                model,
+                covering,
+                &next,
+                &done2,
+                value + task.value,
+                makespan.max(end),
+                best,
+                seen,
+            );
         }
     }
 }

@@ -16,7 +16,12 @@ fn assert_optimal(s: &Scenario, plan: &Plan) {
     let model = Model::new(s).unwrap();
     let (value, makespan) = optimum(&model);
     assert!(plan.exhausted, "{}: search did not finish", s.name);
-    assert!((plan.value - value).abs() < 1e-9, "{}: value {} vs optimum {value}", s.name, plan.value);
+    assert!(
+        (plan.value - value).abs() < 1e-9,
+        "{}: value {} vs optimum {value}",
+        s.name,
+        plan.value
+    );
     assert!(
         (plan.makespan_s - makespan).abs() < 1e-5,
         "{}: makespan {} vs optimum {makespan}",

@@ -13,7 +13,10 @@ use proptest::prelude::*;
 const COMPETENCES: [&str; 4] = ["DRILLING", "STORAGE", "TAKING_PICTURE", "WATER_ANALYSIS"];
 
 fn names(mask: u8) -> Vec<String> {
-    (0..4).filter(|b| mask & (1 << b) != 0).map(|b| COMPETENCES[b].to_string()).collect()
+    (0..4)
+        .filter(|b| mask & (1 << b) != 0)
+        .map(|b| COMPETENCES[b].to_string())
+        .collect()
 }
 
 type RawAgent = ((f64, f64), f64, f64, u8, bool);
@@ -25,7 +28,11 @@ fn build(agents: Vec<RawAgent>, tasks: Vec<RawTask>, state: (u16, u8, bool)) -> 
         .enumerate()
         .map(|(i, ((x, y), speed, energy, comps, life))| AgentSpec {
             id: format!("a{i}"),
-            kind: if i == 0 { AgentKind::Astronaut } else { AgentKind::Rover },
+            kind: if i == 0 {
+                AgentKind::Astronaut
+            } else {
+                AgentKind::Rover
+            },
             position: [x, y],
             speed,
             energy,
@@ -37,43 +44,85 @@ fn build(agents: Vec<RawAgent>, tasks: Vec<RawTask>, state: (u16, u8, bool)) -> 
     let tasks: Vec<TaskSpec> = tasks
         .into_iter()
         .enumerate()
-        .map(|(i, ((x, y), comps, duration, energy, deps, value))| TaskSpec {
-            id: format!("t{i}"),
-            kind: "SURVEY".into(),
-            position: [x, y],
-            // At most two competences, so most tasks are doable by someone.
-            competences: names(comps & 0b1010 | comps & 0b0001),
-            duration,
-            energy,
-            after: (0..i).filter(|j| deps & (1 << (j % 8)) != 0 && (i + j) % 3 == 0).map(|j| format!("t{j}")).collect(),
-            approval: false,
-            value: [1.0, 2.0, 0.5][usize::from(value % 3)],
-        })
+        .map(
+            |(i, ((x, y), comps, duration, energy, deps, value))| TaskSpec {
+                id: format!("t{i}"),
+                kind: "SURVEY".into(),
+                position: [x, y],
+                // At most two competences, so most tasks are doable by someone.
+                competences: names(comps & 0b1010 | comps & 0b0001),
+                duration,
+                energy,
+                after: (0..i)
+                    .filter(|j| deps & (1 << (j % 8)) != 0 && (i + j) % 3 == 0)
+                    .map(|j| format!("t{j}"))
+                    .collect(),
+                approval: false,
+                value: [1.0, 2.0, 0.5][usize::from(value % 3)],
+            },
+        )
         .collect();
     let (done, disabled, emergency) = state;
     let mut st = MissionState {
-        done: tasks.iter().enumerate().filter(|(i, _)| done & (1 << i) != 0).map(|(_, t)| t.id.clone()).collect(),
-        disabled: agents.iter().enumerate().skip(1).filter(|(i, _)| disabled & (1 << i) != 0).map(|(_, a)| a.id.clone()).collect(),
+        done: tasks
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| done & (1 << i) != 0)
+            .map(|(_, t)| t.id.clone())
+            .collect(),
+        disabled: agents
+            .iter()
+            .enumerate()
+            .skip(1)
+            .filter(|(i, _)| disabled & (1 << i) != 0)
+            .map(|(_, a)| a.id.clone())
+            .collect(),
         help: Vec::new(),
     };
     if emergency {
-        st.help.push(HelpRequest { astronaut: "a0".into(), kind: HelpRequest::EMERGENCY.into() });
+        st.help.push(HelpRequest {
+            astronaut: "a0".into(),
+            kind: HelpRequest::EMERGENCY.into(),
+        });
     }
-    Scenario { name: "random".into(), seed: None, agents, tasks, state: st }
+    Scenario {
+        name: "random".into(),
+        seed: None,
+        agents,
+        tasks,
+        state: st,
+    }
 }
 
 /// Random small scenarios; `with_state` adds done tasks, disabled agents and
 /// emergencies.
 pub fn small_scenario(max_tasks: usize, with_state: bool) -> impl Strategy<Value = Scenario> {
     let point = (-20.0..20.0f64, -20.0..20.0f64);
-    let agent = (point.clone(), 0.5..3.0f64, 10.0..120.0f64, 0u8..16, any::<bool>());
-    let task = (point, 0u8..16, 0.0..8.0f64, 0.0..10.0f64, any::<u8>(), any::<u8>());
+    let agent = (
+        point.clone(),
+        0.5..3.0f64,
+        10.0..120.0f64,
+        0u8..16,
+        any::<bool>(),
+    );
+    let task = (
+        point,
+        0u8..16,
+        0.0..8.0f64,
+        0.0..10.0f64,
+        any::<u8>(),
+        any::<u8>(),
+    );
     let state = if with_state {
         (0u16..64, 0u8..16, any::<bool>()).boxed()
     } else {
         Just((0u16, 0u8, false)).boxed()
     };
-    (prop::collection::vec(agent, 1..=4), prop::collection::vec(task, 1..=max_tasks), state)
+    (
+        prop::collection::vec(agent, 1..=4),
+        prop::collection::vec(task, 1..=max_tasks),
+        state,
+    )
         .prop_map(|(a, t, s)| build(a, t, s))
 }
 

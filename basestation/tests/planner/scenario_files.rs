@@ -63,12 +63,17 @@ fn every_broken_rule_is_reported_with_the_file_and_the_entry() {
     let bad = GOOD
         .replace("speed = 3.0", "speed = -1.0")
         .replace("after = [\"t0\"]", "after = [\"t9\"]")
-        .replace("done = [\"t0\"]", "done = [\"t0\"]\ndisabled = [\"rover7\"]");
+        .replace(
+            "done = [\"t0\"]",
+            "done = [\"t0\"]\ndisabled = [\"rover7\"]",
+        );
     let path = temp_file("bad.toml", &bad);
     let err = Scenario::load(&path).unwrap_err();
     let text = err.to_string();
     assert!(text.starts_with(&path.display().to_string()), "{text}");
-    let ScenarioError::Invalid { violations, .. } = err else { panic!("{text}") };
+    let ScenarioError::Invalid { violations, .. } = err else {
+        panic!("{text}")
+    };
     let found: Vec<(String, String)> = violations.into_iter().map(|v| (v.entry, v.rule)).collect();
     assert_eq!(found.len(), 3, "{found:?}");
     assert_eq!(found[0].0, "agent \"astronaut0\"");
@@ -88,17 +93,34 @@ fn cycles_duplicates_and_unknown_kinds_are_rejected() {
     let twin = s.agents[1].id.clone();
     s.agents[2].id = twin;
     let rules: Vec<String> = s.violations().into_iter().map(|v| v.rule).collect();
-    assert!(rules.iter().any(|r| r.contains("cycle: t0 -> t1 -> t2 -> t0")), "{rules:?}");
-    assert!(rules.iter().any(|r| r.contains("ids must be unique")), "{rules:?}");
+    assert!(
+        rules
+            .iter()
+            .any(|r| r.contains("cycle: t0 -> t1 -> t2 -> t0")),
+        "{rules:?}"
+    );
+    assert!(
+        rules.iter().any(|r| r.contains("ids must be unique")),
+        "{rules:?}"
+    );
     let text = GOOD.replace("kind = \"astronaut\"", "kind = \"robot\"");
-    let err = Scenario::from_toml_str(&text, "kinds.toml").unwrap_err().to_string();
-    assert!(err.starts_with("kinds.toml: not a valid scenario") && err.contains("robot"), "{err}");
+    let err = Scenario::from_toml_str(&text, "kinds.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with("kinds.toml: not a valid scenario") && err.contains("robot"),
+        "{err}"
+    );
 }
 
 #[test]
 fn a_missing_file_or_an_unknown_extension_says_what_to_do() {
     let missing = Scenario::load(std::path::Path::new("no/such/file.toml")).unwrap_err();
-    assert!(missing.to_string().contains("cannot read scenario file no/such/file.toml"));
+    assert!(
+        missing
+            .to_string()
+            .contains("cannot read scenario file no/such/file.toml")
+    );
     let path = temp_file("scenario.yaml", GOOD);
     let err = Scenario::load(&path).unwrap_err().to_string();
     assert!(err.contains("name the file *.toml or *.json"), "{err}");
