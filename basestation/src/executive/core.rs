@@ -82,6 +82,8 @@ pub struct PlanRequest {
 }
 
 /// What the executive wants done.
+// Effects live for one `handle` call; boxing the large ones would only add allocations.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Effect {
     /// Send a message to an agent.

@@ -163,9 +163,11 @@ impl Executive {
         self.agents[i].progress.record(t, remaining);
         // A rescuer reports arrival at the goal it was sent to; the astronaut may have
         // moved a little since, so its report counts within twice the tolerance.
-        let arrived =
-            remaining <= tol || (reported && target.is_some() && remaining <= 2.0 * tol + 1.0);
-        if !arrived && !(reported && target.is_none()) {
+        // A Goto's own arrival report ends it wherever the agent stopped.
+        let arrived = remaining <= tol
+            || (reported && target.is_none())
+            || (reported && remaining <= 2.0 * tol + 1.0);
+        if !arrived {
             return;
         }
         let Some(active) = self.agents[i].current.take() else {

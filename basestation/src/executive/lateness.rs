@@ -100,13 +100,14 @@ mod tests {
         let mut w = ProgressWindow::new(4.0);
         for i in 0..=40 {
             let t = f64::from(i) * 0.1;
-            // Stands still for half a second at t = 3 s, then makes up for it.
+            // Stands still for half a second at t = 3 s (instantaneous speed 0), then
+            // makes up for it at twice the speed.
             let covered = if t < 3.0 {
                 t
             } else if t < 3.5 {
                 3.0
             } else {
-                t - 0.25
+                (3.0 + (t - 3.5) * 2.0).min(t)
             };
             w.record(t, 20.0 - covered);
         }

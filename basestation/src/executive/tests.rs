@@ -1,1 +1,509 @@
+//! The executive's decisions, driven input by input without sockets or a planner.
 
+use protocol::{AstronautStatus, HelpType, Outcome, ToAgent, ToExecutive, Update};
+
+use super::*;
+use crate::mission::{MonitorConfig, PlannerConfig};
+use crate::plan::{Action, Plan};
+use crate::planner::PlanOutcome;
+use crate::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
+
+fn agent(id: &str, kind: AgentKind, at: [f64; 2], comps: &[&str]) -> AgentSpec {
+    AgentSpec {
+        id: id.into(),
+        kind,
+        position: at,
+        speed: 1.0,
+        energy: 100.0,
+        energy_per_meter: 1.0,
+        competences: comps.iter().map(|c| c.to_string()).collect(),
+        life_support: true,
+    }
+}
+
+fn task(id: &str, at: [f64; 2], comps: &[&str], after: &[&str], approval: bool) -> TaskSpec {
+    TaskSpec {
+        id: id.into(),
+        kind: "TAKE_PICTURE".into(),
+        position: at,
+        competences: comps.iter().map(|c| c.to_string()).collect(),
+        duration: 2.0,
+        energy: 1.0,
+        after: after.iter().map(|c| c.to_string()).collect(),
+        approval,
+        value: 1.0,
+    }
+}
+
+fn scenario() -> Scenario {
+    Scenario {
+        name: "unit".into(),
+        seed: None,
+        agents: vec![
+            agent("astronaut0", AgentKind::Astronaut, [0.0, 0.0], &["A"]),
+            agent("rover1", AgentKind::Rover, [10.0, 0.0], &["B"]),
+            agent("rover2", AgentKind::Rover, [30.0, 0.0], &["C"]),
+        ],
+        tasks: vec![
+            task("t0", [10.0, 5.0], &["B"], &[], false),
+            task("t1", [20.0, 5.0], &["B", "C"], &[], false),
+            task("t2", [10.0, 5.0], &["B"], &["t0"], true),
+        ],
+        state: Default::default(),
+    }
+}
+
+fn config() -> ExecConfig {
+    ExecConfig {
+        speedup: 1.0,
+        planner: PlannerConfig::default(),
+        monitor: MonitorConfig::default(),
+        team_timeout_s: 30.0,
+    }
+}
+
+fn plan(actions: Vec<Action>) -> PlanOutcome {
+    PlanOutcome {
+        plan: Plan {
+            scenario: "unit".into(),
+            tasks_done: actions.iter().filter(|a| a.task().is_some()).count(),
+            value: 0.0,
+            makespan_s: actions.iter().map(Action::end_s).fold(0.0, f64::max),
+            rescue_arrival_s: None,
+            elapsed_ms: 1.0,
+            expansions: 1,
+            partial_plans: 1,
+            exhausted: true,
+            unassigned: Vec::new(),
+            actions,
+        },
+        warnings: Vec::new(),
+    }
+}
+
+fn goto(who: &str, to: [f64; 2], start_s: f64, end_s: f64) -> Action {
+    Action::Goto {
+        agents: vec![who.into()],
+        to,
+        start_s,
+        end_s,
+    }
+}
+
+fn work(who: &[&str], t: &str, start_s: f64, end_s: f64) -> Action {
+    let agents = who.iter().map(|w| w.to_string()).collect();
+    if who.len() == 1 {
+        Action::Execute {
+            agents,
+            task: t.into(),
+            start_s,
+            end_s,
+        }
+    } else {
+        Action::Cooperate {
+            agents,
+            task: t.into(),
+            start_s,
+            end_s,
+        }
+    }
+}
+
+fn sends(effects: &[Effect]) -> Vec<(String, ToAgent)> {
+    effects
+        .iter()
+        .filter_map(|e| match e {
+            Effect::Send { agent, message }
+                if !matches!(
+                    message,
+                    ToAgent::Schedule { .. } | ToAgent::Heartbeat { .. }
+                ) =>
+            {
+                Some((agent.clone(), message.clone()))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+fn plan_request(effects: &[Effect]) -> Option<PlanRequest> {
+    effects.iter().find_map(|e| match e {
+        Effect::Plan(r) => Some(r.clone()),
+        _ => None,
+    })
+}
+
+fn msg(e: &mut Executive, now: f64, who: &str, message: ToExecutive) -> Vec<Effect> {
+    e.handle(
+        now,
+        Input::Message {
+            agent: who.into(),
+            message,
+            at_s: now,
+        },
+    )
+}
+
+fn update(at: [f64; 2], astronaut: Option<AstronautStatus>) -> ToExecutive {
+    ToExecutive::Update(Update {
+        x: at[0] as f32,
+        y: at[1] as f32,
+        heading: 0.0,
+        speed: 0.0,
+        energy: 90.0,
+        astronaut,
+    })
+}
+
+fn help(h: Option<HelpType>, disabled: bool) -> Option<AstronautStatus> {
+    Some(AstronautStatus {
+        disabled,
+        require_help: h.is_some(),
+        help: h,
+    })
+}
+
+/// An executive with the whole team connected and `actions` applied as its plan.
+fn running(actions: Vec<Action>) -> (Executive, Vec<Effect>) {
+    let mut e = Executive::new(scenario(), config());
+    let mut effects = Vec::new();
+    for (i, id) in ["astronaut0", "rover1", "rover2"].into_iter().enumerate() {
+        effects = e.handle(
+            0.0,
+            Input::Connected {
+                agent: id.into(),
+                conn: i as u64,
+                peer: "test".into(),
+            },
+        );
+    }
+    let request = plan_request(&effects).expect("the complete team is planned");
+    assert_eq!(request.reason, ReplanReason::Initial);
+    let effects = e.handle(
+        0.1,
+        Input::Planned {
+            generation: request.generation,
+            result: Ok(plan(actions)),
+        },
+    );
+    (e, effects)
+}
+
+#[test]
+fn plans_only_once_the_whole_team_has_said_hello() {
+    let mut e = Executive::new(scenario(), config());
+    let a = e.handle(
+        0.0,
+        Input::Connected {
+            agent: "rover1".into(),
+            conn: 1,
+            peer: "p".into(),
+        },
+    );
+    let b = e.handle(
+        0.0,
+        Input::Connected {
+            agent: "rover2".into(),
+            conn: 2,
+            peer: "p".into(),
+        },
+    );
+    assert!(plan_request(&a).is_none() && plan_request(&b).is_none());
+    let c = e.handle(
+        0.0,
+        Input::Connected {
+            agent: "astronaut0".into(),
+            conn: 3,
+            peer: "p".into(),
+        },
+    );
+    assert_eq!(
+        plan_request(&c).map(|r| r.reason),
+        Some(ReplanReason::Initial)
+    );
+}
+
+#[test]
+fn a_cooperative_task_starts_only_when_every_partner_has_arrived() {
+    let (mut e, first) = running(vec![
+        goto("rover1", [20.0, 5.0], 0.0, 11.2),
+        goto("rover2", [20.0, 5.0], 0.0, 11.2),
+        work(&["rover1", "rover2"], "t1", 11.2, 13.2),
+    ]);
+    assert_eq!(sends(&first).len(), 2, "both gotos go out at once");
+    let after_one = msg(
+        &mut e,
+        5.0,
+        "rover1",
+        ToExecutive::Arrived { x: 20.0, y: 5.0 },
+    );
+    assert!(sends(&after_one).is_empty(), "rover1 waits for its partner");
+    let after_both = msg(
+        &mut e,
+        9.0,
+        "rover2",
+        ToExecutive::Arrived { x: 20.0, y: 5.0 },
+    );
+    let sent = sends(&after_both);
+    assert_eq!(sent.len(), 2);
+    assert!(
+        sent.iter()
+            .all(|(_, m)| matches!(m, ToAgent::Execute { task: 1, .. }))
+    );
+}
+
+#[test]
+fn a_task_waits_for_its_prerequisite_to_be_done() {
+    let (mut e, _) = running(vec![
+        goto("rover2", [10.0, 5.0], 0.0, 20.6),
+        goto("rover1", [10.0, 5.0], 0.0, 5.0),
+        work(&["rover1"], "t0", 5.0, 25.0),
+        work(&["rover2"], "t2", 25.0, 27.0),
+    ]);
+    msg(
+        &mut e,
+        1.0,
+        "rover1",
+        ToExecutive::Arrived { x: 10.0, y: 5.0 },
+    );
+    let early = msg(
+        &mut e,
+        2.0,
+        "rover2",
+        ToExecutive::Arrived { x: 10.0, y: 5.0 },
+    );
+    assert!(sends(&early).is_empty(), "t2 needs t0 done first");
+    let done = msg(
+        &mut e,
+        3.0,
+        "rover1",
+        ToExecutive::TaskCompletion {
+            task_type: protocol::name("TAKE_PICTURE").unwrap(),
+            task: 0,
+            outcome: Outcome::Success,
+        },
+    );
+    assert!(
+        sends(&done)
+            .iter()
+            .any(|(a, m)| a == "rover2" && matches!(m, ToAgent::Execute { task: 2, .. }))
+    );
+}
+
+#[test]
+fn an_emergency_sends_the_nearest_life_support_agent_before_the_short_replan() {
+    let (mut e, _) = running(vec![
+        goto("rover1", [10.0, 5.0], 0.0, 5.0),
+        goto("rover2", [20.0, 5.0], 0.0, 10.0),
+    ]);
+    msg(&mut e, 1.0, "rover1", update([10.0, 1.0], None));
+    msg(&mut e, 1.0, "rover2", update([29.0, 0.0], None));
+    let effects = msg(
+        &mut e,
+        1.2,
+        "astronaut0",
+        update([1.0, 0.0], help(Some(HelpType::Emergency), false)),
+    );
+    let sent = sends(&effects);
+    assert!(
+        sent.iter().any(|(a, m)| a == "rover1"
+            && matches!(m, ToAgent::Goto { x, .. } if (*x - 1.0).abs() < 1e-3))
+    );
+    let request = plan_request(&effects).expect("an emergency re-plan");
+    assert_eq!(request.reason, ReplanReason::Emergency);
+    assert_eq!(
+        request.budget.time_limit,
+        std::time::Duration::from_millis(500)
+    );
+    assert!(request.scenario.state.has_emergency());
+}
+
+#[test]
+fn a_silent_agent_is_lost_and_planned_without() {
+    let (mut e, _) = running(vec![goto("rover1", [10.0, 5.0], 0.0, 5.0)]);
+    msg(&mut e, 1.5, "rover1", update([10.0, 1.0], None));
+    msg(&mut e, 1.5, "astronaut0", update([0.0, 0.0], None));
+    let effects = e.handle(3.0, Input::Tick);
+    let request = plan_request(&effects).expect("a re-plan");
+    assert_eq!(request.reason, ReplanReason::AgentLost);
+    assert_eq!(request.scenario.state.disabled, vec!["rover2".to_string()]);
+}
+
+#[test]
+fn a_reconnected_agent_gets_its_current_command_afresh() {
+    let (mut e, _) = running(vec![
+        goto("rover1", [10.0, 5.0], 0.0, 5.0),
+        work(&["rover1"], "t0", 5.0, 7.0),
+    ]);
+    e.handle(
+        1.0,
+        Input::Disconnected {
+            agent: "rover1".into(),
+            conn: 1,
+            reason: "reset".into(),
+        },
+    );
+    let back = e.handle(
+        1.5,
+        Input::Connected {
+            agent: "rover1".into(),
+            conn: 9,
+            peer: "p".into(),
+        },
+    );
+    let sent = sends(&back);
+    assert_eq!(sent.len(), 1, "only the step under way: {sent:?}");
+    assert!(matches!(sent[0].1, ToAgent::Goto { x, y } if x == 10.0 && y == 5.0));
+    // A stale close of the old link must not detach the new one.
+    e.handle(
+        1.6,
+        Input::Disconnected {
+            agent: "rover1".into(),
+            conn: 1,
+            reason: "late".into(),
+        },
+    );
+    let arrived = msg(
+        &mut e,
+        2.0,
+        "rover1",
+        ToExecutive::Arrived { x: 10.0, y: 5.0 },
+    );
+    assert!(
+        sends(&arrived)
+            .iter()
+            .any(|(_, m)| matches!(m, ToAgent::Execute { task: 0, .. }))
+    );
+}
+
+#[test]
+fn a_refused_approval_fails_the_task_and_replans_it() {
+    let (mut e, _) = running(vec![
+        work(&["rover1"], "t0", 0.0, 2.0),
+        work(&["rover1"], "t2", 2.0, 4.0),
+    ]);
+    let ok = |t| ToExecutive::TaskCompletion {
+        task_type: protocol::name("TAKE_PICTURE").unwrap(),
+        task: t,
+        outcome: Outcome::Success,
+    };
+    msg(&mut e, 1.0, "rover1", ok(0));
+    let asked = msg(&mut e, 2.0, "rover1", ok(2));
+    assert!(
+        sends(&asked).iter().any(
+            |(a, m)| a == "astronaut0" && matches!(m, ToAgent::ApprovalRequest { task: 2, .. })
+        )
+    );
+    let answered = msg(
+        &mut e,
+        3.0,
+        "astronaut0",
+        ToExecutive::Answer {
+            task: 2,
+            yes: false,
+        },
+    );
+    let request = plan_request(&answered).expect("a re-plan");
+    assert_eq!(request.reason, ReplanReason::TaskFailed);
+    assert!(!request.scenario.state.done.contains(&"t2".to_string()));
+    assert!(
+        request.scenario.tasks.iter().any(|t| t.id == "t2"),
+        "the task is planned again"
+    );
+}
+
+#[test]
+fn a_task_that_keeps_failing_is_given_up_with_what_needs_it() {
+    let (mut e, _) = running(vec![work(&["rover1"], "t0", 0.0, 2.0)]);
+    let fail = || ToExecutive::TaskCompletion {
+        task_type: protocol::name("TAKE_PICTURE").unwrap(),
+        task: 0,
+        outcome: Outcome::Failure(heapless::String::new()),
+    };
+    let first = msg(&mut e, 1.0, "rover1", fail());
+    let r1 = plan_request(&first).expect("re-plan after the first failure");
+    assert_eq!(
+        r1.scenario.agents[1].competences,
+        vec!["B".to_string()],
+        "competences are kept"
+    );
+    e.handle(
+        1.1,
+        Input::Planned {
+            generation: r1.generation,
+            result: Ok(plan(vec![work(&["rover1"], "t0", 0.0, 2.0)])),
+        },
+    );
+    let second = msg(&mut e, 2.0, "rover1", fail());
+    let r2 = plan_request(&second).expect("re-plan after the second failure");
+    let ids: Vec<&str> = r2.scenario.tasks.iter().map(|t| t.id.as_str()).collect();
+    assert_eq!(ids, vec!["t1"], "t0 and t2 (which needs t0) are left out");
+    assert_eq!(e.summary().abandoned, vec!["t0".to_string()]);
+}
+
+#[test]
+fn a_tool_request_is_planned_and_its_cancellation_replans_again() {
+    let (mut e, _) = running(vec![goto("rover1", [10.0, 5.0], 0.0, 5.0)]);
+    let asked = msg(
+        &mut e,
+        1.0,
+        "astronaut0",
+        update(
+            [0.0, 0.0],
+            help(
+                Some(HelpType::Competence(protocol::name("C").unwrap())),
+                false,
+            ),
+        ),
+    );
+    let r = plan_request(&asked).expect("tool help is planned");
+    assert_eq!(r.reason, ReplanReason::ToolHelp);
+    assert_eq!(r.scenario.state.help[0].kind, "C");
+    e.handle(
+        1.1,
+        Input::Planned {
+            generation: r.generation,
+            result: Ok(plan(vec![
+                goto("rover1", [10.0, 5.0], 0.0, 5.0),
+                goto("rover2", [0.0, 0.0], 0.0, 30.0),
+            ])),
+        },
+    );
+    let cancelled = msg(
+        &mut e,
+        2.0,
+        "astronaut0",
+        update([0.0, 0.0], help(None, false)),
+    );
+    let r = plan_request(&cancelled).expect("cancellation re-plans");
+    assert_eq!(r.reason, ReplanReason::HelpCancelled);
+    assert!(r.scenario.state.help.is_empty());
+}
+
+#[test]
+fn an_astronaut_leaving_is_planned_without_and_the_mission_then_ends() {
+    let (mut e, _) = running(vec![goto("astronaut0", [5.0, 0.0], 0.0, 5.0)]);
+    let left = msg(
+        &mut e,
+        1.0,
+        "astronaut0",
+        update([1.0, 0.0], help(None, true)),
+    );
+    let r = plan_request(&left).expect("a re-plan");
+    assert_eq!(r.reason, ReplanReason::AstronautLeft);
+    assert!(
+        r.scenario
+            .state
+            .disabled
+            .contains(&"astronaut0".to_string())
+    );
+    let end = e.handle(
+        1.2,
+        Input::Planned {
+            generation: r.generation,
+            result: Ok(plan(vec![])),
+        },
+    );
+    assert!(end.iter().any(|x| matches!(x, Effect::Finished(_))));
+    assert!(e.is_finished());
+}

@@ -90,7 +90,7 @@ impl BinaryDecoder {
 
 enum Decoder<In> {
     Binary(BinaryDecoder),
-    Text(TextDecoder<In>),
+    Text(Box<TextDecoder<In>>),
 }
 
 /// Microseconds since the Unix epoch: the signing timestamp, which must keep growing
@@ -136,7 +136,7 @@ where
                 stats: DropStats::default(),
                 verifier,
             }),
-            Framing::Text => Decoder::Text(TextDecoder::new()),
+            Framing::Text => Decoder::Text(Box::new(TextDecoder::new())),
         };
         Self {
             stream,
@@ -261,7 +261,7 @@ mod tests {
 
     #[tokio::test]
     async fn binary_messages_cross_a_duplex_pipe_in_order() {
-        let (a, b) = tokio::io::duplex(64);
+        let (a, b) = tokio::io::duplex(4096);
         let id = name("rover1").unwrap();
         let mut agent: Connection<_, ToExecutive, ToAgent> =
             Connection::new(a, id.clone(), Framing::Binary, None, None);

@@ -32,6 +32,8 @@ pub const OUTBOX_LEN: usize = 256;
 pub const EXECUTIVE_ID: &str = "basestation";
 
 /// What the link server tells the executive.
+// Updates arrive at 30 Hz per agent; boxing every message would cost an allocation each.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum LinkEvent {
     /// An agent said Hello and was registered.

@@ -73,3 +73,15 @@ fn scripted_events_parse_by_kind() {
         SimEventKind::ToolHelp("DRILLING".into())
     );
 }
+
+#[test]
+fn the_documented_example_mission_loads() {
+    let text = include_str!("../../examples/mission.toml");
+    let m = load(text).unwrap();
+    assert_eq!(
+        m.agent("rover2").map(|a| a.framing),
+        Some(FramingKind::Text)
+    );
+    assert_eq!(m.sim.events.len(), 1);
+    assert!(m.log.is_some());
+}

@@ -16,7 +16,7 @@ mod summary;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -183,7 +183,7 @@ impl LogWriter {
 fn write_loop(
     mut writer: mcap::Writer<BufWriter<File>>,
     rx: mpsc::Receiver<Record>,
-    path: &PathBuf,
+    path: &Path,
 ) -> Result<u64, LogError> {
     let shown = path.display().to_string();
     let err = |source| LogError::Mcap {
