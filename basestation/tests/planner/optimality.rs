@@ -94,3 +94,26 @@ proptest! {
         assert_optimal(&s, &plan);
     }
 }
+
+#[test]
+fn one_thread_and_a_seed_give_the_same_plan_every_time() {
+    let s = builtin::scenario("thesis-24").unwrap();
+    let run = |seed| {
+        let budget = basestation::Budget {
+            time_limit: std::time::Duration::from_secs(20),
+            branching: Branching::Fixed(4),
+            seed,
+            threads: 1,
+            max_expansions: Some(20_000),
+        };
+        let mut plan =
+            basestation::Planner::plan(&s, &budget, &basestation::CancelToken::new(), |_| {})
+                .unwrap()
+                .plan;
+        plan.elapsed_ms = 0.0;
+        plan
+    };
+    let first = run(5);
+    assert_eq!(first.expansions, 20_000);
+    assert_eq!(run(5), first);
+}
