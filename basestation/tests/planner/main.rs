@@ -6,6 +6,7 @@ mod emergency;
 mod exhaustive;
 mod optimality;
 mod properties;
+mod reasons;
 mod scenario_files;
 
 use std::time::Duration;
