@@ -72,6 +72,9 @@ pub(crate) struct Worker<'s, 'a> {
     shared: &'s Shared<'a>,
     rng: SplitMix64,
     best: Option<(f64, f64)>,
+    /// The shared best plan as last read: dives restart from a prefix of it.
+    best_plan: Option<(usize, Vec<(usize, AgentSet)>)>,
+    seen_version: u64,
     expansions: u64,
     unflushed: u64,
     partial_plans: u64,
@@ -89,6 +92,8 @@ impl<'s, 'a> Worker<'s, 'a> {
             shared,
             rng: SplitMix64::new(seed),
             best: None,
+            best_plan: None,
+            seen_version: 0,
             expansions: 0,
             unflushed: 0,
             partial_plans: 0,
@@ -157,10 +162,13 @@ impl<'s, 'a> Worker<'s, 'a> {
         let Ok(guard) = self.shared.best.lock() else {
             return;
         };
-        if let Some(b) = guard.as_ref()
-            && better(b.value, b.makespan, self.best)
-        {
+        let Some(b) = guard.as_ref() else { return };
+        if better(b.value, b.makespan, self.best) {
             self.best = Some((b.value, b.makespan));
+        }
+        if b.version != self.seen_version {
+            self.seen_version = b.version;
+            self.best_plan = Some((b.root, b.steps.clone()));
         }
     }
 
@@ -294,8 +302,23 @@ impl<'s, 'a> Worker<'s, 'a> {
             shared.stop.store(true, Ordering::Relaxed);
             return true;
         }
-        let root = self.rng.below(shared.roots.len());
+        // Half the dives restart from a random prefix of the best plan so far, so the
+        // random search also works near the best plan instead of only from the root.
+        let restart = match &self.best_plan {
+            Some((root, steps)) if !steps.is_empty() && self.rng.next_f64() < 0.5 => {
+                Some((*root, steps[..self.rng.below(steps.len())].to_vec()))
+            }
+            _ => None,
+        };
+        let (root, prefix) =
+            restart.unwrap_or_else(|| (self.rng.below(shared.roots.len()), Vec::new()));
         let mut state = SearchState::new(shared.model, &shared.roots[root]);
+        for (t, c) in prefix {
+            match state.step(t, c) {
+                Some(child) => state.apply(child),
+                None => break,
+            }
+        }
         let mut children = std::mem::take(&mut self.dive_children);
         let stop = loop {
             self.consider(&state, root);

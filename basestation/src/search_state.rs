@@ -236,6 +236,22 @@ impl<'m> SearchState<'m> {
         });
     }
 
+    /// The step doing `t` with `coalition` next, if it is applicable here.
+    pub fn step(&self, t: usize, coalition: AgentSet) -> Option<Child> {
+        let task = &self.model.tasks[t];
+        if self.done[t] || coalition & !self.active != 0 {
+            return None;
+        }
+        let mut pred_end = 0.0f64;
+        for &p in &task.after {
+            if !self.done[p] {
+                return None;
+            }
+            pred_end = pred_end.max(self.task_end[p]);
+        }
+        self.evaluate(t, coalition, pred_end)
+    }
+
     /// Tasks not done whose `after` tasks are all done, with the latest of their ends.
     fn collect_ready(&mut self) {
         self.ready.clear();
