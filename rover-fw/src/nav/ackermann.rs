@@ -3,37 +3,10 @@
 
 use super::config::GeometryConfig;
 
-/// The six drive wheels, in the servo map's order (SV203 board 1, servos 1-6).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Wheel {
-    /// Front left.
-    FrontLeft,
-    /// Middle left.
-    MiddleLeft,
-    /// Rear left.
-    RearLeft,
-    /// Front right.
-    FrontRight,
-    /// Middle right.
-    MiddleRight,
-    /// Rear right.
-    RearRight,
-}
+pub use crate::drivers::counter::{WHEELS as WHEEL_COUNT, Wheel};
 
-/// Number of drive wheels.
-pub const WHEEL_COUNT: usize = 6;
-
+// The wheel type is the drivers' one; the geometry that places it is navigation's.
 impl Wheel {
-    /// Every wheel, in servo order.
-    pub const ALL: [Wheel; WHEEL_COUNT] = [
-        Wheel::FrontLeft,
-        Wheel::MiddleLeft,
-        Wheel::RearLeft,
-        Wheel::FrontRight,
-        Wheel::MiddleRight,
-        Wheel::RearRight,
-    ];
-
     /// Wheel position in the rover frame (x forward from the middle axle, y left),
     /// metres.
     pub fn position_m(self, geometry: &GeometryConfig) -> (f64, f64) {

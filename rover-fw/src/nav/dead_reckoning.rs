@@ -2,7 +2,7 @@
 
 use std::collections::VecDeque;
 
-use super::ackermann::{Ackermann, Curvature, WHEEL_COUNT, Wheel};
+use super::ackermann::{Ackermann, Curvature, WHEEL_COUNT};
 use super::config::OdometryConfig;
 use super::pose::Pose;
 
@@ -156,16 +156,10 @@ pub fn all_wheels(travel_m: f64) -> [Option<f64>; WHEEL_COUNT] {
     [Some(travel_m); WHEEL_COUNT]
 }
 
-impl Wheel {
-    /// Index of the wheel in servo order.
-    pub fn index(self) -> usize {
-        self as usize
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nav::ackermann::Wheel;
     use crate::nav::config::GeometryConfig;
 
     fn reckoning() -> DeadReckoning {
