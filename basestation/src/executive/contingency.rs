@@ -134,7 +134,14 @@ impl Executive {
                 }
                 Lateness::Replan(d) => {
                     self.agents[i].delay_s = d;
-                    if now - self.agents[i].late_replan_at_s > threshold {
+                    // One lateness re-plan per threshold period for the whole team:
+                    // several agents stuck at once must not queue one re-plan each.
+                    let last = self
+                        .agents
+                        .iter()
+                        .map(|a| a.late_replan_at_s)
+                        .fold(f64::NEG_INFINITY, f64::max);
+                    if now - last > threshold {
                         self.agents[i].late_replan_at_s = now;
                         self.event(ExecEvent::Late {
                             agent: id,

@@ -374,3 +374,78 @@ impl LinkServer {
             .await;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::Connection;
+    use protocol::{AgentKind, Hello};
+
+    fn hello(id: &str, kind: AgentKind) -> ToExecutive {
+        ToExecutive::Hello(Hello {
+            name: protocol::name(id).unwrap(),
+            kind,
+            competences: Default::default(),
+            protocol_version: protocol::PROTOCOL_VERSION,
+        })
+    }
+
+    /// Starts a link over an in-memory byte stream (what a serial radio is to the
+    /// server) and says `first` on it.
+    async fn link(
+        server: &Arc<LinkServer>,
+        id: &str,
+        first: ToExecutive,
+    ) -> Connection<tokio::io::DuplexStream, ToExecutive, ToAgent> {
+        let (agent, base) = tokio::io::duplex(4096);
+        let s = Arc::clone(server);
+        tokio::spawn(async move { s.handle(base, "radio".into()).await });
+        let mut c = Connection::new(
+            agent,
+            protocol::name(id).unwrap(),
+            Framing::Binary,
+            None,
+            None,
+        );
+        c.write_message(&first).await.unwrap();
+        c
+    }
+
+    #[tokio::test]
+    async fn registers_a_hello_and_refuses_unknown_wrong_kind_and_duplicate_agents() {
+        let mission = Mission::loopback(crate::builtin::scenario("thesis-base").unwrap(), 1.0);
+        let (tx, mut rx) = mpsc::channel(16);
+        let server = LinkServer::new(&mission, tx, MissionLog::disabled());
+        let mut next = async || {
+            tokio::time::timeout(Duration::from_secs(5), rx.recv())
+                .await
+                .unwrap()
+                .unwrap()
+        };
+
+        let mut rover = link(&server, "rover1", hello("rover1", AgentKind::Rover)).await;
+        let LinkEvent::Connected { agent, outbox, .. } = next().await else {
+            panic!("rover1 not registered")
+        };
+        assert_eq!(agent, "rover1");
+        outbox.send(ToAgent::Stop).await.unwrap();
+        assert_eq!(
+            rover.read_message().await.unwrap().unwrap().message,
+            ToAgent::Stop
+        );
+
+        for (id, kind, why) in [
+            ("rover1", AgentKind::Rover, "duplicate"),
+            ("rover9", AgentKind::Rover, "unknown agent"),
+            ("rover2", AgentKind::Astronaut, "wrong kind"),
+        ] {
+            let _c = link(&server, id, hello(id, kind)).await;
+            match next().await {
+                LinkEvent::Refused { reason, .. } => {
+                    assert!(reason.contains(why), "{id}: {reason}")
+                }
+                other => panic!("{id} should be refused, got {other:?}"),
+            }
+        }
+    }
+}

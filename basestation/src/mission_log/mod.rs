@@ -231,3 +231,48 @@ fn write_loop(
     writer.finish().map_err(err)?;
     Ok(written)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn records_reach_the_disk_within_a_second_without_closing_the_log() {
+        let path =
+            std::env::temp_dir().join(format!("mission-log-flush-{}.mcap", std::process::id()));
+        let (log, writer) = MissionLog::create(&path).unwrap();
+        for i in 0..10 {
+            log.record(
+                "/executive/event",
+                &serde_json::json!({"kind": "tick", "i": i}),
+            );
+        }
+        // What a crash right now would leave: the file as it is on disk.
+        let deadline = Instant::now() + 3 * FLUSH_PERIOD;
+        let read = loop {
+            let bytes = std::fs::read(&path).unwrap();
+            let s = summarize(&bytes).unwrap_or_default();
+            if s.events.len() == 10 || Instant::now() > deadline {
+                break s;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        assert_eq!(
+            read.events.len(),
+            10,
+            "every record flushed within the flush period"
+        );
+        drop(log);
+        assert_eq!(writer.finish().unwrap(), 10);
+        let closed = summarize_file(&path).unwrap();
+        assert!(!closed.truncated);
+        assert_eq!(closed.per_topic.get("/executive/event"), Some(&10));
+        std::fs::remove_file(&path).unwrap();
+    }
+
+    #[test]
+    fn a_file_that_is_not_mcap_is_refused_with_a_reason() {
+        let err = summarize(b"not a log").unwrap_err();
+        assert!(err.contains("not an MCAP file"), "{err}");
+    }
+}

@@ -37,6 +37,9 @@ pub fn summarize_file(path: &Path) -> Result<LogSummary, LogError> {
 
 /// Summarises the bytes of a mission log.
 pub fn summarize(bytes: &[u8]) -> Result<LogSummary, String> {
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err("not an MCAP file: it does not start with the MCAP magic bytes".into());
+    }
     let stream =
         mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
             .map_err(|e| format!("not an MCAP file: {e}"))?;
