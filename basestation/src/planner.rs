@@ -167,17 +167,8 @@ impl Planner {
             }
             report_improvements(shared, &roots, &stats, &mut on_improve);
         });
+        let final_stats = stats(&shared);
         let best = shared.best.into_inner().ok().flatten().unwrap_or_default();
-        let final_stats = SearchStats {
-            elapsed_ms: started.elapsed().as_secs_f64() * 1e3,
-            expansions: shared.expansions.load(Ordering::Relaxed),
-            partial_plans: shared.partial_plans.load(Ordering::Relaxed),
-            exhausted: shared.exhausted.load(Ordering::Relaxed),
-            width: shared
-                .widest_done
-                .load(Ordering::Relaxed)
-                .max(shared.width_now.load(Ordering::Relaxed)),
-        };
         let plan = build_plan(
             model,
             &roots[best.root.min(roots.len() - 1)],
