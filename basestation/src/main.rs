@@ -130,7 +130,11 @@ fn main() -> anyhow::Result<()> {
         Command::CheckPlan { scenario, plan } => check_plan(&scenario, &plan),
         Command::Scenario(cmd) => scenario_command(cmd),
         Command::Run { mission } => run_mission(&mission),
-        Command::SimAgent { mission, agent, connect } => sim_agent(&mission, &agent, connect),
+        Command::SimAgent {
+            mission,
+            agent,
+            connect,
+        } => sim_agent(&mission, &agent, connect),
         Command::Log(LogCommand::Summary { file }) => log_summary(&file),
         Command::Demo(args) => demo(&args),
     }
@@ -339,7 +343,10 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
 }
 
 fn run_mission(path: &Path) -> anyhow::Result<()> {
@@ -361,15 +368,16 @@ fn run_mission(path: &Path) -> anyhow::Result<()> {
         let shutdown = async {
             let _ = tokio::signal::ctrl_c().await;
         };
-        let summary = basestation::executive::run_mission(&mission, listener, log, shutdown, |obs| {
-            let mut rx = obs.events.subscribe();
-            tokio::spawn(async move {
-                while let Ok(e) = rx.recv().await {
-                    println!("{}", basestation::demo::render(&e));
-                }
-            });
-        })
-        .await?;
+        let summary =
+            basestation::executive::run_mission(&mission, listener, log, shutdown, |obs| {
+                let mut rx = obs.events.subscribe();
+                tokio::spawn(async move {
+                    while let Ok(e) = rx.recv().await {
+                        println!("{}", basestation::demo::render(&e));
+                    }
+                });
+            })
+            .await?;
         for line in basestation::demo::summary_lines(&summary) {
             println!("{line}");
         }
@@ -380,7 +388,11 @@ fn run_mission(path: &Path) -> anyhow::Result<()> {
     })
 }
 
-fn sim_agent(path: &Path, agent: &str, connect: Option<std::net::SocketAddr>) -> anyhow::Result<()> {
+fn sim_agent(
+    path: &Path,
+    agent: &str,
+    connect: Option<std::net::SocketAddr>,
+) -> anyhow::Result<()> {
     init_tracing();
     let mission = basestation::mission::Mission::load(path)?;
     let addr = connect.unwrap_or(mission.listen);

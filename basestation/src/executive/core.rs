@@ -132,6 +132,8 @@ pub struct Executive {
     pub(super) recent: VecDeque<TimedEvent>,
     pub(super) images: HashMap<String, Reassembler>,
     pub(super) planned_makespan_s: Option<f64>,
+    /// Mission time when the first plan was applied: the mission's start.
+    pub(super) started_s: Option<f64>,
     pub(super) replans: Vec<(ReplanReason, f64)>,
     pub(super) finished: bool,
     last_heartbeat_s: f64,
@@ -171,6 +173,7 @@ impl Executive {
             recent: VecDeque::new(),
             images: HashMap::new(),
             planned_makespan_s: None,
+            started_s: None,
             replans: Vec::new(),
             finished: false,
             last_heartbeat_s: 0.0,
@@ -492,7 +495,8 @@ impl Executive {
                 .count(),
             tasks_total: self.tasks.len(),
             planned_makespan_s: self.planned_makespan_s.unwrap_or(0.0),
-            actual_makespan_s: self.mission_s(),
+            // From the first plan on, as the planned makespan counts.
+            actual_makespan_s: self.mission_s() - self.started_s.unwrap_or(0.0),
             replans: self.replans.len(),
             replan_budgets: self.replans.clone(),
             abandoned: self

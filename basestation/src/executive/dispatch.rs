@@ -273,6 +273,7 @@ impl Executive {
         }
         if reason == ReplanReason::Initial && self.planned_makespan_s.is_none() {
             self.planned_makespan_s = Some(plan.makespan_s);
+            self.started_s = Some(origin_s);
         } else {
             let budget = match reason {
                 ReplanReason::Emergency => self.cfg.planner.emergency_s,
