@@ -172,7 +172,10 @@ fn plan(args: &PlanArgs) -> anyhow::Result<()> {
     let outcome = Planner::plan(&scenario, &budget, &cancel, |best| {
         if let Some(bar) = &progress {
             bar.set_position((best.elapsed_ms as u64).min(args.time_limit_ms));
-            bar.set_message(format!("best: {} tasks, makespan {:.1} s", best.tasks_done, best.makespan_s));
+            bar.set_message(format!(
+                "best: {} tasks, makespan {:.1} s",
+                best.tasks_done, best.makespan_s
+            ));
         }
     })?;
     if let Some(bar) = progress {
@@ -217,7 +220,8 @@ fn readable(plan: &Plan) -> String {
         plan.tasks_done,
         plan.value,
         plan.makespan_s,
-        plan.rescue_arrival_s.map_or(String::new(), |r| format!(", rescue arrives at {r:.2} s"))
+        plan.rescue_arrival_s
+            .map_or(String::new(), |r| format!(", rescue arrives at {r:.2} s"))
     );
     let _ = writeln!(
         out,
@@ -238,11 +242,17 @@ fn readable(plan: &Plan) -> String {
     agents.sort_unstable();
     for id in agents {
         let _ = writeln!(out, "\n{id}:");
-        for a in plan.actions.iter().filter(|a| a.agents().iter().any(|x| x == id)) {
+        for a in plan
+            .actions
+            .iter()
+            .filter(|a| a.agents().iter().any(|x| x == id))
+        {
             let what = match a {
                 Action::Goto { to, .. } => format!("goto ({:.2}, {:.2})", to[0], to[1]),
                 Action::Execute { task, .. } => format!("execute {task}"),
-                Action::Cooperate { task, agents, .. } => format!("cooperate on {task} with {}", agents.join(", ")),
+                Action::Cooperate { task, agents, .. } => {
+                    format!("cooperate on {task} with {}", agents.join(", "))
+                }
                 Action::Rescue { target, .. } => format!("rescue {target}"),
             };
             let _ = writeln!(out, "  {:>9.2} - {:>9.2} s  {what}", a.start_s(), a.end_s());
@@ -261,8 +271,12 @@ fn check_plan(scenario: &str, plan_path: &Path) -> anyhow::Result<()> {
     let scenario = load_scenario(scenario)?;
     let text = std::fs::read_to_string(plan_path)
         .with_context(|| format!("cannot read plan file {}", plan_path.display()))?;
-    let plan: Plan = serde_json::from_str(&text)
-        .with_context(|| format!("{}: not a plan in the `plan --json` format", plan_path.display()))?;
+    let plan: Plan = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{}: not a plan in the `plan --json` format",
+            plan_path.display()
+        )
+    })?;
     let model = Model::new(&scenario)?;
     match validate::check_plan(&model, &plan) {
         Ok(score) => {
@@ -271,7 +285,9 @@ fn check_plan(scenario: &str, plan_path: &Path) -> anyhow::Result<()> {
                 plan.tasks_done,
                 score.value,
                 score.makespan_s,
-                score.rescue_arrival_s.map_or(String::new(), |r| format!(", rescue arrival {r:.3} s"))
+                score
+                    .rescue_arrival_s
+                    .map_or(String::new(), |r| format!(", rescue arrival {r:.3} s"))
             );
             Ok(())
         }
@@ -302,7 +318,10 @@ fn scenario_command(cmd: ScenarioCommand) -> anyhow::Result<()> {
         }
         ScenarioCommand::Show { name, json } => match builtin::scenario(&name) {
             Some(s) => print(&s, json),
-            None => bail!("no built-in scenario \"{name}\" - try: {}", builtin::NAMES.join(", ")),
+            None => bail!(
+                "no built-in scenario \"{name}\" - try: {}",
+                builtin::NAMES.join(", ")
+            ),
         },
         ScenarioCommand::Random { tasks, seed, json } => {
             let cfg = GeneratorConfig::thesis_kind(&format!("random-{tasks}-{seed}"), tasks, seed);
