@@ -263,6 +263,8 @@ impl Executive {
             // Re-attached to its place: the command of its current step, sent afresh
             // (nothing queued for the old link is replayed).
             LinkState::Disconnected => self.resend_current(i),
+            // A latecomer to a mission already planned without it joins the team.
+            LinkState::Absent if self.plan.is_some() => self.request_plan(ReplanReason::AgentBack),
             _ => {}
         }
         if self.plan.is_none() && self.planning.is_none() && self.team_complete() {
