@@ -152,8 +152,8 @@ pub struct PlannerConfig {
     pub emergency_s: f64,
     /// The re-plan after any other deviation, s (thesis: 10 s).
     pub replan_s: f64,
-    /// Search threads. Default 1: with 2 threads the planner was seen not to return
-    /// on small re-plans whose search space is exhausted early.
+    /// Search threads. Default 1, so the re-plans of a running mission leave a core
+    /// to the link server and the monitor on a two-core laptop.
     pub threads: usize,
     /// Seed of the randomised search.
     pub seed: u64,
