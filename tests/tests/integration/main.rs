@@ -1,14 +1,14 @@
 //! Integration tests.
-mod hal_sim_serialport;
-mod nav_world;
-mod nav_world_harness;
 mod drivers_check;
 mod drivers_counter;
 mod drivers_faults;
 mod drivers_gx1;
 mod drivers_harness;
 mod drivers_sv203;
-mod nav_drive;
 mod executive_harness;
 mod executive_links;
 mod executive_missions;
+mod hal_sim_serialport;
+mod nav_drive;
+mod nav_world;
+mod nav_world_harness;
