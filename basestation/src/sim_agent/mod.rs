@@ -32,6 +32,9 @@ pub enum SimError {
     /// A serial agent has no `agent_device` to open.
     #[error("agent \"{0}\" uses a serial link but the mission gives no agent_device for it")]
     NoDevice(String),
+    /// The link given to [`run_on`] failed.
+    #[error("link failed: {0}")]
+    Link(#[from] LinkError),
 }
 
 /// How the simulated agent ended.
@@ -133,6 +136,48 @@ pub async fn run(
             () = tokio::time::sleep(Duration::from_millis(200)) => {}
         }
     }
+}
+
+/// Runs agent `id` of `mission` over one byte stream the caller has already opened
+/// (for example the master side of a pty pair standing in for a radio) until the link
+/// ends, `stop` completes or a scripted death. Unlike [`run`] it does not reconnect;
+/// a link that fails is [`SimError::Link`], one the peer closes is [`SimExit::Stopped`].
+pub async fn run_on<S: AsyncRead + AsyncWrite + Unpin>(
+    mission: &Mission,
+    id: &str,
+    stream: S,
+    stop: impl std::future::Future<Output = ()>,
+) -> Result<SimExit, SimError> {
+    let spec = mission
+        .scenario
+        .agents
+        .iter()
+        .find(|a| a.id == id)
+        .cloned()
+        .ok_or_else(|| SimError::UnknownAgent(id.into()))?;
+    let link = mission
+        .agent(id)
+        .cloned()
+        .ok_or_else(|| SimError::UnknownAgent(id.into()))?;
+    let me = protocol::name(id).ok_or_else(|| SimError::BadName(id.into()))?;
+    let mut agent = SimAgent::new(spec, mission.scenario.tasks.clone(), mission.sim.clone());
+    let period = Duration::from_secs_f64(1.0 / mission.sim.update_hz);
+    let verifier = link
+        .key
+        .clone()
+        .map(|k| std::sync::Arc::new(std::sync::Mutex::new(Verifier::new(k, true))));
+    let ended = tokio::select! {
+        () = stop => None,
+        r = session(&mut agent, stream, me, &link, verifier, mission.speedup, period) => Some(r),
+    };
+    if let Some(r) = ended {
+        r?;
+    }
+    Ok(if agent.is_dead() {
+        SimExit::Died
+    } else {
+        SimExit::Stopped
+    })
 }
 
 /// One connected session: Hello, then updates at the update rate and the agent's

@@ -8,6 +8,7 @@ mod drivers_sv203;
 mod executive_harness;
 mod executive_links;
 mod executive_missions;
+mod executive_serial;
 mod hal_sim_serialport;
 mod nav_drive;
 mod nav_world;

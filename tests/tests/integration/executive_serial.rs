@@ -1,0 +1,163 @@
+//! A mission with one agent behind a serial radio: the executive opens the slave side
+//! of a pty pair as that agent's radio, and the agent's simulator speaks over the
+//! master side, as it would over the far radio of a modem pair.
+
+use std::io;
+use std::os::fd::OwnedFd;
+use std::pin::Pin;
+use std::task::{Context, Poll, ready};
+use std::time::{Duration, Instant};
+
+use basestation::demo::run_with_sim_agents;
+use basestation::executive::ExecEvent;
+use basestation::mission::TransportKind;
+use basestation::sim_agent::{self, SimExit};
+use nix::fcntl::{FcntlArg, OFlag, fcntl};
+use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
+use tokio::io::unix::AsyncFd;
+use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
+
+use super::executive_harness::{WALL_LIMIT, mission};
+
+/// The agent flown over the radio.
+const AGENT: &str = "rover1";
+
+/// The master side of a pty pair as a non-blocking tokio byte stream.
+struct PtyMaster(AsyncFd<OwnedFd>);
+
+impl PtyMaster {
+    fn new(fd: OwnedFd) -> io::Result<Self> {
+        let flags = OFlag::from_bits_truncate(fcntl(&fd, FcntlArg::F_GETFL)?);
+        fcntl(&fd, FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK))?;
+        // SAFETY: the `OwnedFd` is an open descriptor that the `AsyncFd` owns and neither
+        // closes nor replaces while it is registered.
+        let fd = unsafe { AsyncFd::register(fd) }.map_err(|e| e.into_parts().1)?;
+        Ok(Self(fd))
+    }
+}
+
+impl AsyncRead for PtyMaster {
+    fn poll_read(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &mut ReadBuf<'_>,
+    ) -> Poll<io::Result<()>> {
+        loop {
+            let mut guard = ready!(self.0.poll_read_ready(cx))?;
+            let unfilled = buf.initialize_unfilled();
+            match guard.try_io(|fd| Ok(nix::unistd::read(fd.get_ref(), unfilled)?)) {
+                Ok(Ok(n)) => {
+                    buf.advance(n);
+                    return Poll::Ready(Ok(()));
+                }
+                Ok(Err(e)) => return Poll::Ready(Err(e)),
+                Err(_would_block) => continue,
+            }
+        }
+    }
+}
+
+impl AsyncWrite for PtyMaster {
+    fn poll_write(
+        self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+        buf: &[u8],
+    ) -> Poll<io::Result<usize>> {
+        loop {
+            let mut guard = ready!(self.0.poll_write_ready(cx))?;
+            match guard.try_io(|fd| Ok(nix::unistd::write(fd.get_ref(), buf)?)) {
+                Ok(r) => return Poll::Ready(r),
+                Err(_would_block) => continue,
+            }
+        }
+    }
+
+    fn poll_flush(self: Pin<&mut Self>, _cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        Poll::Ready(Ok(()))
+    }
+
+    fn poll_shutdown(self: Pin<&mut Self>, _cx: &mut Context<'_>) -> Poll<io::Result<()>> {
+        Poll::Ready(Ok(()))
+    }
+}
+
+#[test]
+fn an_agent_on_a_serial_radio_link_registers_and_completes_its_tasks() {
+    let pty = nix::pty::openpty(None, None).expect("a pty pair");
+    let mut raw = tcgetattr(&pty.slave).expect("the slave's terminal settings");
+    cfmakeraw(&mut raw);
+    tcsetattr(&pty.slave, SetArg::TCSANOW, &raw).expect("raw mode");
+    let radio = nix::unistd::ttyname(&pty.slave).expect("the slave's path");
+
+    let mut m = mission("thesis-base", 20.0);
+    let link = m
+        .agents
+        .iter_mut()
+        .find(|a| a.id == AGENT)
+        .expect("the agent is in the mission");
+    link.transport = TransportKind::Serial;
+    link.device = Some(radio.clone());
+
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("tokio runtime");
+    let mut events = Vec::new();
+    let started = Instant::now();
+    let (summary, sim) = rt.block_on(async {
+        let master = PtyMaster::new(pty.master).expect("the master as a tokio stream");
+        let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
+        let sim_mission = m.clone();
+        let sim = tokio::spawn(async move {
+            sim_agent::run_on(&sim_mission, AGENT, master, async move {
+                let _ = stop_rx.changed().await;
+            })
+            .await
+        });
+        // The TCP agents are simulated as usual; the one for the serial agent finds no
+        // `agent_device` and ends at once, leaving the radio to the simulator above.
+        let summary = run_with_sim_agents(&m, None, WALL_LIMIT, |e| events.push(e.clone())).await;
+        let _ = stop_tx.send(true);
+        (summary, sim.await)
+    });
+    let took = started.elapsed();
+    let summary = summary.unwrap_or_else(|e| panic!("mission did not complete: {e}\n{events:#?}"));
+    eprintln!("serial mission: {took:?} wall");
+    assert!(took < Duration::from_secs(30), "took {took:?}");
+    assert!(
+        matches!(sim, Ok(Ok(SimExit::Stopped))),
+        "the simulator ran until stopped: {sim:?}"
+    );
+    drop(pty.slave);
+
+    let peer = events.iter().find_map(|e| match &e.event {
+        ExecEvent::AgentConnected { agent, peer } if agent == AGENT => Some(peer.clone()),
+        _ => None,
+    });
+    assert_eq!(
+        peer,
+        Some(format!("serial {}", radio.display())),
+        "{AGENT} registers over the radio"
+    );
+    let mine: Vec<&String> = events
+        .iter()
+        .filter_map(|e| match &e.event {
+            ExecEvent::TaskStarted { task, agents } if agents.iter().any(|a| a == AGENT) => {
+                Some(task)
+            }
+            _ => None,
+        })
+        .collect();
+    assert!(!mine.is_empty(), "{AGENT} was given tasks: {events:#?}");
+    for task in &mine {
+        assert!(
+            events
+                .iter()
+                .any(|e| matches!(&e.event, ExecEvent::TaskDone { task: t, .. } if t == *task)),
+            "{AGENT}'s task {task} is done"
+        );
+    }
+    assert_eq!(summary.tasks_done, summary.tasks_total, "{summary:?}");
+    assert!(summary.abandoned.is_empty(), "{summary:?}");
+}
