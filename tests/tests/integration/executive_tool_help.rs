@@ -1,0 +1,130 @@
+//! A tool-help request over loopback TCP (thesis 4.2.4): an astronaut asks mid-mission
+//! for a competence, an agent holding it is sent and arrives, and the plan goes on.
+
+use basestation::executive::{ExecEvent, ReplanReason};
+use basestation::mission::SimEventKind;
+
+use super::executive_harness::{having, mission, replanned_for, run, script};
+
+/// The competence asked for; the astronaut does not have it.
+const TOOL: &str = "DRILLING";
+
+#[test]
+fn a_tool_help_request_brings_an_agent_with_that_competence_and_the_mission_goes_on() {
+    let mut m = mission("thesis-base", 20.0);
+    // Only rover2 keeps the drill. It has drilled its one task by the time the
+    // astronaut, working on its last task about 20 m from there, asks for it. The
+    // astronaut stands still until the helper arrives: the executive sends the helper
+    // to where the astronaut was when asked and keeps an astronaut's traverse going,
+    // so a request made while it walks is not met (the helper idles at the old spot).
+    for a in m.scenario.agents.iter_mut().filter(|a| a.id == "rover3") {
+        a.competences.retain(|c| c != TOOL);
+    }
+    script(
+        &mut m,
+        "astronaut0",
+        28.5,
+        SimEventKind::ToolHelp(TOOL.into()),
+    );
+    let holders: Vec<String> = m
+        .scenario
+        .agents
+        .iter()
+        .filter(|a| a.competences.iter().any(|c| c == TOOL))
+        .map(|a| a.id.clone())
+        .collect();
+    assert_eq!(holders, ["rover2"], "one rover has {TOOL}");
+
+    let (summary, events) = run(&m, None);
+
+    let asked = having(
+        &events,
+        |e| matches!(e, ExecEvent::HelpRequested { astronaut, help } if astronaut == "astronaut0" && help == TOOL),
+    );
+    let asked_at = asked
+        .first()
+        .map(|e| e.t_s)
+        .unwrap_or_else(|| panic!("no tool-help request in {events:#?}"));
+    assert!(
+        replanned_for(&events, &ReplanReason::ToolHelp),
+        "the request is planned in: {events:#?}"
+    );
+    assert!(
+        !replanned_for(&events, &ReplanReason::Emergency),
+        "a tool request is not an emergency"
+    );
+
+    let arrived = having(
+        &events,
+        |e| matches!(e, ExecEvent::HelpArrived { target, .. } if target == "astronaut0"),
+    );
+    let Some((helper, arrived_at)) = arrived.first().and_then(|e| match &e.event {
+        ExecEvent::HelpArrived { agent, .. } => Some((agent.clone(), e.t_s)),
+        _ => None,
+    }) else {
+        panic!("no helper reached the astronaut: {events:#?}")
+    };
+    assert!(
+        holders.contains(&helper),
+        "the helper {helper} holds {TOOL} (holders: {holders:?})"
+    );
+    assert!(arrived_at >= asked_at);
+
+    // The astronaut is at its last goto when it asks (it works there on a task).
+    let astronaut_at = events
+        .iter()
+        .rev()
+        .filter(|e| e.t_s <= asked_at)
+        .find_map(|e| match &e.event {
+            ExecEvent::Dispatched { agent, command, .. } if agent == "astronaut0" => {
+                goto_target(command)
+            }
+            _ => None,
+        })
+        .unwrap_or_else(|| panic!("the astronaut never moved: {events:#?}"));
+    let sent_to: Vec<[f64; 2]> = events
+        .iter()
+        .filter(|e| e.t_s >= asked_at && e.t_s <= arrived_at)
+        .filter_map(|e| match &e.event {
+            ExecEvent::Dispatched { agent, command, .. } if *agent == helper => {
+                goto_target(command)
+            }
+            _ => None,
+        })
+        .collect();
+    assert!(
+        sent_to.iter().any(|p| distance(*p, astronaut_at) < 2.0),
+        "{helper} is sent a goto to the astronaut at {astronaut_at:?}, not only {sent_to:?}: {events:#?}"
+    );
+
+    let done_after = having(&events, |e| matches!(e, ExecEvent::TaskDone { .. }))
+        .iter()
+        .filter(|e| e.t_s > asked_at)
+        .count();
+    assert!(
+        done_after > 0,
+        "the request came while work remained: {events:#?}"
+    );
+    assert_eq!(
+        summary.tasks_done, summary.tasks_total,
+        "the whole plan is done: {events:#?}"
+    );
+    assert!(summary.abandoned.is_empty());
+    assert!(
+        events
+            .iter()
+            .any(|e| matches!(e.event, ExecEvent::MissionComplete { .. })),
+        "the mission ends"
+    );
+}
+
+/// The point of a `goto (x, y)` command as the executive describes it.
+fn goto_target(command: &str) -> Option<[f64; 2]> {
+    let inner = command.strip_prefix("goto (")?.strip_suffix(')')?;
+    let (x, y) = inner.split_once(',')?;
+    Some([x.trim().parse().ok()?, y.trim().parse().ok()?])
+}
+
+fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
