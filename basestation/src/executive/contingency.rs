@@ -26,6 +26,16 @@ impl Executive {
         let emergency = help == HelpType::Emergency;
         self.agents[i].help_open = Some((help, self.mission_s()));
         if !emergency {
+            // The helper is planned to where the astronaut is now, so a walking
+            // astronaut stops and waits there (dispatch holds its next steps until the
+            // helper arrives); a task under way goes on at its own place.
+            let walking = matches!(
+                self.agents[i].current.as_ref().map(|c| &c.step.kind),
+                Some(StepKind::Goto { .. })
+            );
+            if walking {
+                self.abort_current(i);
+            }
             self.request_plan(ReplanReason::ToolHelp);
             return;
         }
@@ -61,6 +71,24 @@ impl Executive {
                 self.agents[a]
                     .travel_s(at)
                     .total_cmp(&self.agents[b].travel_s(at))
+            })
+    }
+
+    /// Whether astronaut `i` waits for a helper before its next step: it asked for a
+    /// tool, and a re-plan is under way or some agent is going or planned to go to it.
+    /// When nobody can come, it carries on with its plan.
+    pub(super) fn waits_for_helper(&self, i: usize) -> bool {
+        if !matches!(self.agents[i].help_open, Some((HelpType::Competence(_), _))) {
+            return false;
+        }
+        let id = &self.agents[i].spec.id;
+        self.planning.is_some()
+            || self.agents.iter().any(|a| {
+                a.current
+                    .iter()
+                    .map(|c| &c.step)
+                    .chain(a.queue.iter())
+                    .any(|s| matches!(&s.kind, StepKind::Rescue { target } if target == id))
             })
     }
 

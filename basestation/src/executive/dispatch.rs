@@ -31,6 +31,9 @@ impl Executive {
         if !a.available() || a.current.is_some() || a.link != LinkState::Connected {
             return false;
         }
+        if self.waits_for_helper(i) {
+            return false;
+        }
         let Some(step) = a.queue.front().cloned() else {
             return false;
         };

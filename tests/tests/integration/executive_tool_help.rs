@@ -13,13 +13,8 @@ const TOOL: &str = "DRILLING";
 fn a_tool_help_request_brings_an_agent_with_that_competence_and_the_mission_goes_on() {
     let mut m = mission("thesis-base", 20.0);
     // Only rover2 keeps the drill. It has drilled its one task by the time the
-    // astronaut, working on its last task about 20 m from there, asks for it. The
-    // astronaut stands still until the helper arrives: the executive sends the helper
-    // to where the astronaut was when asked and keeps an astronaut's traverse going,
-    // so a request made while it walks is not met (the helper idles at the old spot).
-    for a in m.scenario.agents.iter_mut().filter(|a| a.id == "rover3") {
-        a.competences.retain(|c| c != TOOL);
-    }
+    // astronaut, working on its last task about 20 m from there, asks for it.
+    only_rover2_drills(&mut m);
     script(
         &mut m,
         "astronaut0",
@@ -116,6 +111,54 @@ fn a_tool_help_request_brings_an_agent_with_that_competence_and_the_mission_goes
             .any(|e| matches!(e.event, ExecEvent::MissionComplete { .. })),
         "the mission ends"
     );
+}
+
+#[test]
+fn an_astronaut_asking_for_a_tool_while_walking_waits_for_the_helper_where_it_stopped() {
+    let mut m = mission("thesis-base", 20.0);
+    only_rover2_drills(&mut m);
+    // At 18 s the astronaut is walking to its next task.
+    script(
+        &mut m,
+        "astronaut0",
+        18.0,
+        SimEventKind::ToolHelp(TOOL.into()),
+    );
+    let (summary, events) = run(&m, None);
+    let asked_at = having(
+        &events,
+        |e| matches!(e, ExecEvent::HelpRequested { astronaut, .. } if astronaut == "astronaut0"),
+    )
+    .first()
+    .map(|e| e.t_s)
+    .unwrap_or_else(|| panic!("no tool-help request in {events:#?}"));
+    let arrived_at = having(
+        &events,
+        |e| matches!(e, ExecEvent::HelpArrived { agent, target, .. } if agent == "rover2" && target == "astronaut0"),
+    )
+    .first()
+    .map(|e| e.t_s)
+    .unwrap_or_else(|| panic!("rover2 never reached the astronaut: {events:#?}"));
+    let moved_meanwhile = events.iter().any(|e| {
+        e.t_s > asked_at
+            && e.t_s < arrived_at
+            && matches!(&e.event, ExecEvent::Dispatched { agent, .. } if agent == "astronaut0")
+    });
+    assert!(
+        !moved_meanwhile,
+        "the astronaut waits for the helper: {events:#?}"
+    );
+    assert_eq!(
+        summary.tasks_done, summary.tasks_total,
+        "the whole plan is done: {events:#?}"
+    );
+}
+
+/// Takes the drill from rover3, so rover2 is the one agent that can bring it.
+fn only_rover2_drills(m: &mut basestation::mission::Mission) {
+    for a in m.scenario.agents.iter_mut().filter(|a| a.id == "rover3") {
+        a.competences.retain(|c| c != TOOL);
+    }
 }
 
 /// The point of a `goto (x, y)` command as the executive describes it.
