@@ -46,14 +46,16 @@ pub enum SimExit {
     Stopped,
 }
 
-/// Runs agent `id` of `mission` until `stop` completes or a scripted death; connects to
-/// `addr` (TCP agents) and reconnects after every drop.
-pub async fn run(
-    mission: &Mission,
-    id: &str,
-    addr: std::net::SocketAddr,
-    stop: impl std::future::Future<Output = ()>,
-) -> Result<SimExit, SimError> {
+/// What a runner needs before its first byte: the agent's model and link settings.
+struct Prepared {
+    agent: SimAgent,
+    link: crate::mission::AgentLink,
+    me: protocol::Name,
+    period: Duration,
+    verifier: Option<crate::link::SharedVerifier>,
+}
+
+fn prepare(mission: &Mission, id: &str) -> Result<Prepared, SimError> {
     let spec = mission
         .scenario
         .agents
@@ -66,12 +68,34 @@ pub async fn run(
         .cloned()
         .ok_or_else(|| SimError::UnknownAgent(id.into()))?;
     let me = protocol::name(id).ok_or_else(|| SimError::BadName(id.into()))?;
-    let mut agent = SimAgent::new(spec, mission.scenario.tasks.clone(), mission.sim.clone());
-    let period = Duration::from_secs_f64(1.0 / mission.sim.update_hz);
     let verifier = link
         .key
         .clone()
         .map(|k| std::sync::Arc::new(std::sync::Mutex::new(Verifier::new(k, true))));
+    Ok(Prepared {
+        agent: SimAgent::new(spec, mission.scenario.tasks.clone(), mission.sim.clone()),
+        link,
+        me,
+        period: Duration::from_secs_f64(1.0 / mission.sim.update_hz),
+        verifier,
+    })
+}
+
+/// Runs agent `id` of `mission` until `stop` completes or a scripted death; connects to
+/// `addr` (TCP agents) and reconnects after every drop.
+pub async fn run(
+    mission: &Mission,
+    id: &str,
+    addr: std::net::SocketAddr,
+    stop: impl std::future::Future<Output = ()>,
+) -> Result<SimExit, SimError> {
+    let Prepared {
+        mut agent,
+        link,
+        me,
+        period,
+        verifier,
+    } = prepare(mission, id)?;
     tokio::pin!(stop);
     loop {
         let attempt = async {
@@ -148,24 +172,13 @@ pub async fn run_on<S: AsyncRead + AsyncWrite + Unpin>(
     stream: S,
     stop: impl std::future::Future<Output = ()>,
 ) -> Result<SimExit, SimError> {
-    let spec = mission
-        .scenario
-        .agents
-        .iter()
-        .find(|a| a.id == id)
-        .cloned()
-        .ok_or_else(|| SimError::UnknownAgent(id.into()))?;
-    let link = mission
-        .agent(id)
-        .cloned()
-        .ok_or_else(|| SimError::UnknownAgent(id.into()))?;
-    let me = protocol::name(id).ok_or_else(|| SimError::BadName(id.into()))?;
-    let mut agent = SimAgent::new(spec, mission.scenario.tasks.clone(), mission.sim.clone());
-    let period = Duration::from_secs_f64(1.0 / mission.sim.update_hz);
-    let verifier = link
-        .key
-        .clone()
-        .map(|k| std::sync::Arc::new(std::sync::Mutex::new(Verifier::new(k, true))));
+    let Prepared {
+        mut agent,
+        link,
+        me,
+        period,
+        verifier,
+    } = prepare(mission, id)?;
     let ended = tokio::select! {
         () = stop => None,
         r = session(&mut agent, stream, me, &link, verifier, mission.speedup, period) => Some(r),
