@@ -99,51 +99,20 @@ pub async fn run(
     tokio::pin!(stop);
     loop {
         let attempt = async {
-            let result = match link.transport {
-                TransportKind::Tcp => match TcpStream::connect(addr).await {
-                    Ok(s) => {
-                        let _ = s.set_nodelay(true);
-                        Some(
-                            session(
-                                &mut agent,
-                                s,
-                                me.clone(),
-                                &link,
-                                verifier.clone(),
-                                mission.speedup,
-                                period,
-                            )
-                            .await,
-                        )
-                    }
-                    Err(_) => None,
-                },
-                TransportKind::Serial => {
-                    let Some(dev) = &link.agent_device else {
-                        return Err(SimError::NoDevice(id.into()));
-                    };
-                    let builder = tokio_serial::new(dev.display().to_string(), link.baud);
-                    match tokio_serial::SerialStream::open(&builder) {
-                        Ok(s) => Some(
-                            session(
-                                &mut agent,
-                                s,
-                                me.clone(),
-                                &link,
-                                verifier.clone(),
-                                mission.speedup,
-                                period,
-                            )
-                            .await,
-                        ),
-                        Err(e) => {
-                            tracing::warn!("{id}: cannot open {}: {e}", dev.display());
-                            None
-                        }
-                    }
-                }
+            let Some(stream) = open_stream(&link, id, addr).await? else {
+                return Ok(None);
             };
-            Ok(result)
+            let ended = session(
+                &mut agent,
+                stream,
+                me.clone(),
+                &link,
+                verifier.clone(),
+                mission.speedup,
+                period,
+            )
+            .await;
+            Ok::<_, SimError>(Some(ended))
         };
         let outcome = tokio::select! {
             () = &mut stop => return Ok(SimExit::Stopped),
@@ -158,6 +127,39 @@ pub async fn run(
         tokio::select! {
             () = &mut stop => return Ok(SimExit::Stopped),
             () = tokio::time::sleep(Duration::from_millis(200)) => {}
+        }
+    }
+}
+
+/// A byte stream of either transport, so one session serves both.
+trait LinkStream: AsyncRead + AsyncWrite + Unpin + Send {}
+
+impl<T: AsyncRead + AsyncWrite + Unpin + Send> LinkStream for T {}
+
+/// Opens the agent's side of its link: a TCP connection to `addr`, or its serial
+/// device. `Ok(None)` when it cannot be opened now (the caller retries).
+async fn open_stream(
+    link: &crate::mission::AgentLink,
+    id: &str,
+    addr: std::net::SocketAddr,
+) -> Result<Option<Box<dyn LinkStream>>, SimError> {
+    match link.transport {
+        TransportKind::Tcp => Ok(TcpStream::connect(addr).await.ok().map(|s| {
+            let _ = s.set_nodelay(true);
+            Box::new(s) as Box<dyn LinkStream>
+        })),
+        TransportKind::Serial => {
+            let Some(dev) = &link.agent_device else {
+                return Err(SimError::NoDevice(id.into()));
+            };
+            let builder = tokio_serial::new(dev.display().to_string(), link.baud);
+            match tokio_serial::SerialStream::open(&builder) {
+                Ok(s) => Ok(Some(Box::new(s))),
+                Err(e) => {
+                    tracing::warn!("{id}: cannot open {}: {e}", dev.display());
+                    Ok(None)
+                }
+            }
         }
     }
 }
