@@ -7,7 +7,7 @@
 //! rest of the team is planned around them. A rescuer never gets other work, and the
 //! astronaut in need is never scheduled (thesis 3.3.1, safety preconditions).
 
-use crate::model::{Model, Need, members};
+use crate::model::{AgentSet, Model, Need, members};
 use crate::search_state::{HelpService, Root, TIME_EPS, Timeline};
 
 /// The roots to search from, and a note for every request nobody can serve.
@@ -26,7 +26,7 @@ pub(crate) fn roots(model: &Model) -> (Vec<Root>, Vec<String>) {
         .iter()
         .enumerate()
         .filter(|(_, a)| !a.disabled)
-        .fold(0u64, |s, (i, _)| s | (1 << i));
+        .fold(0, |s: AgentSet, (i, _)| s | (1 << i));
     let mut base = Root {
         timelines,
         active,

@@ -7,8 +7,8 @@ use std::collections::HashMap;
 
 use crate::scenario::{AgentKind, Scenario};
 
-/// Most agents a scenario may hold: coalitions and agent sets are `u64` masks.
-pub const MAX_AGENTS: usize = 64;
+/// Most agents a scenario may hold: coalitions and agent sets are `u128` masks.
+pub const MAX_AGENTS: usize = 128;
 
 /// A point of the map, metres.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -33,7 +33,7 @@ impl From<[f64; 2]> for Point {
 }
 
 /// A set of agents as a bit mask over agent indices.
-pub type AgentSet = u64;
+pub type AgentSet = u128;
 
 /// A set of competences as a bit mask over [`Model::competence_names`].
 pub type Competences = u64;
@@ -138,8 +138,8 @@ pub enum ModelError {
     /// More than 64 distinct competence names.
     #[error("scenario uses more than 64 distinct competences - merge some names")]
     TooManyCompetences,
-    /// More than 64 agents.
-    #[error("scenario has more than 64 agents - split the team")]
+    /// More than [`MAX_AGENTS`] agents.
+    #[error("scenario has more than 128 agents - split the team")]
     TooManyAgents,
     /// An id that validation should have caught.
     #[error("scenario names unknown {what} \"{id}\" - validate it first")]
@@ -324,7 +324,7 @@ fn minimal_coalitions(required: Competences, agents: &[(usize, Competences)]) ->
             if cover & required != required {
                 return;
             }
-            let set = combo.iter().fold(0u64, |s, &(i, _)| s | (1 << i));
+            let set = combo.iter().fold(0, |s: AgentSet, &(i, _)| s | (1 << i));
             if !found.iter().any(|&f| contains_all(set, f)) {
                 found.push(set);
             }

@@ -271,7 +271,7 @@ impl Scenario {
         if self.agents.len() > crate::model::MAX_AGENTS {
             bad(
                 "scenario".into(),
-                "has more than 64 agents, the planner's limit",
+                "has more than 128 agents, the planner's limit",
             );
         }
         let mut agent_ids = HashSet::new();

@@ -4,6 +4,7 @@
 mod cli;
 mod emergency;
 mod exhaustive;
+mod large_teams;
 mod optimality;
 mod properties;
 mod reasons;
