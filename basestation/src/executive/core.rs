@@ -3,11 +3,12 @@
 //! the planner; every rule of thesis 3.3 and 4.2.4 lives here and in its sibling
 //! modules, and is unit-tested without sockets.
 
-use std::collections::{BTreeSet, HashMap, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 
 use protocol::image::Reassembler;
 use protocol::{HelpType, Outcome, ToAgent, ToExecutive};
 
+use super::approval::{Approval, StoredImage};
 use super::event::{ExecEvent, MissionSummary, ReplanReason, TimedEvent};
 use super::state::{AgentState, LinkState, TaskState, TaskStatus};
 use crate::mission::{MonitorConfig, PlannerConfig};
@@ -131,6 +132,7 @@ pub struct Executive {
     pub(super) effects: Vec<Effect>,
     pub(super) recent: VecDeque<TimedEvent>,
     pub(super) images: HashMap<String, Reassembler>,
+    pub(super) approvals: BTreeMap<usize, Approval>,
     pub(super) planned_makespan_s: Option<f64>,
     /// Mission time when the first plan was applied: the mission's start.
     pub(super) started_s: Option<f64>,
@@ -172,6 +174,7 @@ impl Executive {
             effects: Vec::new(),
             recent: VecDeque::new(),
             images: HashMap::new(),
+            approvals: BTreeMap::new(),
             planned_makespan_s: None,
             started_s: None,
             replans: Vec::new(),
@@ -262,7 +265,10 @@ impl Executive {
             }
             // Re-attached to its place: the command of its current step, sent afresh
             // (nothing queued for the old link is replayed).
-            LinkState::Disconnected => self.resend_current(i),
+            LinkState::Disconnected => {
+                self.resend_current(i);
+                self.resend_approvals(i);
+            }
             // A latecomer to a mission already planned without it joins the team.
             LinkState::Absent if self.plan.is_some() => self.request_plan(ReplanReason::AgentBack),
             _ => {}
@@ -320,8 +326,11 @@ impl Executive {
                     .images
                     .entry(agent.to_string())
                     .or_insert_with(|| Reassembler::new(MAX_IMAGE, 30_000, 4));
-                if let Ok(Some(_)) = r.accept(&chunk, now_ms) {
-                    self.agents[i].last_image = Some(chunk.image);
+                if let Ok(Some(bytes)) = r.accept(&chunk, now_ms) {
+                    self.agents[i].last_image = Some(StoredImage {
+                        id: chunk.image,
+                        bytes: bytes.into(),
+                    });
                 }
             }
             ToExecutive::Answer { task, yes } => self.on_answer(i, task as usize, yes),
@@ -396,6 +405,7 @@ impl Executive {
             return;
         }
         self.check_timeouts();
+        self.check_approvals();
         self.check_lateness();
     }
 
@@ -543,46 +553,11 @@ impl Executive {
                 self.agents[j].current = None;
             }
         }
-        let approval = self.scenario.tasks[task].approval;
-        if approval {
-            let image = members
-                .iter()
-                .filter_map(|m| self.agent_index(m))
-                .find_map(|j| self.agents[j].last_image)
-                .unwrap_or(0);
-            if let Some(k) = self.approver() {
-                let astronaut = self.agents[k].spec.id.clone();
-                self.tasks[task].status = TaskStatus::AwaitingApproval {
-                    astronaut: astronaut.clone(),
-                };
-                self.send(
-                    &astronaut,
-                    ToAgent::ApprovalRequest {
-                        task: task as u32,
-                        image,
-                    },
-                );
-                self.event(ExecEvent::ApprovalRequested {
-                    task: self.tasks[task].id.clone(),
-                    astronaut,
-                    image,
-                });
-                return;
-            }
-            let id = self.tasks[task].id.clone();
-            self.event(ExecEvent::ApprovalSkipped { task: id });
+        if self.scenario.tasks[task].approval {
+            self.ask_approval(task, members);
+            return;
         }
         self.mark_done(task);
-    }
-
-    fn approver(&self) -> Option<usize> {
-        self.agents.iter().position(|a| {
-            a.is_astronaut()
-                && a.link == LinkState::Connected
-                && !a.left
-                && !a.in_emergency()
-                && !a.holding
-        })
     }
 
     pub(super) fn mark_done(&mut self, task: usize) {
@@ -595,28 +570,6 @@ impl Executive {
             task: id,
             planned_end_s,
         });
-    }
-
-    fn on_answer(&mut self, i: usize, task: usize, yes: bool) {
-        let id = self.agents[i].spec.id.clone();
-        let Some(t) = self.tasks.get(task) else {
-            return;
-        };
-        let TaskStatus::AwaitingApproval { astronaut } = &t.status else {
-            return;
-        };
-        if *astronaut != id {
-            return;
-        }
-        self.event(ExecEvent::ApprovalAnswered {
-            task: t.id.clone(),
-            yes,
-        });
-        if yes {
-            self.mark_done(task);
-        } else {
-            self.task_failed(task, &[], &id, "the astronaut refused the result");
-        }
     }
 
     /// A failed task goes back to pending (or is abandoned after the retries the

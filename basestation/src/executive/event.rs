@@ -142,6 +142,15 @@ pub enum ExecEvent {
         /// Task id.
         task: String,
     },
+    /// The astronaut asked can no longer answer; the request moves on.
+    ApprovalWithdrawn {
+        /// Task id.
+        task: String,
+        /// Who had been asked.
+        astronaut: String,
+        /// Why: lost, left the plan, needs help.
+        reason: String,
+    },
     /// An astronaut answered.
     ApprovalAnswered {
         /// Task id.

@@ -6,8 +6,10 @@
 //! - [`dispatch`] and [`contingency`]: preconditions, arrivals, plan application; help
 //!   requests, lateness, the re-plan scenario.
 //! - [`runner`]: the tokio tasks around it ([`run_mission`]).
+//! - [`approval`]: results an astronaut must accept.
 //! - [`event`] and [`snapshot`]: what the log, the terminal and the UI see.
 
+pub mod approval;
 pub mod contingency;
 pub mod core;
 pub mod dispatch;
@@ -18,6 +20,7 @@ pub mod runner;
 pub mod snapshot;
 pub mod state;
 
+pub use approval::Approval;
 pub use self::core::{Effect, ExecConfig, Executive, Input, PlanRequest};
 pub use event::{ExecEvent, MissionSummary, ReplanReason, TimedEvent};
 pub use runner::{Observers, RunError, run_mission};

@@ -3,6 +3,7 @@
 
 use serde::Serialize;
 
+use super::approval::Approval;
 use super::core::Executive;
 use super::event::TimedEvent;
 use super::state::{LinkState, Step, TaskState};
@@ -50,6 +51,8 @@ pub struct Snapshot {
     pub tasks: Vec<TaskState>,
     /// The plan applied last.
     pub plan: Option<Plan>,
+    /// Results waiting for an astronaut's yes/no, with their images.
+    pub approvals: Vec<Approval>,
     /// The most recent events.
     pub events: Vec<TimedEvent>,
 }
@@ -88,6 +91,7 @@ impl Executive {
             agents,
             tasks: self.tasks.clone(),
             plan: self.plan.clone(),
+            approvals: self.pending_approvals(),
             events: self.recent.iter().cloned().collect(),
         }
     }

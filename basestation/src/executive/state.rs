@@ -99,7 +99,7 @@ pub struct AgentState {
     /// Mission time of the last lateness re-plan caused by this agent.
     pub late_replan_at_s: f64,
     /// Last whole image received.
-    pub last_image: Option<u32>,
+    pub last_image: Option<super::approval::StoredImage>,
     /// Outbound link, when connected.
     pub conn: Option<u64>,
 }

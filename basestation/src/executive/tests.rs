@@ -6,6 +6,7 @@ use super::*;
 use crate::mission::{MonitorConfig, PlannerConfig};
 use crate::plan::{Action, Plan};
 use crate::planner::PlanOutcome;
+use super::state::TaskStatus;
 use crate::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
 
 fn agent(id: &str, kind: AgentKind, at: [f64; 2], comps: &[&str]) -> AgentSpec {
@@ -506,4 +507,108 @@ fn an_astronaut_leaving_is_planned_without_and_the_mission_then_ends() {
     );
     assert!(end.iter().any(|x| matches!(x, Effect::Finished(_))));
     assert!(e.is_finished());
+}
+
+/// rover1 does t0 then the approval task t2, sending `image` with its result.
+fn awaiting_approval(image: &[u8]) -> (Executive, Vec<Effect>) {
+    let (mut e, _) = running(vec![
+        work(&["rover1"], "t0", 0.0, 2.0),
+        work(&["rover1"], "t2", 2.0, 4.0),
+    ]);
+    let ok = |t| ToExecutive::TaskCompletion {
+        task_type: protocol::name("TAKE_PICTURE").unwrap(),
+        task: t,
+        outcome: Outcome::Success,
+    };
+    msg(&mut e, 1.0, "rover1", ok(0));
+    for chunk in protocol::image::split(7, image).unwrap() {
+        msg(&mut e, 1.5, "rover1", ToExecutive::Image(chunk));
+    }
+    let asked = msg(&mut e, 2.0, "rover1", ok(2));
+    (e, asked)
+}
+
+#[test]
+fn the_rovers_image_reaches_the_astronauts_interface_with_the_request() {
+    let image: Vec<u8> = (0..700u32).map(|i| (i * 7) as u8).collect();
+    let (mut e, asked) = awaiting_approval(&image);
+    assert!(
+        sends(&asked).iter().any(|(a, m)| a == "astronaut0"
+            && matches!(m, ToAgent::ApprovalRequest { task: 2, image: 7 }))
+    );
+    let snap = e.snapshot();
+    assert_eq!(snap.approvals.len(), 1);
+    let pending = &snap.approvals[0];
+    assert_eq!(
+        (pending.task.as_str(), pending.astronaut.as_str()),
+        ("t2", "astronaut0")
+    );
+    assert_eq!(pending.image_from.as_deref(), Some("rover1"));
+    assert_eq!(pending.image_len, image.len());
+    assert_eq!(pending.image_bytes.as_deref(), Some(image.as_slice()));
+    msg(
+        &mut e,
+        3.0,
+        "astronaut0",
+        ToExecutive::Answer { task: 2, yes: true },
+    );
+    let snap = e.snapshot();
+    assert!(snap.approvals.is_empty());
+    assert_eq!(snap.tasks[2].status, TaskStatus::Done);
+}
+
+#[test]
+fn an_approval_whose_astronaut_is_lost_is_accepted_rather_than_left_waiting() {
+    let (mut e, _) = awaiting_approval(&[1, 2, 3]);
+    // The rovers keep talking; the astronaut falls silent past the agent timeout.
+    let timeout = MonitorConfig::default().agent_timeout_s;
+    let later = 2.0 + timeout + 1.0;
+    msg(&mut e, later - 0.5, "rover1", update([10.0, 5.0], None));
+    msg(&mut e, later - 0.5, "rover2", update([30.0, 0.0], None));
+    let effects = e.handle(later, Input::Tick);
+    let events: Vec<&ExecEvent> = effects
+        .iter()
+        .filter_map(|f| match f {
+            Effect::Event(t) => Some(&t.event),
+            _ => None,
+        })
+        .collect();
+    assert!(
+        events.iter().any(|ev| matches!(ev, ExecEvent::ApprovalWithdrawn { task, reason, .. } if task == "t2" && reason == "lost"))
+    );
+    assert!(
+        events
+            .iter()
+            .any(|ev| matches!(ev, ExecEvent::ApprovalSkipped { task } if task == "t2"))
+    );
+    assert_eq!(e.snapshot().tasks[2].status, TaskStatus::Done);
+    assert!(e.snapshot().approvals.is_empty());
+}
+
+#[test]
+fn an_astronaut_back_on_a_new_link_is_asked_again() {
+    let (mut e, _) = awaiting_approval(&[9; 10]);
+    msg(&mut e, 2.4, "astronaut0", update([0.0, 0.0], None));
+    e.handle(
+        2.5,
+        Input::Disconnected {
+            agent: "astronaut0".into(),
+            conn: 0,
+            reason: "radio".into(),
+        },
+    );
+    let tick = e.handle(2.6, Input::Tick);
+    assert!(sends(&tick).is_empty(), "a disconnected astronaut keeps it");
+    let back = e.handle(
+        3.0,
+        Input::Connected {
+            agent: "astronaut0".into(),
+            conn: 5,
+            peer: "p".into(),
+        },
+    );
+    assert!(
+        sends(&back).iter().any(|(a, m)| a == "astronaut0"
+            && matches!(m, ToAgent::ApprovalRequest { task: 2, image: 7 }))
+    );
 }
