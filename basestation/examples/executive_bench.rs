@@ -238,6 +238,9 @@ async fn help_latency(trials: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Planned duration of every task of the crowd, s; the agents take exactly this long.
+const TASK_S: f64 = 4.0;
+
 fn crowd(n: usize) -> Scenario {
     let mut s = Scenario {
         name: format!("crowd-{n}"),
@@ -252,13 +255,19 @@ fn crowd(n: usize) -> Scenario {
             [(i % 10) as f64 * 5.0, (i / 10) as f64 * 5.0],
         ));
     }
-    for k in 0..2 * n.min(32) {
+    // Two tasks per agent on a grid among the agents, so every agent has a chain of
+    // steps and the dispatcher keeps working through the measurement.
+    let side = (2 * n).isqrt().max(1);
+    for k in 0..2 * n {
         s.tasks.push(TaskSpec {
             id: format!("t{k}"),
             kind: "TAKE_PICTURE".into(),
-            position: [(k % 20) as f64 * 2.5 + 1.0, (k / 20) as f64 * 2.5 + 1.0],
+            position: [
+                (k % side) as f64 * 2.5 + 1.0,
+                (k / side) as f64 * 2.5 + 1.0,
+            ],
             competences: vec!["TAKING_PICTURE".into()],
-            duration: 1.0,
+            duration: TASK_S,
             energy: 1.0,
             after: Vec::new(),
             approval: false,
@@ -359,8 +368,9 @@ fn process_cpu_s() -> f64 {
     (ticks(11) + ticks(12)) / 100.0
 }
 
-/// The agents' side: `n` connections, each updating at 30 Hz and reporting arrival at
-/// once on a Goto; measures arrival report -> next command (the Execute dispatch).
+/// The agents' side: `n` connections, each updating at 30 Hz, reporting arrival at
+/// once on a Goto and completion [`TASK_S`] after an Execute; measures each report ->
+/// the agent's next command.
 async fn clients(addr: SocketAddr, n: usize, seconds: f64) -> anyhow::Result<()> {
     let (lat_tx, mut lat_rx) = mpsc::unbounded_channel::<f64>();
     let end = Instant::now() + Duration::from_secs_f64(seconds);
@@ -373,23 +383,46 @@ async fn clients(addr: SocketAddr, n: usize, seconds: f64) -> anyhow::Result<()>
             let mut pos = at;
             let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / 30.0));
             let mut replied: Option<Instant> = None;
+            // The task under way and when it ends.
+            let mut working: Option<(u32, tokio::time::Instant)> = None;
             while Instant::now() < end {
+                let finish = async {
+                    match working {
+                        Some((_, at)) => tokio::time::sleep_until(at).await,
+                        None => std::future::pending().await,
+                    }
+                };
                 tokio::select! {
                     got = c.read_message() => {
                         let Ok(Some(m)) = got else { break };
-                        // Arrivals are reported at once; tasks are never finished, so
-                        // the team stays busy (and on time) for the measurement.
                         if !matches!(m.message, ToAgent::Goto { .. } | ToAgent::Execute { .. }) {
                             continue;
                         }
                         if let Some(t) = replied.take() {
                             let _ = tx.send(t.elapsed().as_secs_f64() * 1e3);
                         }
-                        if let ToAgent::Goto { x, y } = m.message {
-                            pos = [x, y];
-                            if c.write_message(&ToExecutive::Arrived { x, y }).await.is_err() { break; }
-                            replied = Some(Instant::now());
+                        match m.message {
+                            ToAgent::Goto { x, y } => {
+                                pos = [x, y];
+                                if c.write_message(&ToExecutive::Arrived { x, y }).await.is_err() { break; }
+                                replied = Some(Instant::now());
+                            }
+                            ToAgent::Execute { task, .. } => {
+                                let ends = tokio::time::Instant::now() + Duration::from_secs_f64(TASK_S);
+                                working = Some((task, ends));
+                            }
+                            _ => {}
                         }
+                    }
+                    _ = finish => {
+                        let Some((task, _)) = working.take() else { continue };
+                        let done = ToExecutive::TaskCompletion {
+                            task_type: protocol::name("TAKE_PICTURE").unwrap_or_default(),
+                            task,
+                            outcome: protocol::Outcome::Success,
+                        };
+                        if c.write_message(&done).await.is_err() { break; }
+                        replied = Some(Instant::now());
                     }
                     _ = tick.tick() => {
                         if c.write_message(&update(pos, None)).await.is_err() { break; }
