@@ -262,10 +262,7 @@ fn crowd(n: usize) -> Scenario {
         s.tasks.push(TaskSpec {
             id: format!("t{k}"),
             kind: "TAKE_PICTURE".into(),
-            position: [
-                (k % side) as f64 * 2.5 + 1.0,
-                (k / side) as f64 * 2.5 + 1.0,
-            ],
+            position: [(k % side) as f64 * 2.5 + 1.0, (k / side) as f64 * 2.5 + 1.0],
             competences: vec!["TAKING_PICTURE".into()],
             duration: TASK_S,
             energy: 1.0,

@@ -20,8 +20,8 @@ pub mod runner;
 pub mod snapshot;
 pub mod state;
 
-pub use approval::Approval;
 pub use self::core::{Effect, ExecConfig, Executive, Input, PlanRequest};
+pub use approval::Approval;
 pub use event::{ExecEvent, MissionSummary, ReplanReason, TimedEvent};
 pub use runner::{Observers, RunError, run_mission};
 pub use snapshot::Snapshot;

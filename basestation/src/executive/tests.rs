@@ -2,11 +2,11 @@
 
 use protocol::{AstronautStatus, HelpType, Outcome, ToAgent, ToExecutive, Update};
 
+use super::state::TaskStatus;
 use super::*;
 use crate::mission::{MonitorConfig, PlannerConfig};
 use crate::plan::{Action, Plan};
 use crate::planner::PlanOutcome;
-use super::state::TaskStatus;
 use crate::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
 
 fn agent(id: &str, kind: AgentKind, at: [f64; 2], comps: &[&str]) -> AgentSpec {
