@@ -379,17 +379,7 @@ fn a_reconnected_agent_gets_its_current_command_afresh() {
 
 #[test]
 fn a_refused_approval_fails_the_task_and_replans_it() {
-    let (mut e, _) = running(vec![
-        work(&["rover1"], "t0", 0.0, 2.0),
-        work(&["rover1"], "t2", 2.0, 4.0),
-    ]);
-    let ok = |t| ToExecutive::TaskCompletion {
-        task_type: protocol::name("TAKE_PICTURE").unwrap(),
-        task: t,
-        outcome: Outcome::Success,
-    };
-    msg(&mut e, 1.0, "rover1", ok(0));
-    let asked = msg(&mut e, 2.0, "rover1", ok(2));
+    let (mut e, asked) = awaiting_approval(&[]);
     assert!(
         sends(&asked).iter().any(
             |(a, m)| a == "astronaut0" && matches!(m, ToAgent::ApprovalRequest { task: 2, .. })
@@ -509,7 +499,7 @@ fn an_astronaut_leaving_is_planned_without_and_the_mission_then_ends() {
     assert!(e.is_finished());
 }
 
-/// rover1 does t0 then the approval task t2, sending `image` with its result.
+/// rover1 does t0 then the approval task t2, sending `image` (if any) with its result.
 fn awaiting_approval(image: &[u8]) -> (Executive, Vec<Effect>) {
     let (mut e, _) = running(vec![
         work(&["rover1"], "t0", 0.0, 2.0),
@@ -521,8 +511,10 @@ fn awaiting_approval(image: &[u8]) -> (Executive, Vec<Effect>) {
         outcome: Outcome::Success,
     };
     msg(&mut e, 1.0, "rover1", ok(0));
-    for chunk in protocol::image::split(7, image).unwrap() {
-        msg(&mut e, 1.5, "rover1", ToExecutive::Image(chunk));
+    if !image.is_empty() {
+        for chunk in protocol::image::split(7, image).unwrap() {
+            msg(&mut e, 1.5, "rover1", ToExecutive::Image(chunk));
+        }
     }
     let asked = msg(&mut e, 2.0, "rover1", ok(2));
     (e, asked)
