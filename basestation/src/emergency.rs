@@ -41,39 +41,39 @@ pub(crate) fn roots(model: &Model) -> (Vec<Root>, Vec<String>) {
             base.active &= !(1 << h.astronaut);
         }
     }
-    let mut emergency_roots = None;
-    for h in &model.help {
-        let candidates = arrivals(model, &base, h.astronaut, h.need);
+    // Rescues are settled before any tool errand: the rescuer sets off at once and is
+    // never sent elsewhere first, so its arrival is the direct traverse (thesis 4.2.4).
+    let mut roots = vec![base];
+    for h in model.help.iter().filter(|h| h.need == Need::Emergency) {
+        let candidates = arrivals(model, &roots[0], h.astronaut, h.need);
         let Some(&(first, _)) = candidates.first() else {
             notes.push(unserved_note(model, h.astronaut, h.need));
             continue;
         };
-        let tied: Vec<usize> = candidates
+        // One root per rescuer tied on arrival.
+        roots = candidates
             .iter()
             .take_while(|(t, _)| *t <= first + TIME_EPS)
-            .map(|&(_, a)| a)
-            .collect();
-        match h.need {
-            // One root per tied rescuer; the spec allows one emergency at a time.
-            Need::Emergency => {
-                emergency_roots = Some((h.astronaut, tied));
-            }
-            Need::Competence(_) => {
-                serve(model, &mut base, tied[0], h.astronaut, false);
-            }
-        }
-    }
-    let roots = match emergency_roots {
-        None => vec![base],
-        Some((astronaut, tied)) => tied
-            .into_iter()
-            .map(|rescuer| {
-                let mut root = base.clone();
-                serve(model, &mut root, rescuer, astronaut, true);
+            .map(|&(_, rescuer)| {
+                let mut root = roots[0].clone();
+                serve(model, &mut root, rescuer, h.astronaut, true);
                 root
             })
-            .collect(),
-    };
+            .collect();
+    }
+    // Tool errands go to whoever is left: a rescuer is no longer active.
+    for h in model.help.iter().filter(|h| h.need != Need::Emergency) {
+        let mut served = false;
+        for root in &mut roots {
+            if let Some(&(_, helper)) = arrivals(model, root, h.astronaut, h.need).first() {
+                serve(model, root, helper, h.astronaut, false);
+                served = true;
+            }
+        }
+        if !served {
+            notes.push(unserved_note(model, h.astronaut, h.need));
+        }
+    }
     (roots, notes)
 }
 
@@ -81,7 +81,7 @@ pub(crate) fn roots(model: &Model) -> (Vec<Root>, Vec<String>) {
 fn arrivals(model: &Model, root: &Root, astronaut: usize, need: Need) -> Vec<(f64, usize)> {
     let target = root.timelines[astronaut].pos;
     let mut out: Vec<(f64, usize)> = members(root.active)
-        .filter(|&a| a != astronaut && !root.services.iter().any(|s| s.helper == a && s.emergency))
+        .filter(|&a| a != astronaut)
         .filter(|&a| match need {
             Need::Emergency => model.agents[a].life_support,
             Need::Competence(c) => model.agents[a].competences & c == c,

@@ -5,9 +5,9 @@ use std::time::Duration;
 use basestation::builtin;
 use basestation::mission_state::expected_state;
 use basestation::model::Model;
-use basestation::scenario::HelpRequest;
+use basestation::scenario::{AgentKind, AgentSpec, HelpRequest, MissionState, Scenario};
 use basestation::validate::check_plan;
-use basestation::{Action, Branching, Budget, CancelToken, Planner};
+use basestation::{Action, Branching, Budget, CancelToken, Plan, Planner};
 
 fn budget(ms: u64) -> Budget {
     Budget {
@@ -171,4 +171,85 @@ fn the_time_limit_is_kept_to_within_a_few_milliseconds() {
         assert!(took < ms as f64 + 25.0, "limit {ms} ms took {took:.1} ms");
         assert!(plan.tasks_done > 0);
     }
+}
+
+fn agent(id: &str, kind: AgentKind, position: [f64; 2], competences: &[&str]) -> AgentSpec {
+    AgentSpec {
+        id: id.into(),
+        kind,
+        position,
+        speed: 1.0,
+        energy: 1000.0,
+        energy_per_meter: 1.0,
+        competences: competences.iter().map(|c| c.to_string()).collect(),
+        life_support: false,
+    }
+}
+
+fn help(astronaut: &str, kind: &str) -> HelpRequest {
+    HelpRequest {
+        astronaut: astronaut.into(),
+        kind: kind.into(),
+    }
+}
+
+/// The rescue actions of a plan as (helper, target, start, end).
+fn rescues(plan: &Plan) -> Vec<(String, String, f64, f64)> {
+    plan.actions
+        .iter()
+        .filter_map(|a| match a {
+            Action::Rescue {
+                agents,
+                target,
+                start_s,
+                end_s,
+            } => Some((agents[0].clone(), target.clone(), *start_s, *end_s)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn the_rescuer_goes_straight_to_the_astronaut_even_when_a_tool_request_is_listed_first() {
+    // rover0 is the only rescuer and also the drill nearest to astronaut1, who asks for
+    // one; the tool request comes first in the file. The rescue must not wait for it.
+    let mut rescuer = agent("rover0", AgentKind::Rover, [12.0, 0.0], &["DRILLING"]);
+    rescuer.life_support = true;
+    let s = Scenario {
+        name: "rescue-and-tool".into(),
+        seed: None,
+        agents: vec![
+            agent("astronaut0", AgentKind::Astronaut, [0.0, 0.0], &[]),
+            agent("astronaut1", AgentKind::Astronaut, [12.0, 5.0], &[]),
+            rescuer,
+            agent("rover1", AgentKind::Rover, [30.0, 0.0], &["DRILLING"]),
+        ],
+        tasks: Vec::new(),
+        state: MissionState {
+            help: vec![
+                help("astronaut1", "DRILLING"),
+                help("astronaut0", HelpRequest::EMERGENCY),
+            ],
+            ..MissionState::default()
+        },
+    };
+    let plan = Planner::plan(&s, &budget(50), &CancelToken::new(), |_| {})
+        .unwrap()
+        .plan;
+    check_plan(&Model::new(&s).unwrap(), &plan).unwrap();
+    // 12 m straight at 1 m/s; via astronaut1 it would be 5 s + 13 s.
+    assert_eq!(plan.rescue_arrival_s, Some(12.0));
+    let rover0: Vec<&Action> = plan
+        .actions
+        .iter()
+        .filter(|a| a.agents().iter().any(|x| x == "rover0"))
+        .collect();
+    assert_eq!(rover0.len(), 1, "the rescuer does nothing else: {rover0:?}");
+    let mut got = rescues(&plan);
+    got.sort_by(|a, b| a.0.cmp(&b.0));
+    assert_eq!(got.len(), 2, "{got:?}");
+    assert_eq!(got[0], ("rover0".into(), "astronaut0".into(), 0.0, 12.0));
+    let (helper, target, _, arrival) = &got[1];
+    assert_eq!((helper.as_str(), target.as_str()), ("rover1", "astronaut1"));
+    assert!((arrival - 18f64.hypot(5.0)).abs() < 1e-5, "{arrival}");
 }
