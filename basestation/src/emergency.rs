@@ -133,9 +133,22 @@ fn unserved_note(model: &Model, astronaut: usize, need: Need) -> String {
         Need::Emergency => format!(
             "emergency of {who} cannot be served: no enabled agent with life support has the energy to reach it - send help by other means"
         ),
-        Need::Competence(c) => format!(
-            "help request of {who} for {} cannot be served: no enabled agent with it has the energy to reach it",
-            model.competence_list(c)
-        ),
+        Need::Competence(c) => {
+            let wanted = model.competence_list(c);
+            let held = model
+                .agents
+                .iter()
+                .enumerate()
+                .any(|(i, a)| i != astronaut && !a.disabled && a.competences & c == c);
+            if held {
+                format!(
+                    "help request of {who} for {wanted} cannot be served: every enabled agent with it is rescuing someone or lacks the energy to reach {who}"
+                )
+            } else {
+                format!(
+                    "help request of {who} for {wanted} cannot be served: no enabled agent has {wanted} - check the spelling, or add or re-enable an agent with it"
+                )
+            }
+        }
     }
 }

@@ -83,7 +83,8 @@ fn default_value() -> f64 {
 pub struct HelpRequest {
     /// Id of the astronaut asking.
     pub astronaut: String,
-    /// `"emergency"` or the name of the competence needed, e.g. `WATER_SENSOR`.
+    /// `"emergency"` (exactly, in lower case) or the name of the competence needed,
+    /// e.g. `WATER_SENSOR`. Other spellings of "emergency" are rejected.
     pub kind: String,
 }
 
@@ -389,7 +390,17 @@ impl Scenario {
                     "this astronaut already has an open request: keep one",
                 );
             }
-            if !help.is_emergency() {
+            if help.is_emergency() {
+            } else if help.kind.eq_ignore_ascii_case(HelpRequest::EMERGENCY) {
+                // Read as a competence, it would silently plan no rescue at all.
+                bad(
+                    entry.clone(),
+                    &format!(
+                        "kind \"{}\" is not a help kind: write \"emergency\" in lower case for a rescue",
+                        help.kind
+                    ),
+                );
+            } else {
                 check_competence(&help.kind, &entry, bad);
             }
         }

@@ -253,3 +253,20 @@ fn the_rescuer_goes_straight_to_the_astronaut_even_when_a_tool_request_is_listed
     assert_eq!((helper.as_str(), target.as_str()), ("rover1", "astronaut1"));
     assert!((arrival - 18f64.hypot(5.0)).abs() < 1e-5, "{arrival}");
 }
+
+#[test]
+fn a_tool_request_nobody_holds_is_planned_around_with_a_warning_naming_it() {
+    // No agent has a drill: the plan goes ahead (a re-plan must not fail) and says so.
+    let mut s = builtin::scenario("thesis-base").unwrap();
+    s.state.help.push(help("astronaut0", "DRILL"));
+    let outcome = Planner::plan(&s, &budget(50), &CancelToken::new(), |_| {}).unwrap();
+    assert_eq!(outcome.warnings.len(), 1, "{:?}", outcome.warnings);
+    assert!(
+        outcome.warnings[0].contains("help request of astronaut0 for DRILL cannot be served")
+            && outcome.warnings[0].contains("no enabled agent has DRILL"),
+        "{}",
+        outcome.warnings[0]
+    );
+    assert!(rescues(&outcome.plan).is_empty());
+    assert!(outcome.plan.tasks_done > 0);
+}

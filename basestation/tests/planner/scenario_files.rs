@@ -125,3 +125,27 @@ fn a_missing_file_or_an_unknown_extension_says_what_to_do() {
     let err = Scenario::load(&path).unwrap_err().to_string();
     assert!(err.contains("name the file *.toml or *.json"), "{err}");
 }
+
+#[test]
+fn an_emergency_spelt_in_another_case_is_rejected_rather_than_read_as_a_competence() {
+    for kind in ["EMERGENCY", "Emergency"] {
+        let text =
+            format!("{GOOD}\n[[state.help]]\nastronaut = \"astronaut0\"\nkind = \"{kind}\"\n");
+        let err = Scenario::from_toml_str(&text, "help.toml").unwrap_err();
+        let ScenarioError::Invalid { violations, .. } = &err else {
+            panic!("{err}")
+        };
+        assert_eq!(violations.len(), 1, "{violations:?}");
+        assert_eq!(violations[0].entry, "state.help[0]");
+        assert!(
+            violations[0].rule.contains(&format!("kind \"{kind}\""))
+                && violations[0].rule.contains("\"emergency\" in lower case"),
+            "{}",
+            violations[0].rule
+        );
+        assert!(
+            err.to_string().starts_with("help.toml: state.help[0]: "),
+            "{err}"
+        );
+    }
+}
