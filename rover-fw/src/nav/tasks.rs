@@ -210,9 +210,133 @@ impl<A: DriveActuator> NavLoop for ControlLoop<A> {
         {
             let mut state = shared.state();
             state.curvature = self.ackermann.clamp(curvature);
-            state.direction = output.command_levels.signum();
+            // 0 for a zero command (`signum` would say +1): dead reckoning keeps
+            // the last direction while the wheels coast, and "driving" checks mean
+            // a non-zero command.
+            state.direction = if output.command_levels == 0.0 {
+                0.0
+            } else {
+                output.command_levels.signum()
+            };
             state.speed_mps = output.filtered_mps;
         }
         self.send(&command)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nav::ackermann::WHEEL_COUNT;
+    use crate::nav::dead_reckoning::all_wheels;
+    use crate::nav::goal::Waypoint;
+    use crate::nav::heading::ImuSample;
+    use crate::nav::pose::Point;
+    use crate::nav::shared::Failsafe;
+
+    /// Servo boards that record every command they are sent.
+    #[derive(Clone, Default)]
+    struct Recorder(Arc<Mutex<Vec<DriveCommand>>>);
+
+    impl DriveActuator for Recorder {
+        fn apply(&mut self, command: &DriveCommand) -> Result<(), HardwareError> {
+            self.0
+                .lock()
+                .map_err(|_| "recorder poisoned")?
+                .push(*command);
+            Ok(())
+        }
+
+        fn stop_all(&mut self) -> Result<(), HardwareError> {
+            self.apply(&DriveCommand::STOP)
+        }
+    }
+
+    /// An IMU at rest.
+    struct StillImu;
+
+    impl ImuSource for StillImu {
+        fn read(&mut self) -> Result<ImuSample, HardwareError> {
+            Ok(ImuSample {
+                yaw_rate_rps: 0.0,
+                stabilised_yaw_rad: Some(0.0),
+            })
+        }
+    }
+
+    /// Encoders reporting whatever travel the test sets, on every wheel.
+    #[derive(Clone, Default)]
+    struct SetOdometry(Arc<Mutex<f64>>);
+
+    impl SetOdometry {
+        fn set(&self, travel_m: f64) {
+            if let Ok(mut travel) = self.0.lock() {
+                *travel = travel_m;
+            }
+        }
+    }
+
+    impl WheelOdometry for SetOdometry {
+        fn read_travel(&mut self) -> Result<[Option<f64>; WHEEL_COUNT], HardwareError> {
+            Ok(all_wheels(*self.0.lock().map_err(|_| "odometry poisoned")?))
+        }
+    }
+
+    fn rig() -> (Recorder, Arc<Mutex<Recorder>>, Arc<Shared>) {
+        let recorder = Recorder::default();
+        let actuator = Arc::new(Mutex::new(recorder.clone()));
+        let shared = Shared::new(Failsafe::new(Arc::clone(&actuator)));
+        (recorder, actuator, shared)
+    }
+
+    /// Goal management's output: drive towards (1, 0) at `speed_mps`, or stop.
+    fn drive_at(shared: &Shared, speed_mps: f64) {
+        let mut state = shared.state();
+        if speed_mps == 0.0 {
+            state.mode = GoalMode::Arrived;
+            state.target = None;
+        } else {
+            state.mode = GoalMode::Driving;
+            state.target = Some(Waypoint {
+                point: Point::new(1.0, 0.0),
+                speed_mps,
+                required: true,
+            });
+        }
+        state.desired_speed_mps = speed_mps;
+    }
+
+    #[test]
+    fn a_zero_command_publishes_direction_zero() {
+        let (_, actuator, shared) = rig();
+        let mut control = ControlLoop::new(&NavConfig::default(), actuator);
+        control.cycle(0.1, &shared).expect("idle cycle");
+        assert_eq!(shared.state().direction, 0.0, "idle");
+        drive_at(&shared, 0.08);
+        control.cycle(0.1, &shared).expect("driving cycle");
+        assert_eq!(shared.state().direction, 1.0, "driving forward");
+        drive_at(&shared, 0.0);
+        control.cycle(0.1, &shared).expect("stopping cycle");
+        assert_eq!(shared.state().direction, 0.0, "stopped");
+    }
+
+    #[test]
+    fn wheels_coasting_after_a_reverse_stop_still_count_backwards() {
+        let config = NavConfig::default();
+        let (_, actuator, shared) = rig();
+        let odometry = SetOdometry::default();
+        let mut control = ControlLoop::new(&config, actuator);
+        let mut localisation =
+            LocalisationLoop::new(&config, Pose::default(), StillImu, odometry.clone());
+        drive_at(&shared, -0.08);
+        control.cycle(0.1, &shared).expect("reversing");
+        odometry.set(0.004);
+        localisation.cycle(0.05, &shared).expect("localised");
+        drive_at(&shared, 0.0);
+        control.cycle(0.1, &shared).expect("stopping");
+        odometry.set(0.001);
+        localisation.cycle(0.05, &shared).expect("localised");
+        let x = shared.state().pose.x;
+        assert!((x + 0.005).abs() < 1e-12, "x = {x}");
     }
 }
