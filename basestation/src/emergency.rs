@@ -4,8 +4,10 @@
 //! support that arrives first. The spec scores an emergency plan by the rescue arrival
 //! before anything else, so the rescuer is fixed at the root of the search: only the
 //! agents that tie for the earliest arrival are alternatives (one root each), and the
-//! rest of the team is planned around them. A rescuer never gets other work, and the
-//! astronaut in need is never scheduled (thesis 3.3.1, safety preconditions).
+//! rest of the team is planned around them. Several emergencies are served in the
+//! order of `state.help`, each by its earliest rescuer among those still free. A
+//! rescuer never gets other work, and the astronaut in need is never scheduled
+//! (thesis 3.3.1, safety preconditions).
 
 use crate::model::{AgentSet, Model, Need, members};
 use crate::search_state::{HelpService, Root, TIME_EPS, Timeline};
@@ -41,25 +43,19 @@ pub(crate) fn roots(model: &Model) -> (Vec<Root>, Vec<String>) {
             base.active &= !(1 << h.astronaut);
         }
     }
-    // Rescues are settled before any tool errand: the rescuer sets off at once and is
+    // Rescues are settled before any tool errand: a rescuer sets off at once and is
     // never sent elsewhere first, so its arrival is the direct traverse (thesis 4.2.4).
-    let mut roots = vec![base];
-    for h in model.help.iter().filter(|h| h.need == Need::Emergency) {
-        let candidates = arrivals(model, &roots[0], h.astronaut, h.need);
-        let Some(&(first, _)) = candidates.first() else {
-            notes.push(unserved_note(model, h.astronaut, h.need));
-            continue;
-        };
-        // One root per rescuer tied on arrival.
-        roots = candidates
-            .iter()
-            .take_while(|(t, _)| *t <= first + TIME_EPS)
-            .map(|&(_, rescuer)| {
-                let mut root = roots[0].clone();
-                serve(model, &mut root, rescuer, h.astronaut, true);
-                root
-            })
-            .collect();
+    let emergencies: Vec<usize> = model
+        .help
+        .iter()
+        .filter(|h| h.need == Need::Emergency)
+        .map(|h| h.astronaut)
+        .collect();
+    let mut roots = rescue_roots(model, base, &emergencies);
+    for &astronaut in &emergencies {
+        if !rescued(&roots[0], astronaut) {
+            notes.push(unserved_note(model, astronaut, Need::Emergency));
+        }
     }
     // Tool errands go to whoever is left: a rescuer is no longer active.
     for h in model.help.iter().filter(|h| h.need != Need::Emergency) {
@@ -75,6 +71,62 @@ pub(crate) fn roots(model: &Model) -> (Vec<Root>, Vec<String>) {
         }
     }
     (roots, notes)
+}
+
+/// The roots after the rescues: the first-listed emergency branches over the rescuers
+/// tied on arrival; later ones take their earliest rescuer among those left, so the
+/// number of roots never multiplies.
+fn rescue_roots(model: &Model, base: Root, emergencies: &[usize]) -> Vec<Root> {
+    let mut roots = vec![base];
+    for (k, &astronaut) in emergencies.iter().enumerate() {
+        let mut next = Vec::with_capacity(roots.len());
+        for root in &roots {
+            let candidates = arrivals(model, root, astronaut, Need::Emergency);
+            let Some(&(earliest, _)) = candidates.first() else {
+                next.push(root.clone());
+                continue;
+            };
+            let take = if k == 0 {
+                candidates
+                    .iter()
+                    .take_while(|(t, _)| *t <= earliest + TIME_EPS)
+                    .count()
+            } else {
+                1
+            };
+            for &(_, rescuer) in &candidates[..take] {
+                let mut served = root.clone();
+                serve(model, &mut served, rescuer, astronaut, true);
+                next.push(served);
+            }
+        }
+        roots = next;
+    }
+    keep_best_rescues(&mut roots, emergencies);
+    roots
+}
+
+/// Keeps the roots that rescue the most astronauts (the first-listed ones when the
+/// counts tie) and, among those, the earliest rescue arrival: the spec's first score.
+fn keep_best_rescues(roots: &mut Vec<Root>, emergencies: &[usize]) {
+    let key = |r: &Root| {
+        let pattern: Vec<bool> = emergencies.iter().map(|&a| rescued(r, a)).collect();
+        (pattern.iter().filter(|&&b| b).count(), pattern)
+    };
+    let Some(best) = roots.iter().map(key).max() else {
+        return;
+    };
+    roots.retain(|r| key(r) == best);
+    let arrival = |r: &Root| r.rescue_arrival.unwrap_or(f64::INFINITY);
+    let earliest = roots.iter().map(arrival).fold(f64::INFINITY, f64::min);
+    roots.retain(|r| arrival(r) <= earliest + TIME_EPS);
+}
+
+/// Whether `root` sends a rescuer to `astronaut`.
+fn rescued(root: &Root, astronaut: usize) -> bool {
+    root.services
+        .iter()
+        .any(|s| s.emergency && s.astronaut == astronaut)
 }
 
 /// Agents able to answer `need` for `astronaut`, by arrival time then index.
@@ -111,7 +163,8 @@ fn serve(model: &Model, root: &mut Root, helper: usize, astronaut: usize, emerge
     if emergency {
         // The rescuer stays with the astronaut: neither takes another action.
         root.active &= !(1 << helper);
-        root.rescue_arrival = Some(arrival);
+        // With several emergencies the score's rescue arrival is the earliest one.
+        root.rescue_arrival = Some(root.rescue_arrival.map_or(arrival, |r| r.min(arrival)));
     } else {
         // The astronaut waits for the competence to arrive before going on.
         let asked = &mut root.timelines[astronaut];
@@ -131,7 +184,7 @@ fn unserved_note(model: &Model, astronaut: usize, need: Need) -> String {
     let who = &model.agents[astronaut].id;
     match need {
         Need::Emergency => format!(
-            "emergency of {who} cannot be served: no enabled agent with life support has the energy to reach it - send help by other means"
+            "emergency of {who} cannot be served: no enabled agent with life support is free (not rescuing someone else) and has the energy to reach it - send help by other means"
         ),
         Need::Competence(c) => {
             let wanted = model.competence_list(c);

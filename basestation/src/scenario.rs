@@ -404,12 +404,6 @@ impl Scenario {
                 check_competence(&help.kind, &entry, bad);
             }
         }
-        if self.state.help.iter().filter(|h| h.is_emergency()).count() > 1 {
-            bad(
-                "state.help".into(),
-                "more than one open emergency: the planner serves one emergency at a time",
-            );
-        }
     }
 
     /// A cycle in `after` as a list of ids (first repeated at the end), if any.

@@ -270,3 +270,93 @@ fn a_tool_request_nobody_holds_is_planned_around_with_a_warning_naming_it() {
     assert!(rescues(&outcome.plan).is_empty());
     assert!(outcome.plan.tasks_done > 0);
 }
+
+/// Two astronauts in trouble at 0 m and 20 m on a line, and one task for whoever is left.
+fn two_emergencies(rescuers: &[(&str, [f64; 2])]) -> Scenario {
+    let mut agents = vec![
+        agent("astronaut0", AgentKind::Astronaut, [0.0, 0.0], &[]),
+        agent("astronaut1", AgentKind::Astronaut, [20.0, 0.0], &[]),
+        agent("rover2", AgentKind::Rover, [0.0, 10.0], &[]),
+    ];
+    for &(id, position) in rescuers {
+        let mut r = agent(id, AgentKind::Rover, position, &[]);
+        r.life_support = true;
+        agents.push(r);
+    }
+    Scenario {
+        name: "two-emergencies".into(),
+        seed: None,
+        agents,
+        tasks: vec![basestation::scenario::TaskSpec {
+            id: "photo".into(),
+            kind: "TAKE_PICTURE".into(),
+            position: [0.0, 12.0],
+            competences: Vec::new(),
+            duration: 3.0,
+            energy: 1.0,
+            after: Vec::new(),
+            approval: false,
+            value: 1.0,
+        }],
+        state: MissionState {
+            help: vec![
+                help("astronaut0", HelpRequest::EMERGENCY),
+                help("astronaut1", HelpRequest::EMERGENCY),
+            ],
+            ..MissionState::default()
+        },
+    }
+}
+
+#[test]
+fn two_emergencies_at_once_are_both_served_by_different_rescuers() {
+    // rover0 is nearest to both; the first-listed astronaut gets it, the other rover1.
+    let s = two_emergencies(&[("rover0", [5.0, 0.0]), ("rover1", [40.0, 0.0])]);
+    let outcome = Planner::plan(&s, &budget(50), &CancelToken::new(), |_| {}).unwrap();
+    assert!(outcome.warnings.is_empty(), "{:?}", outcome.warnings);
+    let plan = outcome.plan;
+    check_plan(&Model::new(&s).unwrap(), &plan).unwrap();
+    let mut got = rescues(&plan);
+    got.sort_by(|a, b| a.0.cmp(&b.0));
+    assert_eq!(
+        got,
+        [
+            ("rover0".into(), "astronaut0".into(), 0.0, 5.0),
+            ("rover1".into(), "astronaut1".into(), 0.0, 20.0),
+        ]
+    );
+    assert_eq!(plan.rescue_arrival_s, Some(5.0), "the earliest rescue");
+    // The rescuers and the astronauts stop; the rest of the team still works.
+    assert_eq!(doers(&plan, "photo"), ["rover2"]);
+    for a in &plan.actions {
+        if !matches!(a, Action::Rescue { .. }) {
+            assert_eq!(a.agents(), ["rover2"], "{a:?}");
+        }
+    }
+}
+
+#[test]
+fn with_one_rescuer_for_two_emergencies_the_first_listed_is_served_and_the_other_reported() {
+    let s = two_emergencies(&[("rover0", [15.0, 0.0])]);
+    let outcome = Planner::plan(&s, &budget(50), &CancelToken::new(), |_| {}).unwrap();
+    let got = rescues(&outcome.plan);
+    assert_eq!(got, [("rover0".into(), "astronaut0".into(), 0.0, 15.0)]);
+    assert_eq!(outcome.plan.rescue_arrival_s, Some(15.0));
+    assert_eq!(outcome.warnings.len(), 1, "{:?}", outcome.warnings);
+    assert!(
+        outcome.warnings[0].contains("emergency of astronaut1 cannot be served"),
+        "{}",
+        outcome.warnings[0]
+    );
+    assert_eq!(outcome.plan.tasks_done, 1);
+}
+
+/// The agents the plan gives `task` to.
+fn doers(plan: &Plan, task: &str) -> Vec<String> {
+    plan.actions
+        .iter()
+        .find(|a| a.task() == Some(task))
+        .unwrap_or_else(|| panic!("{task} is not planned: {:?}", plan.unassigned))
+        .agents()
+        .to_vec()
+}
