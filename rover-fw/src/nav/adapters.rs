@@ -77,9 +77,9 @@ impl DriveActuator for ServoActuator {
             .zip(&self.steering)
             .zip(&command.steering_rad)
         {
-            let position = calibration.position(SteeringAngle(angle));
+            // A NaN or infinite angle is refused, not sent as `M0` (pulses off).
             self.scheduler
-                .set_target::<()>(address, position)
+                .set_steering::<()>(address, SteeringAngle(angle), calibration)
                 .map_err(|e| hardware("sv203", e))?;
         }
         // The scheduler only spends the wire time this period earned, newest

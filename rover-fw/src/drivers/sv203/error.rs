@@ -58,6 +58,12 @@ pub enum Sv203Error<E> {
     /// The commands for one board do not fit a 20-character line.
     #[error("sv203: commands do not fit in one 20-character line - send them separately")]
     LineTooLong,
+    /// A steering angle that is NaN or infinite was refused (it would map to `M0`,
+    /// pulses off).
+    #[error(
+        "sv203: steering angle is NaN or infinite - refused rather than switching the servo's pulses off; check the steering controller's inputs"
+    )]
+    NonFiniteAngle,
     /// A servo not in the scheduler's map.
     #[error("sv203: {0:?} is not in the servo map - add it to sv203.servos")]
     UnknownServo(super::types::ServoAddress),

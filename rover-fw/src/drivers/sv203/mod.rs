@@ -277,14 +277,17 @@ where
         self.move_servo(address, calibration.position(level))
     }
 
-    /// Turns a steering servo to an angle.
+    /// Turns a steering servo to an angle; a NaN or infinite angle is refused.
     pub fn set_steering(
         &mut self,
         address: ServoAddress,
         angle: SteeringAngle,
         calibration: &SteeringCalibration,
     ) -> Result<(), Sv203Error<S::Error>> {
-        self.move_servo(address, calibration.position(angle))
+        let position = calibration
+            .try_position(angle)
+            .ok_or(Sv203Error::NonFiniteAngle)?;
+        self.move_servo(address, position)
     }
 
     /// Runs commands on one board (`BDn` restated when needed).

@@ -169,14 +169,18 @@ impl OutputScheduler {
         self.set_target(address, calibration.position(level))
     }
 
-    /// Sets a steering servo's target to an angle.
+    /// Sets a steering servo's target to an angle; a NaN or infinite angle is
+    /// refused and the servo keeps its previous target.
     pub fn set_steering<E>(
         &mut self,
         address: ServoAddress,
         angle: SteeringAngle,
         calibration: &SteeringCalibration,
     ) -> Result<(), Sv203Error<E>> {
-        self.set_target(address, calibration.position(angle))
+        let position = calibration
+            .try_position(angle)
+            .ok_or(Sv203Error::NonFiniteAngle)?;
+        self.set_target(address, position)
     }
 
     /// Forgets what the boards hold (after a write error or a reconnect), so every

@@ -215,3 +215,19 @@ fn every_moving_line_names_its_board_even_when_it_is_already_selected() {
     // Were the second line lost, the third would still move board 2's servo.
     assert_eq!(written(sv), "BD2SV1M90\rBD2SV2M95\rBD2SV2I3\r");
 }
+
+#[test]
+fn a_nan_or_infinite_steering_angle_is_refused_and_nothing_is_sent() {
+    let cal = SteeringCalibration::default();
+    let mut sv = driver_with_replies(Vec::new());
+    for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        assert_eq!(
+            sv.set_steering(addr(2, 1), SteeringAngle(bad), &cal),
+            Err(Sv203Error::NonFiniteAngle),
+            "{bad}"
+        );
+    }
+    sv.set_steering(addr(2, 1), SteeringAngle(0.0), &cal)
+        .unwrap();
+    assert_eq!(written(sv), "BD2SV1M128\r");
+}

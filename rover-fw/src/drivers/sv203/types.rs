@@ -127,11 +127,28 @@ impl Default for SteeringCalibration {
 }
 
 impl SteeringCalibration {
-    /// The position for `angle`, clamped to the pulse range 1..=255.
-    pub fn position(&self, angle: SteeringAngle) -> ServoPosition {
+    /// The position for `angle`, clamped to the pulse range 1..=255; `None` when
+    /// the angle (or the calibration) is NaN or infinite.
+    ///
+    /// A NaN would otherwise cast to position 0, `M0`, which switches the servo's
+    /// pulses off and lets the wheel flop: no angle is better than that one.
+    pub fn try_position(&self, angle: SteeringAngle) -> Option<ServoPosition> {
         let counts = self.neutral + angle.0.to_degrees() * self.counts_per_degree;
+        if !counts.is_finite() {
+            return None;
+        }
         // Clamp, then round: the cast of a value inside 1..=255 is exact.
-        ServoPosition(counts.round().clamp(1.0, 255.0) as u8)
+        Some(ServoPosition(counts.round().clamp(1.0, 255.0) as u8))
+    }
+
+    /// The position for `angle`, clamped to the pulse range 1..=255. A NaN or
+    /// infinite angle gives the neutral (straight-ahead) position, never `M0`;
+    /// the drivers' `set_steering` refuse such an angle with an error instead.
+    pub fn position(&self, angle: SteeringAngle) -> ServoPosition {
+        self.try_position(angle).unwrap_or_else(|| {
+            self.try_position(SteeringAngle(0.0))
+                .unwrap_or(ServoPosition::NEUTRAL)
+        })
     }
 
     /// The angle a position steers to.
@@ -246,6 +263,19 @@ mod tests {
         assert_eq!(right, ServoPosition(65));
         let back = cal.angle(right).0.to_degrees();
         assert!((back + 44.65).abs() < 0.01, "{back}");
+    }
+
+    #[test]
+    fn a_nan_or_infinite_steering_angle_has_no_position_and_never_maps_to_pulses_off() {
+        let cal = SteeringCalibration::default();
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert_eq!(cal.try_position(SteeringAngle(bad)), None, "{bad}");
+            assert_eq!(cal.position(SteeringAngle(bad)), ServoPosition::NEUTRAL);
+        }
+        assert_eq!(
+            cal.try_position(SteeringAngle(0.0)),
+            Some(ServoPosition::NEUTRAL)
+        );
     }
 
     #[test]

@@ -190,3 +190,21 @@ fn servos_outside_the_map_are_refused() {
         .unwrap_err();
     assert_eq!(err, Sv203Error::UnknownServo(addr(2, 8)));
 }
+
+#[test]
+fn a_nan_steering_angle_is_refused_and_the_servo_keeps_its_last_target() {
+    let mut s = scheduler();
+    let cal = SteeringCalibration::default();
+    s.set_steering::<()>(addr(2, 1), SteeringAngle(0.1), &cal)
+        .unwrap();
+    assert_eq!(texts(&s.step(100_000.0)), ["BD2SV1M136"]);
+    assert_eq!(
+        s.set_steering::<()>(addr(2, 1), SteeringAngle(f64::NAN), &cal),
+        Err(Sv203Error::NonFiniteAngle)
+    );
+    let after = s.step(100_000.0);
+    assert!(
+        after.lines.is_empty(),
+        "a refused angle went out: {after:?}"
+    );
+}
