@@ -12,7 +12,7 @@ use serde_json::{Value, json};
 
 use crate::camera::{CameraSide, render_camera};
 use crate::faults::{Device, Faults};
-use crate::simulator::Shared;
+use crate::simulator::{Shared, spawn_guarded};
 
 /// Longest request line accepted.
 const MAX_LINE: usize = 4096;
@@ -164,10 +164,7 @@ pub(crate) fn serve_control(shared: Arc<Shared>, listener: UnixListener, _path: 
             Ok((stream, _)) => {
                 let _ = stream.set_nonblocking(false);
                 let s = shared.clone();
-                if let Ok(h) = std::thread::Builder::new()
-                    .name("hal-sim-ctl-cli".into())
-                    .spawn(move || serve_client(s, stream))
-                {
+                if let Ok(h) = spawn_guarded(&shared, "ctl-cli", move || serve_client(s, stream)) {
                     clients.push(h);
                 }
             }

@@ -83,4 +83,14 @@ pub enum SimError {
         /// What the OS said.
         source: std::io::Error,
     },
+    /// A background thread panicked; the device it served no longer answers.
+    #[error(
+        "simulator thread {thread} died: {message} - this is a bug in hal-sim, please report it with the world file"
+    )]
+    ThreadDied {
+        /// The thread's name.
+        thread: String,
+        /// Its panic message.
+        message: String,
+    },
 }

@@ -34,6 +34,7 @@ mod simulator;
 mod sv203;
 mod truth;
 mod world;
+mod world_validation;
 
 pub use am9513::{Am9513, CounterRegisters};
 pub use camera::{CameraSide, Image, render_camera};

@@ -4,6 +4,7 @@
 //! devices in DIR, prints one JSON line naming them, and runs until SIGINT or SIGTERM.
 
 use std::io::Write;
+use std::os::fd::AsFd;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -12,7 +13,12 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use hal_sim::{Simulator, StartOptions, World};
+use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use nix::sys::signal::{SigSet, Signal};
+use nix::sys::signalfd::{SfdFlags, SignalFd};
+
+/// How often the main thread checks that every simulator thread is alive, ms.
+const HEALTH_CHECK_MS: u16 = 100;
 
 /// Serves emulated rover devices (SV203 pair, 3DM-GX1, counter board) on
 /// pseudo-terminals and Unix sockets, inside a simulated world.
@@ -88,8 +94,7 @@ fn run() -> anyhow::Result<()> {
         "seed": cli.seed,
     });
     println!("{line}");
-    let signal = stop.wait().context("cannot wait for SIGINT/SIGTERM")?;
-    eprintln!("hal-sim: {signal:?} received, removing the devices");
+    let outcome = wait_for_stop(&stop, &sim);
     done.store(true, Ordering::Relaxed);
     if let Some(Err(e)) = logger.map(|h| h.join().unwrap_or(Ok(()))) {
         eprintln!("hal-sim: truth log stopped: {e}");
@@ -98,7 +103,31 @@ fn run() -> anyhow::Result<()> {
         Ok(sim) => sim.stop(),
         Err(sim) => drop(sim),
     }
-    Ok(())
+    outcome
+}
+
+/// Waits for SIGINT or SIGTERM (`Ok`) or for a simulator thread to die (`Err`): a
+/// dead device thread ends the process instead of passing for a silent device.
+fn wait_for_stop(stop: &SigSet, sim: &Simulator) -> anyhow::Result<()> {
+    let signals = SignalFd::with_flags(stop, SfdFlags::SFD_NONBLOCK)
+        .context("cannot wait for SIGINT/SIGTERM")?;
+    loop {
+        sim.health()?;
+        let mut fds = [PollFd::new(signals.as_fd(), PollFlags::POLLIN)];
+        match poll(&mut fds, PollTimeout::from(HEALTH_CHECK_MS)) {
+            Ok(_) | Err(nix::errno::Errno::EINTR) => {}
+            Err(e) => return Err(e).context("cannot wait for SIGINT/SIGTERM"),
+        }
+        if let Some(info) = signals
+            .read_signal()
+            .context("cannot read SIGINT/SIGTERM")?
+        {
+            let name = Signal::try_from(info.ssi_signo as i32)
+                .map_or_else(|_| info.ssi_signo.to_string(), |s| format!("{s:?}"));
+            eprintln!("hal-sim: {name} received, removing the devices");
+            return Ok(());
+        }
+    }
 }
 
 /// Writes one ground-truth JSON line every `period` until `done`.

@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use crate::counter_board::{PortBus, PortError};
 use crate::faults::Device;
-use crate::simulator::{Core, Shared, remove_stale_socket};
+use crate::simulator::{Core, Shared, remove_stale_socket, spawn_guarded};
 
 /// Read request.
 pub const OP_READ: u8 = b'R';
@@ -170,10 +170,7 @@ pub(crate) fn serve_port_bus(shared: Arc<Shared>, listener: UnixListener, path: 
                 shared.lock().counter_stats.connections += 1;
                 let _ = stream.set_nonblocking(false);
                 let s = shared.clone();
-                if let Ok(h) = std::thread::Builder::new()
-                    .name("hal-sim-bus-cli".into())
-                    .spawn(move || serve_client(s, stream))
-                {
+                if let Ok(h) = spawn_guarded(&shared, "bus-cli", move || serve_client(s, stream)) {
                     clients.push(h);
                 }
             }

@@ -94,6 +94,8 @@ pub(crate) struct Shared {
     pub stop: AtomicBool,
     pub plugged: [AtomicBool; 3],
     pub epoch: Instant,
+    /// The first background thread that panicked, and its panic message.
+    pub failure: Mutex<Option<(String, String)>>,
 }
 
 impl Shared {
@@ -106,6 +108,35 @@ impl Shared {
     pub fn lock(&self) -> MutexGuard<'_, Core> {
         self.core.lock().unwrap_or_else(|p| p.into_inner())
     }
+
+    /// Records that thread `name` died; the first failure is kept.
+    fn record_failure(&self, name: &str, message: String) {
+        let mut failure = self.failure.lock().unwrap_or_else(|p| p.into_inner());
+        failure.get_or_insert_with(|| (name.to_string(), message));
+    }
+}
+
+/// Starts a named background thread whose panic is recorded in `shared`, so that a
+/// dead device thread shows in [`Simulator::health`] instead of passing for a silent
+/// device.
+pub(crate) fn spawn_guarded(
+    shared: &Arc<Shared>,
+    name: &str,
+    f: impl FnOnce() + Send + 'static,
+) -> std::io::Result<JoinHandle<()>> {
+    let (s, thread) = (shared.clone(), format!("hal-sim-{name}"));
+    std::thread::Builder::new()
+        .name(thread.clone())
+        .spawn(move || {
+            if let Err(panic) = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+                let message = panic
+                    .downcast_ref::<&str>()
+                    .map(|m| m.to_string())
+                    .or_else(|| panic.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "no message".into());
+                s.record_failure(&thread, message);
+            }
+        })
 }
 
 /// The running simulator. Dropping it stops the threads and removes the links.
@@ -263,13 +294,11 @@ fn run_physics(shared: Arc<Shared>) {
 }
 
 fn spawn(
+    shared: &Arc<Shared>,
     name: &'static str,
     f: impl FnOnce() + Send + 'static,
 ) -> Result<JoinHandle<()>, SimError> {
-    std::thread::Builder::new()
-        .name(format!("hal-sim-{name}"))
-        .spawn(f)
-        .map_err(|source| SimError::Thread { what: name, source })
+    spawn_guarded(shared, name, f).map_err(|source| SimError::Thread { what: name, source })
 }
 
 fn bind(path: &Path) -> Result<UnixListener, SimError> {
@@ -336,6 +365,7 @@ impl Simulator {
                 AtomicBool::new(true),
             ],
             epoch: Instant::now(),
+            failure: Mutex::new(None),
         });
         let link_err = |path: &Path| {
             let path = path.to_path_buf();
@@ -353,7 +383,8 @@ impl Simulator {
             threads: Vec::new(),
         };
         let s = shared.clone();
-        sim.threads.push(spawn("physics", move || run_physics(s))?);
+        sim.threads
+            .push(spawn(&shared, "physics", move || run_physics(s))?);
         let server = SerialServer::new(
             Sv203Line(shared.clone()),
             paths.sv203.clone(),
@@ -362,7 +393,8 @@ impl Simulator {
             Device::Sv203 as usize,
             w.serial.enforce_host_baud,
         );
-        sim.threads.push(spawn("sv203", move || server.run())?);
+        sim.threads
+            .push(spawn(&shared, "sv203", move || server.run())?);
         let server = SerialServer::new(
             Gx1Line(shared.clone()),
             paths.gx1.clone(),
@@ -371,13 +403,14 @@ impl Simulator {
             Device::Gx1 as usize,
             w.serial.enforce_host_baud,
         );
-        sim.threads.push(spawn("gx1", move || server.run())?);
+        sim.threads
+            .push(spawn(&shared, "gx1", move || server.run())?);
         let (s, p) = (shared.clone(), paths.counter.clone());
-        sim.threads.push(spawn("portbus", move || {
+        sim.threads.push(spawn(&shared, "portbus", move || {
             serve_port_bus(s, counter_listener, p)
         })?);
         let (s, p) = (shared.clone(), paths.control.clone());
-        sim.threads.push(spawn("control", move || {
+        sim.threads.push(spawn(&shared, "control", move || {
             crate::control::serve_control(s, control_listener, p)
         })?);
         Ok(sim)
@@ -386,6 +419,24 @@ impl Simulator {
     /// Where the devices are.
     pub fn paths(&self) -> &DevicePaths {
         &self.paths
+    }
+
+    /// `Err` once a background thread has died (a bug, or a value the world
+    /// validation let through): its device no longer answers, and the simulator
+    /// should be stopped rather than trusted.
+    pub fn health(&self) -> Result<(), SimError> {
+        let failure = self
+            .shared
+            .failure
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        match &*failure {
+            None => Ok(()),
+            Some((thread, message)) => Err(SimError::ThreadDied {
+                thread: thread.clone(),
+                message: message.clone(),
+            }),
+        }
     }
 
     /// The true state of the world now.
@@ -472,5 +523,40 @@ impl Simulator {
 impl Drop for Simulator {
     fn drop(&mut self) {
         self.shutdown();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn start(name: &str) -> Simulator {
+        let dir = std::env::temp_dir().join(format!("hal-sim-unit-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        Simulator::start(StartOptions {
+            dir,
+            world: World::default(),
+            seed: 3,
+        })
+        .expect("simulator starts")
+    }
+
+    #[test]
+    fn a_panicking_device_thread_is_reported_by_health_with_its_name_and_message() {
+        let sim = start("health");
+        sim.health().expect("healthy at start");
+        spawn_guarded(&sim.shared, "gx1-test", || {
+            panic!("bias capture overflowed")
+        })
+        .expect("spawn")
+        .join()
+        .expect("the panic is caught");
+        let err = sim
+            .health()
+            .expect_err("the dead thread is reported")
+            .to_string();
+        assert!(err.contains("hal-sim-gx1-test"), "{err}");
+        assert!(err.contains("bias capture overflowed"), "{err}");
+        assert!(!err.contains('\n'), "{err}");
     }
 }
