@@ -33,6 +33,14 @@ pub enum Gx1Error<E> {
         /// Command sent.
         command: u8,
     },
+    /// A gain scale read from EEPROM is 0, which would zero that sensor's readings.
+    #[error(
+        "3dm-gx1 imu: gain scale in eeprom word {address} is 0 - the unit's calibration is missing or was erased; restore it before driving"
+    )]
+    ZeroGain {
+        /// EEPROM word read (130 gyro, 230 accel, 232 mag).
+        address: u16,
+    },
     /// The driver has no reply layout for this command byte.
     #[error("3dm-gx1 imu: 0x{0:02x} is not a command the unit answers")]
     UnknownCommand(u8),

@@ -130,13 +130,25 @@ where
     D: DelayNs,
 {
     /// Reads the unit's gain scales from EEPROM; call once at start-up.
+    ///
+    /// A gain of 0 would scale every reading of that sensor to zero (a rover that
+    /// never turns, in the heading filter's eyes), so it is refused and the gains
+    /// in use stay as they were.
     pub fn read_gains(&mut self) -> Result<GainScales, Gx1Error<S::Error>> {
-        self.gains = GainScales {
-            gyro: self.read_eeprom(EEPROM_GAIN_GYRO)?,
-            accel: self.read_eeprom(EEPROM_GAIN_ACCEL)?,
-            mag: self.read_eeprom(EEPROM_GAIN_MAG)?,
+        let gains = GainScales {
+            gyro: self.read_gain(EEPROM_GAIN_GYRO)?,
+            accel: self.read_gain(EEPROM_GAIN_ACCEL)?,
+            mag: self.read_gain(EEPROM_GAIN_MAG)?,
         };
-        Ok(self.gains)
+        self.gains = gains;
+        Ok(gains)
+    }
+
+    fn read_gain(&mut self, address: u16) -> Result<u16, Gx1Error<S::Error>> {
+        match self.read_eeprom(address)? {
+            0 => Err(Gx1Error::ZeroGain { address }),
+            gain => Ok(gain),
+        }
     }
 
     /// Firmware version (0xF0).

@@ -72,6 +72,32 @@ fn gains_firmware_and_serial_number_decode_from_the_vector_replies() {
 }
 
 #[test]
+fn a_gain_scale_of_zero_in_eeprom_is_refused_and_the_gains_in_use_stay() {
+    // A unit whose accelerometer gain word (230) reads 0; the others read 1000.
+    let serial = MockSerial::with_responder(|written| match written {
+        [cmd::READ_EEPROM, hi, lo] => {
+            let value: u16 = if u16::from_be_bytes([*hi, *lo]) == EEPROM_GAIN_ACCEL {
+                0
+            } else {
+                1000
+            };
+            let mut reply = vec![cmd::READ_EEPROM];
+            reply.extend_from_slice(&value.to_be_bytes());
+            reply.extend_from_slice(&[0x12, 0x34]);
+            let sum = checksum(&reply);
+            reply.extend_from_slice(&sum.to_be_bytes());
+            reply
+        }
+        _ => Vec::new(),
+    });
+    let mut imu = Gx1::new(serial, MockDelay::default(), Gx1Config::default());
+    let err = imu.read_gains().unwrap_err();
+    assert_eq!(err, Gx1Error::ZeroGain { address: 230 });
+    assert!(err.to_string().contains("word 230"), "{err}");
+    assert_eq!(imu.gains(), GainScales::default());
+}
+
+#[test]
 fn euler_angles_match_the_vector_within_one_count() {
     let replies = vector_replies();
     for (command, reply) in replies
