@@ -107,7 +107,9 @@ fn plugged(shared: &Shared) -> bool {
 }
 
 fn serve_client(shared: Arc<Shared>, mut stream: UnixStream) {
-    if stream.set_read_timeout(Some(CHECK_EVERY)).is_err() {
+    if stream.set_read_timeout(Some(CHECK_EVERY)).is_err()
+        || stream.set_write_timeout(Some(CHECK_EVERY)).is_err()
+    {
         return;
     }
     let mut buf = [0u8; 4096];
@@ -137,11 +139,33 @@ fn serve_client(shared: Arc<Shared>, mut stream: UnixStream) {
         }
         buf.copy_within(whole..have, 0);
         have -= whole;
-        if stream.write_all(&out).is_err() {
+        if !send(&shared, &mut stream, &out) {
             return;
         }
         out.clear();
     }
+}
+
+/// Writes every byte of `bytes`, giving up when the simulator stops, the board is
+/// unplugged or the client is gone: a client that never reads must not hold the
+/// thread (and so the simulator's shutdown) forever. Returns whether all was sent.
+fn send(shared: &Shared, stream: &mut UnixStream, mut bytes: &[u8]) -> bool {
+    while !bytes.is_empty() {
+        if shared.stop.load(Ordering::Relaxed) || !plugged(shared) {
+            return false;
+        }
+        match stream.write(bytes) {
+            Ok(0) => return false,
+            Ok(n) => bytes = &bytes[n..],
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) => {}
+            Err(_) => return false,
+        }
+    }
+    true
 }
 
 /// Accepts port-bus clients until the simulator stops; follows unplug / replug by

@@ -139,6 +139,46 @@ fn a_silent_counter_board_reads_as_a_floating_bus() {
     assert_eq!(port_requests(&mut s, &[r(0x301)]), vec![[0, 0xFF]]);
 }
 
+/// Sends read requests without ever reading the answers, until the simulator stops
+/// taking them (its answers fill the socket and it cannot send more).
+fn flood_until_the_bus_stalls(stream: &mut UnixStream) {
+    stream.set_nonblocking(true).expect("nonblocking");
+    let reqs: Vec<u8> = std::iter::repeat_n(r(0x301), 1024).flatten().collect();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut stalled_for = 0;
+    while stalled_for < 10 {
+        assert!(Instant::now() < deadline, "the bus never stalled");
+        match stream.write(&reqs) {
+            Ok(_) => stalled_for = 0,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                stalled_for += 1;
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Err(e) => panic!("send: {e}"),
+        }
+    }
+}
+
+#[test]
+fn a_port_bus_client_that_never_reads_does_not_stop_the_simulator_from_stopping() {
+    let sim = start("portbus-noread");
+    let mut s = UnixStream::connect(&sim.paths().counter).expect("connect");
+    flood_until_the_bus_stalls(&mut s);
+    let (done, stopped) = std::sync::mpsc::channel();
+    let started = Instant::now();
+    std::thread::spawn(move || {
+        sim.stop();
+        let _ = done.send(());
+    });
+    // The serving thread looks at the stop flag at least every 50 ms.
+    assert!(
+        stopped.recv_timeout(Duration::from_secs(2)).is_ok(),
+        "stop did not return within 2 s of a client that never reads"
+    );
+    assert!(started.elapsed() < Duration::from_secs(2));
+    drop(s);
+}
+
 #[test]
 fn control_socket_answers_truth_stats_faults_camera_and_errors() {
     let sim = start("control");
