@@ -1,7 +1,7 @@
 //! The control socket: ground truth, statistics, faults, plug state and camera
 //! frames, one text line per request and one JSON line per response (`CONTROL.md`).
 
-use std::io::{BufRead, BufReader, ErrorKind, Write};
+use std::io::{BufRead, BufReader, ErrorKind, Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -14,7 +14,8 @@ use crate::camera::{CameraSide, render_camera};
 use crate::faults::{Device, Faults};
 use crate::simulator::{Shared, spawn_guarded};
 
-/// Longest request line accepted.
+/// Longest request line accepted, bytes with its newline; a longer one gets an
+/// error and the connection is closed.
 const MAX_LINE: usize = 4096;
 
 /// Answers one request line.
@@ -129,15 +130,21 @@ fn serve_client(shared: Arc<Shared>, stream: UnixStream) {
     let mut reader = BufReader::new(stream);
     let mut line = String::new();
     while !shared.stop.load(Ordering::Relaxed) {
-        match reader.read_line(&mut line) {
+        // Read at most one byte past the limit, so a client that never sends a
+        // newline cannot make the line grow without bound.
+        let room = (MAX_LINE + 1).saturating_sub(line.len()) as u64;
+        match (&mut reader).take(room).read_line(&mut line) {
             Ok(0) => return,
-            Ok(_) if !line.ends_with('\n') && line.len() < MAX_LINE => continue,
+            Ok(_) if line.len() > MAX_LINE => {
+                let reply = error(&format!(
+                    "request line longer than {MAX_LINE} bytes: closing the connection"
+                ));
+                let _ = writeln!(writer, "{reply}");
+                return;
+            }
+            Ok(_) if !line.ends_with('\n') => continue,
             Ok(_) => {
-                let reply = if line.len() >= MAX_LINE {
-                    error("request line too long")
-                } else {
-                    answer(&shared, &line)
-                };
+                let reply = answer(&shared, &line);
                 line.clear();
                 if writeln!(writer, "{reply}").is_err() {
                     return;

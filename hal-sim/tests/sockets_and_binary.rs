@@ -211,6 +211,33 @@ fn control_socket_answers_truth_stats_faults_camera_and_errors() {
 }
 
 #[test]
+fn an_endless_control_line_gets_an_error_and_the_connection_is_closed() {
+    let sim = start("control-long");
+    let mut s = UnixStream::connect(&sim.paths().control).expect("connect");
+    s.set_read_timeout(Some(Duration::from_secs(2)))
+        .expect("timeout");
+    // Far past the 4096-byte limit, and no newline ever.
+    s.write_all(&[b'a'; 64 * 1024]).expect("send");
+    let mut reader = BufReader::new(s);
+    let mut reply = String::new();
+    reader
+        .read_line(&mut reply)
+        .expect("an answer before the read timeout");
+    let v: serde_json::Value = serde_json::from_str(&reply).expect("JSON");
+    let msg = v["error"].as_str().unwrap_or_default();
+    assert!(msg.contains("longer than 4096 bytes"), "{reply}");
+    // Then the connection ends (a reset if the rest of the line was never read).
+    let mut rest = Vec::new();
+    match reader.read_to_end(&mut rest) {
+        Ok(_) => {}
+        Err(e) => assert_eq!(e.kind(), std::io::ErrorKind::ConnectionReset, "{e}"),
+    }
+    // The socket still serves other clients.
+    let mut other = BufReader::new(UnixStream::connect(&sim.paths().control).expect("connect"));
+    assert!(control(&mut other, "truth").get("t_s").is_some());
+}
+
+#[test]
 fn control_socket_unplugs_and_replugs_the_counter_socket() {
     let sim = start("control-plug");
     let path = sim.paths().counter.clone();
