@@ -1,7 +1,8 @@
 //! The world model the planner searches over, compiled from a validated scenario.
 //!
 //! Ids become indices, competence names become bit masks and the minimal coalitions
-//! of every task are enumerated once, so the search never touches a string.
+//! of every task are enumerated once (among its nearest holders of each competence),
+//! so the search never touches a string.
 
 use std::collections::HashMap;
 
@@ -9,6 +10,17 @@ use crate::scenario::{AgentKind, Scenario};
 
 /// Most agents a scenario may hold: coalitions and agent sets are `u128` masks.
 pub const MAX_AGENTS: usize = 128;
+
+/// For each competence a task needs, how many of its holders (the nearest to the task
+/// at plan time 0) may be members of the task's coalitions.
+///
+/// Bounds a task needing c competences to at most `NEAREST_HOLDERS^c` minimal
+/// coalitions: 99 rovers with 33 holding each of three competences would otherwise
+/// give 35,937 coalitions for one task, and the search would drown in them. A farther
+/// holder can only be better when the nearer ones are busy or short of energy, which
+/// the search then plans around. Six keeps every team with at most six holders of a
+/// competence - every built-in scenario and the brute-force tests - exactly as before.
+pub const NEAREST_HOLDERS: usize = 6;
 
 /// A point of the map, metres.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -94,7 +106,8 @@ pub struct Task {
     pub value: f64,
     /// Listed in `state.done`.
     pub already_done: bool,
-    /// Every minimal coalition of enabled agents that covers the competences.
+    /// Every minimal coalition of enabled agents that covers the competences, drawn
+    /// from the [`NEAREST_HOLDERS`] holders of each competence nearest to the task.
     pub coalitions: Vec<AgentSet>,
 }
 
@@ -238,14 +251,10 @@ impl Model {
             };
             help.push(Help { astronaut, need });
         }
-        let enabled: Vec<(usize, Competences)> = agents
-            .iter()
-            .enumerate()
-            .filter(|(_, a)| !a.disabled)
-            .map(|(i, a)| (i, a.competences))
-            .collect();
+        let enabled: Vec<usize> = (0..agents.len()).filter(|&i| !agents[i].disabled).collect();
         for task in &mut tasks {
-            task.coalitions = minimal_coalitions(task.competences, &enabled);
+            let members = nearest_holders(task, &agents, &enabled, NEAREST_HOLDERS);
+            task.coalitions = minimal_coalitions(task.competences, &members);
         }
         Ok(Model {
             name: scenario.name.clone(),
@@ -301,6 +310,39 @@ pub fn members(set: AgentSet) -> impl Iterator<Item = usize> {
     })
 }
 
+/// The agents of `enabled` that may join coalitions for `task`, with their competence
+/// masks, in index order: for each competence it needs, its `k` holders nearest to the
+/// task (ties by index). A task that needs no competence may be done by anyone.
+fn nearest_holders(
+    task: &Task,
+    agents: &[Agent],
+    enabled: &[usize],
+    k: usize,
+) -> Vec<(usize, Competences)> {
+    let mut chosen: AgentSet = 0;
+    if task.competences == 0 {
+        chosen = enabled.iter().fold(0, |s, &i| s | (1 << i));
+    }
+    let mut holders: Vec<(f64, usize)> = Vec::new();
+    for bit in (0..Competences::BITS).filter(|b| task.competences & (1 << b) != 0) {
+        holders.clear();
+        holders.extend(
+            enabled
+                .iter()
+                .filter(|&&i| agents[i].competences & (1 << bit) != 0)
+                .map(|&i| (agents[i].start.distance(task.position), i)),
+        );
+        if holders.len() > k {
+            holders.select_nth_unstable_by(k, |x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+            holders.truncate(k);
+        }
+        chosen = holders.iter().fold(chosen, |s, &(_, i)| s | (1 << i));
+    }
+    members(chosen)
+        .map(|i| (i, agents[i].competences))
+        .collect()
+}
+
 /// Every minimal covering set of `agents` for `required`, smallest first.
 ///
 /// The spec lets a planner restrict itself to minimal coalitions: a member that can be
@@ -320,22 +362,20 @@ fn minimal_coalitions(required: Competences, agents: &[(usize, Competences)]) ->
     let mut pick = Vec::with_capacity(max_size);
     for size in 1..=max_size {
         combinations(&useful, size, 0, &mut pick, &mut |combo| {
-            let cover = combo.iter().fold(0, |m, &(_, c)| m | c);
-            if cover & required != required {
-                return;
-            }
-            let set = combo.iter().fold(0, |s: AgentSet, &(i, _)| s | (1 << i));
-            if !found.iter().any(|&f| contains_all(set, f)) {
-                found.push(set);
+            let cover = |skip: Option<usize>| {
+                (combo.iter().enumerate())
+                    .filter(|&(k, _)| Some(k) != skip)
+                    .fold(0, |m, (_, &(_, c))| m | c)
+                    & required
+            };
+            // Each combination is a distinct set, so no duplicate check is needed:
+            // it is kept when it covers and no member can be dropped.
+            if cover(None) == required && (0..combo.len()).all(|k| cover(Some(k)) != required) {
+                found.push(combo.iter().fold(0, |s: AgentSet, &(i, _)| s | (1 << i)));
             }
         });
     }
     found
-}
-
-/// Whether `set` holds every agent of `sub`.
-fn contains_all(set: AgentSet, sub: AgentSet) -> bool {
-    set & sub == sub
 }
 
 fn combinations(
@@ -376,6 +416,43 @@ mod tests {
     fn a_task_without_competences_can_be_done_by_any_single_agent() {
         let agents = [(0, 0b1), (2, 0b0)];
         assert_eq!(minimal_coalitions(0, &agents), vec![0b001, 0b100]);
+    }
+
+    #[test]
+    fn only_the_nearest_holders_of_each_competence_may_join() {
+        // Holders of A at 1..=8 m from the task, one holder of B far away.
+        let agent = |x: f64, competences| Agent {
+            id: String::new(),
+            kind: AgentKind::Rover,
+            start: Point { x, y: 0.0 },
+            speed_mps: 1.0,
+            energy: 1.0,
+            energy_per_meter: 0.0,
+            competences,
+            life_support: false,
+            disabled: false,
+        };
+        let mut agents: Vec<Agent> = (1..=8).rev().map(|x| agent(f64::from(x), 0b01)).collect();
+        agents.push(agent(100.0, 0b10));
+        let task = Task {
+            id: String::new(),
+            kind: String::new(),
+            position: Point::default(),
+            competences: 0b11,
+            duration_s: 0.0,
+            energy: 0.0,
+            after: Vec::new(),
+            value: 1.0,
+            already_done: false,
+            coalitions: Vec::new(),
+        };
+        let enabled: Vec<usize> = (0..agents.len()).collect();
+        let got: Vec<usize> = nearest_holders(&task, &agents, &enabled, 3)
+            .into_iter()
+            .map(|(i, _)| i)
+            .collect();
+        // Indices 5, 6, 7 stand at 3, 2 and 1 m; 8 is the only B.
+        assert_eq!(got, vec![5, 6, 7, 8]);
     }
 
     #[test]

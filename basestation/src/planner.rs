@@ -112,9 +112,11 @@ impl Planner {
         cancel: &CancelToken,
         on_improve: impl FnMut(&Plan),
     ) -> Result<PlanOutcome, PlanError> {
+        // The time limit covers checking and compiling the scenario too.
+        let started = Instant::now();
         scenario.validate(&format!("scenario \"{}\"", scenario.name))?;
         let model = Model::new(scenario)?;
-        Self::plan_model(&model, budget, cancel, on_improve)
+        plan_from(&model, budget, cancel, on_improve, started)
     }
 
     /// Plans an already compiled model.
@@ -122,61 +124,71 @@ impl Planner {
         model: &Model,
         budget: &Budget,
         cancel: &CancelToken,
-        mut on_improve: impl FnMut(&Plan),
+        on_improve: impl FnMut(&Plan),
     ) -> Result<PlanOutcome, PlanError> {
-        let widths = widths(budget.branching, model.tasks.len())?;
-        let started = Instant::now();
-        let (roots, warnings) = emergency::roots(model);
-        let threads = budget.threads.max(1);
-        let shared = Shared {
-            model,
-            roots: &roots,
-            deadline: started + budget.time_limit,
-            cancel,
-            max_expansions: budget.max_expansions,
-            stop: AtomicBool::new(false),
-            expansions: AtomicU64::new(0),
-            partial_plans: AtomicU64::new(0),
-            best: Mutex::new(None),
-            improved: Condvar::new(),
-            widest_done: AtomicUsize::new(0),
-            width_now: AtomicUsize::new(widths[0]),
-            exhausted: AtomicBool::new(false),
-            running: AtomicUsize::new(threads),
-        };
-        let max_width = widths.last().copied().unwrap_or(1);
-        let stats = |shared: &Shared<'_>| SearchStats {
-            elapsed_ms: started.elapsed().as_secs_f64() * 1e3,
-            expansions: shared.expansions.load(Ordering::Relaxed),
-            partial_plans: shared.partial_plans.load(Ordering::Relaxed),
-            exhausted: shared.exhausted.load(Ordering::Relaxed),
-            width: shared
-                .widest_done
-                .load(Ordering::Relaxed)
-                .max(shared.width_now.load(Ordering::Relaxed)),
-        };
-        std::thread::scope(|scope| {
-            let shared = &shared;
-            let widths = &widths;
-            scope.spawn(move || {
-                Worker::new(shared, budget.seed, threads == 1, max_width).run_walk(widths)
-            });
-            for i in 1..threads {
-                let seed = budget.seed.wrapping_add(i as u64);
-                scope.spawn(move || Worker::new(shared, seed, false, max_width).run_dives());
-            }
-            report_improvements(shared, &roots, &stats, &mut on_improve);
-        });
-        let final_stats = stats(&shared);
-        let best = shared.best.into_inner().ok().flatten().unwrap_or_default();
-        let plan = build_plan(
-            model,
-            &roots[best.root.min(roots.len() - 1)],
-            &best.steps,
-            final_stats,
-        );
-        Ok(PlanOutcome { plan, warnings })
+        plan_from(model, budget, cancel, on_improve, Instant::now())
     }
+}
+
+/// Plans `model` with the clock started at `started`.
+fn plan_from(
+    model: &Model,
+    budget: &Budget,
+    cancel: &CancelToken,
+    mut on_improve: impl FnMut(&Plan),
+    started: Instant,
+) -> Result<PlanOutcome, PlanError> {
+    let widths = widths(budget.branching, model.tasks.len())?;
+    let (roots, warnings) = emergency::roots(model);
+    let threads = budget.threads.max(1);
+    let shared = Shared {
+        model,
+        roots: &roots,
+        deadline: started + budget.time_limit,
+        cancel,
+        max_expansions: budget.max_expansions,
+        stop: AtomicBool::new(false),
+        expansions: AtomicU64::new(0),
+        partial_plans: AtomicU64::new(0),
+        best: Mutex::new(None),
+        improved: Condvar::new(),
+        widest_done: AtomicUsize::new(0),
+        width_now: AtomicUsize::new(widths[0]),
+        exhausted: AtomicBool::new(false),
+        running: AtomicUsize::new(threads),
+    };
+    let max_width = widths.last().copied().unwrap_or(1);
+    let stats = |shared: &Shared<'_>| SearchStats {
+        elapsed_ms: started.elapsed().as_secs_f64() * 1e3,
+        expansions: shared.expansions.load(Ordering::Relaxed),
+        partial_plans: shared.partial_plans.load(Ordering::Relaxed),
+        exhausted: shared.exhausted.load(Ordering::Relaxed),
+        width: shared
+            .widest_done
+            .load(Ordering::Relaxed)
+            .max(shared.width_now.load(Ordering::Relaxed)),
+    };
+    std::thread::scope(|scope| {
+        let shared = &shared;
+        let widths = &widths;
+        scope.spawn(move || {
+            Worker::new(shared, budget.seed, threads == 1, max_width).run_walk(widths)
+        });
+        for i in 1..threads {
+            let seed = budget.seed.wrapping_add(i as u64);
+            scope.spawn(move || Worker::new(shared, seed, false, max_width).run_dives());
+        }
+        report_improvements(shared, &roots, &stats, &mut on_improve);
+    });
+    let final_stats = stats(&shared);
+    let best = shared.best.into_inner().ok().flatten().unwrap_or_default();
+    let plan = build_plan(
+        model,
+        &roots[best.root.min(roots.len() - 1)],
+        &best.steps,
+        final_stats,
+    );
+    Ok(PlanOutcome { plan, warnings })
 }
 
 /// Waits for the workers, handing every new best plan to `on_improve`.

@@ -218,16 +218,16 @@ impl<'m> SearchState<'m> {
                     if c & (1 << a) == 0 || c & !self.active != 0 {
                         continue;
                     }
-                    let dup = out.iter().any(|o| o.task == t && o.coalition == c);
-                    if dup {
-                        continue;
-                    }
                     if let Some(child) = self.evaluate(t, c, pred_end) {
                         out.push(child);
                     }
                 }
             }
         }
+        // A coalition reached through several of its members is listed once; sorting
+        // keeps this linear-logarithmic where a scan per child was quadratic in big teams.
+        out.sort_unstable_by_key(|c| (c.task, c.coalition));
+        out.dedup_by_key(|c| (c.task, c.coalition));
         out.sort_unstable_by(|x, y| {
             x.g.total_cmp(&y.g)
                 .then(x.end.total_cmp(&y.end))

@@ -1,8 +1,11 @@
 //! Teams past 64 agents: every agent index up to the model's limit takes part in
-//! coalitions, and a team over the limit is refused with a reason.
+//! coalitions, a team over the limit is refused with a reason, and many holders of the
+//! same competences do not blow the time limit.
+
+use std::time::{Duration, Instant};
 
 use basestation::scenario::{AgentKind, AgentSpec, TaskSpec};
-use basestation::{Branching, Plan, Scenario};
+use basestation::{Branching, Budget, CancelToken, Plan, Planner, Scenario};
 
 use super::plan_exhaustively;
 
@@ -95,4 +98,37 @@ fn a_team_over_the_limit_is_refused_with_the_limit_named() {
         err.to_string().contains("more than 128 agents"),
         "unexpected error: {err}"
     );
+}
+
+#[test]
+fn a_task_needing_three_competences_from_a_team_of_99_keeps_the_time_limit() {
+    // 33 holders of each competence: 35,937 minimal coalitions if all were considered.
+    const NEEDS: [&str; 3] = ["DRILLING", "STORAGE", "SPECTROMETER"];
+    let mut s = team(99, &[]);
+    for (i, a) in s.agents.iter_mut().enumerate() {
+        a.competences = vec![NEEDS[i % 3].to_string()];
+    }
+    s.tasks.push(task("core", [20.0, 9.0], &NEEDS));
+    s.tasks.push(task("store", [5.0, 5.0], &["STORAGE"]));
+    let budget = Budget {
+        time_limit: Duration::from_millis(200),
+        branching: Branching::Widening { max: usize::MAX },
+        seed: 1,
+        threads: 2,
+        max_expansions: None,
+    };
+    let started = Instant::now();
+    let plan = Planner::plan(&s, &budget, &CancelToken::new(), |_| {})
+        .unwrap()
+        .plan;
+    let took = started.elapsed();
+    // Generous against a loaded machine; without the bound it takes far longer.
+    assert!(took < Duration::from_secs(2), "took {took:?}");
+    assert_eq!(plan.tasks_done, 2, "unassigned: {:?}", plan.unassigned);
+    let mut kinds: Vec<String> = doers(&plan, "core")
+        .iter()
+        .map(|id| s.agents.iter().find(|a| &a.id == id).unwrap().competences[0].clone())
+        .collect();
+    kinds.sort();
+    assert_eq!(kinds, ["DRILLING", "SPECTROMETER", "STORAGE"]);
 }
