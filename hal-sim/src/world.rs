@@ -436,7 +436,7 @@ impl Default for World {
 impl World {
     /// Parses and validates a world from TOML text.
     pub fn from_toml_str(s: &str) -> Result<World, WorldError> {
-        let world: World = toml::from_str(s).map_err(|e| WorldError::Parse(e.to_string()))?;
+        let world: World = toml::from_str(s).map_err(|e| WorldError::Parse(one_line(&e, s)))?;
         world.validate()?;
         Ok(world)
     }
@@ -497,5 +497,54 @@ impl World {
                 color: [250, 120, 10],
             },
         ]
+    }
+}
+
+/// A TOML error as one line, `line L, column C: message`: the error's own Display
+/// quotes the offending line with a caret under it, several lines that do not fit
+/// the one-line error the binary prints.
+fn one_line(e: &toml::de::Error, text: &str) -> String {
+    let message = e.message().split_whitespace().collect::<Vec<_>>().join(" ");
+    match e.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+            let column = before[line_start..].chars().count() + 1;
+            format!("line {line}, column {column}: {message}")
+        }
+        None => message,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse_error(text: &str) -> String {
+        World::from_toml_str(text)
+            .expect_err("the world should be refused")
+            .to_string()
+    }
+
+    #[test]
+    fn a_misspelt_key_is_one_line_naming_the_key_and_its_place() {
+        let err = parse_error("[rover]\ntrack_m = 0.3\naxle_spacin_m = 0.2\n");
+        assert!(!err.contains('\n'), "{err}");
+        assert!(err.contains("`axle_spacin_m`"), "{err}");
+        assert!(err.contains("line 3, column 1"), "{err}");
+    }
+
+    #[test]
+    fn syntax_and_type_errors_are_one_line_with_their_place() {
+        for (text, place) in [
+            ("[gx1]\nbias_capture_s = = 1\n", "line 2, column 18"),
+            ("[gx1]\nbias_capture_s = \"long\"\n", "line 2, column 18"),
+            ("[imu]\nindoor = true\n[imu]\n", "line 3, column 1"),
+        ] {
+            let err = parse_error(text);
+            assert!(!err.contains('\n'), "{text:?}: {err}");
+            assert!(err.contains(place), "{text:?}: {err}");
+        }
     }
 }

@@ -368,6 +368,23 @@ fn the_binary_fails_with_one_clear_line_for_a_bad_world_or_a_missing_dir() {
         err.contains("physics.step_hz") && err.contains("bad.toml"),
         "{err}"
     );
+    std::fs::write(&world, "[rover]\nwheels = 8\n").expect("write");
+    let out = binary()
+        .args([
+            "--world",
+            &world.to_string_lossy(),
+            "--dir",
+            &dir.to_string_lossy(),
+        ])
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("`wheels`") && err.contains("line 2, column 1"),
+        "{err}"
+    );
     let out = binary()
         .args(["--dir", "/nonexistent/hal-sim"])
         .output()
