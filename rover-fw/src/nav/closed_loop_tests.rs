@@ -7,6 +7,7 @@ use std::time::Duration;
 use super::ackermann::Wheel;
 use super::clock::{Clock, ManualClock};
 use super::config::{LevelQuantiser, NavConfig};
+use super::dead_reckoning::all_wheels;
 use super::goal::{GoalMode, Plan};
 use super::hardware::{HardwareError, ImuSource, WheelOdometry};
 use super::heading::{ImuSample, wrap_angle};
@@ -247,6 +248,55 @@ fn driving_with_no_working_encoder_triggers_the_failsafe() {
         .ok()
         .and_then(|p| p.commands.last().map(|(_, c)| c.wheel_levels));
     assert_eq!(last, Some([0; 6]));
+}
+
+/// A counter board that lost power: every wheel reads zero travel, as if stopped.
+struct FrozenCounters;
+
+impl WheelOdometry for FrozenCounters {
+    fn read_travel(&mut self) -> Result<[Option<f64>; 6], HardwareError> {
+        Ok(all_wheels(0.0))
+    }
+}
+
+#[test]
+fn encoders_that_stop_counting_while_the_wheels_are_driven_trigger_the_failsafe() {
+    let clock = Arc::new(ManualClock::new());
+    let plant = Plant::new(PlantConfig::default(), Arc::clone(&clock));
+    let config = NavConfig::default();
+    let mut stack = NavStack::new(
+        &config,
+        Pose::default(),
+        PlantImu(Arc::clone(&plant)),
+        FrozenCounters,
+        PlantActuator(Arc::clone(&plant)),
+    );
+    let plan = Plan::through(Point::default(), &[Point::new(1.0, 0.0)], 0.15, 0.08);
+    stack.shared.publish_plan(plan);
+    stack
+        .loops
+        .run_lockstep(clock.as_ref(), &stack.shared, |shared, now| {
+            now > Duration::from_secs(10) || shared.failsafe().is_triggered()
+        });
+    let reason = stack.shared.failsafe().reason().unwrap_or_default();
+    assert!(
+        reason.contains("encoders measured 0.000 m") && reason.contains("counter board"),
+        "{reason}"
+    );
+    let stopped_at = clock.now().as_secs_f64();
+    assert!(
+        (1.5..2.0).contains(&stopped_at),
+        "stopped after {stopped_at} s"
+    );
+    let (commands, truth) = plant
+        .lock()
+        .map(|p| (p.commands.clone(), p.truth))
+        .unwrap_or_default();
+    assert!(commands.iter().any(|(_, c)| c.wheel_levels != [0; 6]));
+    assert_eq!(commands.last().map(|(_, c)| c.wheel_levels), Some([0; 6]));
+    // The rover really drove while it believed it stood still.
+    assert!(truth.x > 0.05, "{truth:?}");
+    assert_eq!(stack.shared.status().pose.x, 0.0);
 }
 
 struct SlowLoop(Arc<ManualClock>);

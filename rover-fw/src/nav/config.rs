@@ -110,6 +110,13 @@ pub struct OdometryConfig {
     pub disagreement_abs_m: f64,
     /// ... plus this fraction of the median travel.
     pub disagreement_rel: f64,
+    /// Wheels driven (a non-zero command) this long with less than
+    /// `stall_travel_m` of measured travel stop the rover: the encoders have
+    /// stopped counting (a dead counter board, lost encoder power), seconds.
+    pub stall_after_s: f64,
+    /// Least travel the encoders must measure over `stall_after_s` of driving,
+    /// metres (a few counts).
+    pub stall_travel_m: f64,
 }
 
 impl Default for OdometryConfig {
@@ -119,6 +126,10 @@ impl Default for OdometryConfig {
             agreement_window_s: 1.0,
             disagreement_abs_m: 0.012,
             disagreement_rel: 0.25,
+            // Spin-up after a start (servo line latency, slew) is well under a
+            // second; at cruise speed 1.5 s is 12 cm, 64 counts.
+            stall_after_s: 1.5,
+            stall_travel_m: 0.005,
         }
     }
 }
@@ -358,6 +369,21 @@ impl NavConfig {
             o.disagreement_rel >= 0.0,
             "must be >= 0",
         )?;
+        check(
+            "odometry.stall_after_s",
+            o.stall_after_s,
+            o.stall_after_s > 0.0 && o.stall_after_s <= 60.0,
+            "must be in (0, 60] s",
+        )?;
+        // Half the travel at cruise speed: a rover driving normally must never
+        // look stalled.
+        let cruise_travel = self.goal.cruise_speed_mps * o.stall_after_s;
+        check(
+            "odometry.stall_travel_m",
+            o.stall_travel_m,
+            o.stall_travel_m > 0.0 && o.stall_travel_m < 0.5 * cruise_travel,
+            "must be positive and below half the travel at goal.cruise_speed_mps over odometry.stall_after_s",
+        )?;
         let g = &self.geometry;
         check(
             "geometry.axle_spacing_m",
@@ -495,5 +521,23 @@ mod tests {
         let mut config = NavConfig::default();
         config.goal.cruise_speed_mps = 0.5;
         assert!(config.validate().is_err());
+    }
+
+    #[test]
+    fn a_stall_travel_a_normal_drive_could_fall_below_is_refused() {
+        let mut config = NavConfig::default();
+        config.goal.cruise_speed_mps = 0.005;
+        let err = config.validate().expect_err("stall travel too large");
+        assert!(
+            err.to_string().contains("nav.odometry.stall_travel_m"),
+            "{err}"
+        );
+        let mut config = NavConfig::default();
+        config.odometry.stall_after_s = 0.0;
+        let err = config.validate().expect_err("no stall time");
+        assert!(
+            err.to_string().contains("nav.odometry.stall_after_s"),
+            "{err}"
+        );
     }
 }

@@ -17,6 +17,7 @@ pub mod config;
 pub mod dead_reckoning;
 pub mod drive;
 pub mod drive_command;
+pub mod encoder_stall;
 pub mod filter;
 pub mod goal;
 pub mod hardware;

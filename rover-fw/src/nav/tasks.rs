@@ -6,6 +6,7 @@ use std::sync::{Arc, Mutex};
 use super::ackermann::{Ackermann, Curvature};
 use super::config::NavConfig;
 use super::dead_reckoning::{DeadReckoning, OdometryInput};
+use super::encoder_stall::EncoderStall;
 use super::goal::{GoalManager, GoalMode, GoalRules};
 use super::hardware::{DriveActuator, DriveCommand, HardwareError, ImuSource, WheelOdometry};
 use super::heading::HeadingEstimator;
@@ -29,6 +30,7 @@ pub struct LocalisationLoop<I, O> {
     odometry: O,
     heading: HeadingEstimator,
     reckoning: DeadReckoning,
+    stall: EncoderStall,
     /// Time since the last successful update: a failed read defers its interval
     /// to the next cycle instead of losing it.
     pending_dt_s: f64,
@@ -43,6 +45,7 @@ impl<I: ImuSource, O: WheelOdometry> LocalisationLoop<I, O> {
             odometry,
             heading: HeadingEstimator::new(&config.heading),
             reckoning: DeadReckoning::new(start, &config.odometry, ackermann),
+            stall: EncoderStall::new(&config.odometry),
             pending_dt_s: 0.0,
         }
     }
@@ -69,10 +72,17 @@ impl<I: ImuSource, O: WheelOdometry> NavLoop for LocalisationLoop<I, O> {
             curvature,
         };
         let step = self.reckoning.step(dt, heading.heading_rad, input);
-        let mut state = shared.state();
-        state.pose = step.pose;
-        state.odometer_m += step.distance_m;
-        state.excluded_wheels = step.excluded;
+        {
+            let mut state = shared.state();
+            state.pose = step.pose;
+            state.odometer_m += step.distance_m;
+            state.excluded_wheels = step.excluded;
+        }
+        if let Some(stall) = self.stall.step(dt, direction != 0.0, step.distance_m) {
+            // Every encoder reading zero looks like standing still, not like a
+            // failed read: only the time spent driving without travel shows it.
+            shared.failsafe().trigger(&stall.reason());
+        }
         if step.working_wheels == 0 && direction != 0.0 {
             // Driving blind: counted like a failed read, so the failsafe stops the
             // rover when it persists.
