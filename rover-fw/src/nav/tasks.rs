@@ -12,7 +12,7 @@ use super::hardware::{DriveActuator, DriveCommand, HardwareError, ImuSource, Whe
 use super::heading::HeadingEstimator;
 use super::pose::Pose;
 use super::position_control::PositionController;
-use super::shared::Shared;
+use super::shared::{Failsafe, Shared};
 use super::speed_control::{SpeedController, SpeedInput};
 
 /// One loop's work, run once per period by a runner.
@@ -163,23 +163,25 @@ impl<A: DriveActuator> ControlLoop<A> {
         }
     }
 
-    fn send(&self, command: &DriveCommand) -> Result<(), HardwareError> {
-        self.actuator
+    /// Sends `command` unless the failsafe has latched. The latch is checked
+    /// under the actuator lock, which the failsafe takes to stop the wheels only
+    /// after latching: either this sees the latch, or the failsafe's stop comes
+    /// after this command. A cycle that started before the failsafe fired can
+    /// therefore never restart the wheels after its stop.
+    fn send(&self, command: &DriveCommand, failsafe: &Failsafe) -> Result<(), HardwareError> {
+        let mut actuator = self
+            .actuator
             .lock()
-            .unwrap_or_else(|poisoned| poisoned.into_inner())
-            .apply(command)
-    }
-}
-
-impl<A: DriveActuator> NavLoop for ControlLoop<A> {
-    fn name(&self) -> &'static str {
-        "control"
-    }
-
-    fn cycle(&mut self, dt_s: f64, shared: &Shared) -> Result<(), HardwareError> {
-        if shared.failsafe().is_triggered() {
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        if failsafe.is_triggered() && *command != DriveCommand::STOP {
+            tracing::debug!("control: failsafe latched, command dropped");
             return Ok(());
         }
+        actuator.apply(command)
+    }
+
+    /// This cycle's steering and wheel levels, published to the shared state.
+    fn next_command(&mut self, dt_s: f64, shared: &Shared) -> DriveCommand {
         let (pose, target, desired, mode, odometer) = {
             let s = shared.state();
             (s.pose, s.target, s.desired_speed_mps, s.mode, s.odometer_m)
@@ -230,7 +232,21 @@ impl<A: DriveActuator> NavLoop for ControlLoop<A> {
             };
             state.speed_mps = output.filtered_mps;
         }
-        self.send(&command)
+        command
+    }
+}
+
+impl<A: DriveActuator> NavLoop for ControlLoop<A> {
+    fn name(&self) -> &'static str {
+        "control"
+    }
+
+    fn cycle(&mut self, dt_s: f64, shared: &Shared) -> Result<(), HardwareError> {
+        if shared.failsafe().is_triggered() {
+            return Ok(());
+        }
+        let command = self.next_command(dt_s, shared);
+        self.send(&command, shared.failsafe())
     }
 }
 
@@ -242,7 +258,6 @@ mod tests {
     use crate::nav::goal::Waypoint;
     use crate::nav::heading::ImuSample;
     use crate::nav::pose::Point;
-    use crate::nav::shared::Failsafe;
 
     /// Servo boards that record every command they are sent.
     #[derive(Clone, Default)]
@@ -259,6 +274,12 @@ mod tests {
 
         fn stop_all(&mut self) -> Result<(), HardwareError> {
             self.apply(&DriveCommand::STOP)
+        }
+    }
+
+    impl Recorder {
+        fn commands(&self) -> Vec<DriveCommand> {
+            self.0.lock().map(|c| c.clone()).unwrap_or_default()
         }
     }
 
@@ -348,5 +369,29 @@ mod tests {
         localisation.cycle(0.05, &shared).expect("localised");
         let x = shared.state().pose.x;
         assert!((x + 0.005).abs() < 1e-12, "x = {x}");
+    }
+
+    #[test]
+    fn a_cycle_under_way_when_the_failsafe_fires_cannot_restart_the_wheels() {
+        let (recorder, actuator, shared) = rig();
+        let mut control = ControlLoop::new(&NavConfig::default(), actuator);
+        drive_at(&shared, 0.08);
+        // The cycle has passed its failsafe check and computed a driving command
+        // when another loop triggers the failsafe, which stops every wheel ...
+        let command = control.next_command(0.1, &shared);
+        assert_ne!(command.wheel_levels, [0; WHEEL_COUNT]);
+        shared
+            .failsafe()
+            .trigger("localisation loop: imu timed out");
+        // ... and then the cycle sends: the command must not reach the wheels.
+        control
+            .send(&command, shared.failsafe())
+            .expect("a dropped command is not an error");
+        assert_eq!(recorder.commands(), vec![DriveCommand::STOP]);
+        // A stop still goes through.
+        control
+            .send(&DriveCommand::STOP, shared.failsafe())
+            .expect("stop sent");
+        assert_eq!(recorder.commands().len(), 2);
     }
 }
