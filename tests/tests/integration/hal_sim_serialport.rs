@@ -178,7 +178,18 @@ fn an_unplugged_gx1_disappears_and_comes_back_under_the_same_link() {
     sim.unplug(Device::Gx1);
     wait_until("the link is gone", || !link.exists());
     let mut buf = [0u8; 8];
-    assert!(port.read(&mut buf).is_err(), "the open port should hang up");
+    // serialport reports the pty's hang-up (POLLHUP) as BrokenPipe, at once; a
+    // port that merely stayed quiet would give TimedOut after the 200 ms timeout.
+    let asked = Instant::now();
+    let err = port
+        .read(&mut buf)
+        .expect_err("the open port should hang up");
+    assert_eq!(err.kind(), std::io::ErrorKind::BrokenPipe, "{err}");
+    assert!(
+        asked.elapsed() < Duration::from_millis(100),
+        "hang-up reported after {:?}",
+        asked.elapsed()
+    );
     sim.replug(Device::Gx1);
     wait_until("the link is back", || link.exists());
     let mut port = open(&link, 38400);
