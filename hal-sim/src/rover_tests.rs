@@ -184,32 +184,48 @@ fn dead_encoders_deliver_no_pulses_but_their_wheel_still_turns() {
     assert!(rover.truth().wheels[1].distance_m > 0.39);
 }
 
-#[test]
-fn gyro_rate_integrates_to_the_true_heading_change_within_the_noise() {
-    let mut rover = RoverWorld::new(&World::empty(), 7);
-    let cfg = ImuConfig {
-        gyro_bias_rad_s: [0.0; 3],
-        ..ImuConfig::default()
-    };
-    let mut imu = ImuModel::new(cfg, 7);
+/// Heading from the integrated gyro rate minus the true heading change, after 20 s
+/// of a steady turn, and the true change.
+fn integrated_gyro_error(cfg: ImuConfig, seed: u64) -> (f64, f64) {
+    let mut rover = RoverWorld::new(&World::empty(), seed);
+    let mut imu = ImuModel::new(cfg, seed);
     let mut t = ServoTargets::default();
     t.positions[0][..6].fill(drive_position(4));
     t.positions[1][..4].copy_from_slice(&ackermann_positions(0.6));
     let mut integrated = 0.0;
-    let steps = 20 * 200;
-    for _ in 0..steps {
+    for _ in 0..GYRO_TEST_STEPS {
         rover.step(DT, &t);
         // yaw_sign = -1: the IMU reports minus the rover's yaw rate.
         integrated -= imu.reading(&rover.kinematics()).rate_rad_s[2] * DT;
     }
     let truth = rover.truth().heading_unwrapped;
+    (integrated - truth, truth)
+}
+
+/// 20 s at 200 Hz.
+const GYRO_TEST_STEPS: usize = 20 * 200;
+
+#[test]
+fn gyro_rate_integrates_to_the_true_heading_change_within_the_noise() {
+    // No bias and no bias walk: only the white noise is left, whose integral has a
+    // closed-form spread. (The default walk, 0.0002 rad/s per root second, alone
+    // drifts ~0.01 rad over 20 s, twice this bound.)
+    let cfg = ImuConfig {
+        gyro_bias_rad_s: [0.0; 3],
+        gyro_bias_walk: 0.0,
+        ..ImuConfig::default()
+    };
     // White noise 0.003 rad/s per sample at 200 Hz over 20 s: sigma ~ 0.003 * DT * sqrt(4000).
-    let sigma = 0.003 * DT * (steps as f64).sqrt();
-    assert!(truth > 2.0, "turned {truth} rad");
-    assert!(
-        (integrated - truth).abs() < 5.0 * sigma + 1e-9,
-        "integrated {integrated}, true {truth}"
-    );
+    let sigma = cfg.gyro_noise_rad_s * DT * (GYRO_TEST_STEPS as f64).sqrt();
+    for seed in [7, 8, 19, 42, 1234, 99_999] {
+        let (error, truth) = integrated_gyro_error(cfg, seed);
+        assert!(truth > 2.0, "seed {seed}: turned {truth} rad");
+        assert!(
+            error.abs() < 5.0 * sigma,
+            "seed {seed}: integrated heading off by {error} rad, 5 sigma is {}",
+            5.0 * sigma
+        );
+    }
 }
 
 #[test]
