@@ -4,7 +4,8 @@
 //! of every task are enumerated once (among its nearest holders of each competence),
 //! so the search never touches a string.
 
-use std::collections::HashMap;
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap};
 
 use crate::scenario::{AgentKind, Scenario};
 
@@ -106,6 +107,11 @@ pub struct Task {
     pub value: f64,
     /// Listed in `state.done`.
     pub already_done: bool,
+    /// Position in a topological order of `after` (the lowest index first among the
+    /// tasks whose prerequisites are placed): the search's tie-break between steps that
+    /// start at the same time. Equal to the index when every task lists only earlier
+    /// ones in `after`.
+    pub order: usize,
     /// Every minimal coalition of enabled agents that covers the competences, drawn
     /// from the [`NEAREST_HOLDERS`] holders of each competence nearest to the task.
     pub coalitions: Vec<AgentSet>,
@@ -232,8 +238,12 @@ impl Model {
                 after,
                 value: t.value,
                 already_done: scenario.state.done.contains(&t.id),
+                order: 0,
                 coalitions: Vec::new(),
             });
+        }
+        for (t, order) in topological_order(&tasks).into_iter().enumerate() {
+            tasks[t].order = order;
         }
         let mut help = Vec::new();
         for h in &scenario.state.help {
@@ -308,6 +318,40 @@ pub fn members(set: AgentSet) -> impl Iterator<Item = usize> {
         rest &= rest - 1;
         Some(i)
     })
+}
+
+/// Each task's position in a topological order of `after`, lowest index first among
+/// the tasks that are ready (Kahn's algorithm). Tasks on a cycle, which validation
+/// rejects, are placed last in index order.
+fn topological_order(tasks: &[Task]) -> Vec<usize> {
+    let mut waiting: Vec<usize> = tasks.iter().map(|t| t.after.len()).collect();
+    let mut dependants: Vec<Vec<usize>> = vec![Vec::new(); tasks.len()];
+    for (t, task) in tasks.iter().enumerate() {
+        for &p in &task.after {
+            dependants[p].push(t);
+        }
+    }
+    let mut ready: BinaryHeap<Reverse<usize>> = (0..tasks.len())
+        .filter(|&t| waiting[t] == 0)
+        .map(Reverse)
+        .collect();
+    let mut order = vec![usize::MAX; tasks.len()];
+    let mut next = 0;
+    while let Some(Reverse(t)) = ready.pop() {
+        order[t] = next;
+        next += 1;
+        for &d in &dependants[t] {
+            waiting[d] -= 1;
+            if waiting[d] == 0 {
+                ready.push(Reverse(d));
+            }
+        }
+    }
+    for o in order.iter_mut().filter(|o| **o == usize::MAX) {
+        *o = next;
+        next += 1;
+    }
+    order
 }
 
 /// The agents of `enabled` that may join coalitions for `task`, with their competence
@@ -444,6 +488,7 @@ mod tests {
             after: Vec::new(),
             value: 1.0,
             already_done: false,
+            order: 0,
             coalitions: Vec::new(),
         };
         let enabled: Vec<usize> = (0..agents.len()).collect();
@@ -453,6 +498,28 @@ mod tests {
             .collect();
         // Indices 5, 6, 7 stand at 3, 2 and 1 m; 8 is the only B.
         assert_eq!(got, vec![5, 6, 7, 8]);
+    }
+
+    #[test]
+    fn the_topological_order_puts_prerequisites_first_and_is_the_index_otherwise() {
+        let task = |after: Vec<usize>| Task {
+            id: String::new(),
+            kind: String::new(),
+            position: Point::default(),
+            competences: 0,
+            duration_s: 0.0,
+            energy: 0.0,
+            after,
+            value: 1.0,
+            already_done: false,
+            order: 0,
+            coalitions: Vec::new(),
+        };
+        // t0 after t2, t1 free, t2 after t3, t3 free.
+        let tasks = [task(vec![2]), task(vec![]), task(vec![3]), task(vec![])];
+        assert_eq!(topological_order(&tasks), vec![3, 0, 2, 1]);
+        let chain = [task(vec![]), task(vec![0]), task(vec![1])];
+        assert_eq!(topological_order(&chain), vec![0, 1, 2]);
     }
 
     #[test]

@@ -3,10 +3,11 @@
 //! The search walks the tree with a single mutable state (apply on the way down, undo
 //! on the way up), so an expansion allocates nothing.
 //!
-//! Steps are appended in canonical order, by (start time, task index): every plan of
-//! the model has exactly one such order, because a task starts no earlier than each
-//! member's previous task ends and than each of its `after` tasks ends (thesis 3.3.2,
-//! "agent dependency" and "task dependency"). Requiring that order keeps the thesis's
+//! Steps are appended in canonical order, by (start time, topological order of
+//! `after`): every plan of the model has exactly one such order, because a task starts
+//! no earlier than each member's previous task ends and than each of its `after` tasks
+//! ends (thesis 3.3.2, "agent dependency" and "task dependency"); a task that starts
+//! with a zero-length prerequisite still comes after it, whatever their indices. Requiring that order keeps the thesis's
 //! branching over every agent while visiting each plan once instead of once per
 //! interleaving of the agents' timelines.
 
@@ -94,6 +95,7 @@ pub(crate) struct SearchState<'m> {
     undo: Vec<(usize, Timeline)>,
     value: f64,
     makespan: f64,
+    /// Start and topological order of the last step: the canonical order's position.
     last: Option<(f64, usize)>,
     ready: Vec<(usize, f64)>,
     closest: Vec<(f64, usize)>,
@@ -160,7 +162,7 @@ impl<'m> SearchState<'m> {
         self.task_end[child.task] = child.end;
         self.value += task.value;
         self.makespan = child.g;
-        self.last = Some((child.start, child.task));
+        self.last = Some((child.start, task.order));
     }
 
     /// Takes back the last step; false at the root.
@@ -288,8 +290,8 @@ impl<'m> SearchState<'m> {
             }
             start = start.max(tl.free_at + agent.travel_s(d));
         }
-        if let Some((last_start, last_task)) = self.last
-            && (start < last_start || (start == last_start && t <= last_task))
+        if let Some((last_start, last_order)) = self.last
+            && (start < last_start || (start == last_start && task.order <= last_order))
         {
             return None;
         }

@@ -3,7 +3,7 @@
 
 use basestation::builtin;
 use basestation::model::Model;
-use basestation::scenario::Scenario;
+use basestation::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
 use basestation::validate::check_plan;
 use basestation::{Branching, Plan};
 use proptest::prelude::*;
@@ -116,4 +116,41 @@ fn one_thread_and_a_seed_give_the_same_plan_every_time() {
     let first = run(5);
     assert_eq!(first.expansions, 20_000);
     assert_eq!(run(5), first);
+}
+
+#[test]
+fn a_task_can_start_with_a_zero_length_prerequisite_listed_after_it() {
+    // t0 needs t1 done; both take 0 s where the one agent stands, so both start at 0.
+    let zero = |id: &str, after: &[&str]| TaskSpec {
+        id: id.into(),
+        kind: "MARK".into(),
+        position: [0.0, 0.0],
+        competences: Vec::new(),
+        duration: 0.0,
+        energy: 0.0,
+        after: after.iter().map(|a| a.to_string()).collect(),
+        approval: false,
+        value: 1.0,
+    };
+    let s = Scenario {
+        name: "zero-length-chain".into(),
+        seed: None,
+        agents: vec![AgentSpec {
+            id: "rover0".into(),
+            kind: AgentKind::Rover,
+            position: [0.0, 0.0],
+            speed: 1.0,
+            energy: 10.0,
+            energy_per_meter: 1.0,
+            competences: Vec::new(),
+            life_support: false,
+        }],
+        tasks: vec![zero("t0", &["t1"]), zero("t1", &[])],
+        state: Default::default(),
+    };
+    let plan = plan_exhaustively(&s, Branching::Widening { max: usize::MAX }, 5);
+    assert_eq!(plan.tasks_done, 2, "unassigned: {:?}", plan.unassigned);
+    let order: Vec<&str> = plan.actions.iter().filter_map(|a| a.task()).collect();
+    assert_eq!(order, ["t1", "t0"]);
+    assert_optimal(&s, &plan);
 }
