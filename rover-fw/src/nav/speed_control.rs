@@ -99,6 +99,14 @@ impl SpeedController {
             self.command = self.command.clamp(0.0, max);
         }
         let ratios = self.ackermann.travel_ratios(input.curvature);
+        // The fastest (outer) wheel sets the limit for the whole command: clamping
+        // each wheel alone would slow only the outer wheels, break the Ackermann
+        // ratios and drag the wheels through the turn. Scaling the command also
+        // keeps eq. 6.28 from winding up past what the outer wheels can follow.
+        let fastest = ratios.iter().copied().fold(0.0, f64::max);
+        if fastest > 0.0 && self.command * fastest > max {
+            self.command = max / fastest;
+        }
         let levels = std::array::from_fn(|i| {
             let wheel = (self.command * ratios[i]).min(max);
             self.direction as SpeedLevel * self.quantise(i, wheel)
@@ -226,5 +234,27 @@ mod tests {
         // Left turn at 0.6 m: middle-left runs at 0.45/0.6 of the centre, middle-right at 0.75/0.6.
         assert_eq!(levels[1], 3);
         assert_eq!(levels[4], 5);
+    }
+
+    #[test]
+    fn in_a_turn_at_top_speed_every_wheel_slows_in_proportion() {
+        let mut c = controller(LevelQuantiser::Nearest);
+        let curvature = Curvature::from_radius_m(0.6);
+        let turn = SpeedInput {
+            curvature,
+            ..input(0.12, 0.0)
+        };
+        let ratios = Ackermann::new(&GeometryConfig::default()).travel_ratios(curvature);
+        let fastest = ratios.iter().copied().fold(0.0, f64::max);
+        for _ in 0..20 {
+            let output = c.step(0.1, turn);
+            // The outer wheels run at the top level, every other wheel at its
+            // Ackermann share of it: middle-left at 0.45/0.75 of middle-right.
+            let expected: [SpeedLevel; WHEEL_COUNT] =
+                std::array::from_fn(|i| (6.0 * ratios[i] / fastest).round() as SpeedLevel);
+            assert_eq!(output.levels, expected);
+            assert_eq!((output.levels[1], output.levels[4]), (4, 6));
+            assert!((output.command_levels - 6.0 / fastest).abs() < 1e-12);
+        }
     }
 }
