@@ -1,5 +1,7 @@
 //! Faults injected by hal-sim: corrupted and dropped bytes, unplugged and silent devices.
 
+use std::fs::OpenOptions;
+use std::io::Write as _;
 use std::time::{Duration, Instant};
 
 use hal_sim::{Device, Faults};
@@ -8,7 +10,7 @@ use rover_fw::drivers::gx1::{Gx1Error, cmd};
 use rover_fw::drivers::serial::SerialError;
 use rover_fw::drivers::sv203::{BoardId, ServoPosition, Sv203Error};
 
-use super::drivers_harness::{eventually, quiet_world, servo, start};
+use super::drivers_harness::{Rig, eventually, quiet_world, servo, start};
 
 #[test]
 fn with_one_percent_corrupted_bytes_the_imu_stream_keeps_delivering_and_counts_bad_frames() {
@@ -110,10 +112,50 @@ fn an_unplugged_servo_line_gives_a_clear_error_then_works_again_after_replug() {
     let text = err.to_string();
     assert!(text.contains("sv203"), "{text}");
     rig.sim.replug(Device::Sv203);
-    boards.forget_selection();
+    // Boards that lost power with the cable come back with no board selected.
+    deselect_every_board(&rig);
+    // No forget_selection() here: the failure must have made the driver forget
+    // its selection, so the next read restates BD1 by itself.
     let value = eventually(Duration::from_secs(3), || boards.read_ram(BoardId(1), 52))
         .expect("replugged line answers again without restarting the driver");
     assert_eq!(value, 90);
+}
+
+/// Selects a board id that is not fitted, from a second handle on the line, so
+/// that no board is selected (the state of boards that were re-powered) without
+/// the driver knowing.
+fn deselect_every_board(rig: &Rig) {
+    let path = &rig.sim.paths().sv203;
+    let opened = eventually(Duration::from_secs(2), || {
+        OpenOptions::new().write(true).open(path)
+    });
+    let mut line = opened.expect("a second handle on the servo line opens");
+    line.write_all(b"BD9\r")
+        .expect("the deselecting line is written");
+    // Let it reach the boards, with the gap they need after a line.
+    std::thread::sleep(Duration::from_millis(50));
+}
+
+#[test]
+fn a_servo_read_that_times_out_makes_the_driver_restate_the_board() {
+    let rig = start("fault-silent-reselect", quiet_world());
+    let mut boards = rig.servos();
+    boards
+        .move_servo(servo(1, 2), ServoPosition(90))
+        .expect("boards answer");
+    rig.sim.set_fault(
+        Device::Sv203,
+        Faults {
+            silent: true,
+            ..Faults::default()
+        },
+    );
+    let err = boards.read_ram(BoardId(1), 52).unwrap_err();
+    assert!(matches!(err, Sv203Error::Timeout { board: 1, .. }), "{err}");
+    rig.sim.set_fault(Device::Sv203, Faults::default());
+    // While the boards were silent they may have restarted: none is selected now.
+    deselect_every_board(&rig);
+    assert_eq!(boards.read_ram(BoardId(1), 52), Ok(90));
 }
 
 #[test]

@@ -105,7 +105,9 @@ pub struct Sv203<S, D> {
     serial: S,
     delay: D,
     config: Sv203Config,
-    /// Board the line last selected; `None` at power-up and after any write error.
+    /// Board the line last selected; `None` at power-up and after any write error,
+    /// read timeout or bus error (a board that did not answer may have been
+    /// re-powered or replugged, and then has nothing selected).
     selected: Option<BoardId>,
     stats: Sv203Stats,
 }
@@ -383,6 +385,12 @@ where
 
     /// The board's help text (`?`), read until the board falls silent.
     pub fn help(&mut self, board: BoardId) -> Result<String, Sv203Error<S::Error>> {
+        let text = self.read_help(board);
+        self.forget_selection_on_error(&text);
+        text
+    }
+
+    fn read_help(&mut self, board: BoardId) -> Result<String, Sv203Error<S::Error>> {
         self.start_query(board, Command::Help)?;
         let mut text = Vec::new();
         let mut deadline = Deadline::new(self.config.read_timeout_us, self.config.poll_us);
@@ -406,6 +414,27 @@ where
 
     /// Sends one read command to one board and parses its decimal answer.
     fn query(&mut self, board: BoardId, command: Command) -> Result<u16, Sv203Error<S::Error>> {
+        let value = self.read_answer(board, command);
+        self.forget_selection_on_error(&value);
+        value
+    }
+
+    /// A read that failed on the line leaves the selection unknown: the next
+    /// command restates `BDn` rather than trust a board that may have restarted.
+    fn forget_selection_on_error<T>(&mut self, result: &Result<T, Sv203Error<S::Error>>) {
+        if matches!(
+            result,
+            Err(Sv203Error::Timeout { .. } | Sv203Error::Serial(_) | Sv203Error::BadReply { .. })
+        ) {
+            self.selected = None;
+        }
+    }
+
+    fn read_answer(
+        &mut self,
+        board: BoardId,
+        command: Command,
+    ) -> Result<u16, Sv203Error<S::Error>> {
         self.start_query(board, command)?;
         let mut deadline = Deadline::new(self.config.read_timeout_us, self.config.poll_us);
         let mut value: u32 = 0;

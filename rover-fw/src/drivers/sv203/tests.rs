@@ -231,3 +231,30 @@ fn a_nan_or_infinite_steering_angle_is_refused_and_nothing_is_sent() {
         .unwrap();
     assert_eq!(written(sv), "BD2SV1M128\r");
 }
+
+#[test]
+fn a_read_that_times_out_makes_the_next_command_restate_its_board() {
+    let mut sv = driver_with_replies(vec!["7\r".into()]);
+    assert_eq!(sv.read_adc(BoardId(1), 1), Ok(7));
+    assert!(matches!(
+        sv.read_adc(BoardId(1), 2),
+        Err(Sv203Error::Timeout { board: 1, .. })
+    ));
+    // The board may have restarted with nothing selected: BD1 goes out again.
+    sv.write_ram(BoardId(1), 51, 20).unwrap();
+    assert_eq!(written(sv), "BD1AD1\rAD2\rBD1WR51 20\r");
+}
+
+#[test]
+fn a_read_that_fails_on_the_bus_makes_the_next_command_restate_its_board() {
+    let mut sv = driver_with_replies(Vec::new());
+    sv.write_ram(BoardId(2), 51, 20).unwrap();
+    sv.serial_mut().fail_next = true;
+    // The drain before the read hits the failure.
+    assert_eq!(
+        sv.read_ram(BoardId(2), 51),
+        Err(Sv203Error::Serial(crate::drivers::mock::MockError))
+    );
+    sv.write_ram(BoardId(2), 52, 30).unwrap();
+    assert_eq!(written(sv), "BD2WR51 20\rBD2WR52 30\r");
+}
