@@ -57,6 +57,7 @@ pub struct CounterStats {
 pub(crate) fn handle_request(core: &mut Core, req: [u8; 4]) -> [u8; 2] {
     let port = u16::from_be_bytes([req[1], req[2]]);
     let faults = core.faults[Device::Counter as usize];
+    let rng = &mut core.fault_rngs[Device::Counter as usize];
     match req[0] {
         OP_READ => {
             core.counter_stats.reads += 1;
@@ -65,14 +66,13 @@ pub(crate) fn handle_request(core: &mut Core, req: [u8; 4]) -> [u8; 2] {
             }
             match core.counter.read_port(port) {
                 Ok(v) => {
-                    if faults.drop_rate > 0.0 && core.fault_rng.random_bool(faults.drop_rate) {
+                    if faults.drop_rate > 0.0 && rng.random_bool(faults.drop_rate) {
                         core.counter_stats.reads_dropped += 1;
                         return [STATUS_OK, FLOATING_BUS];
                     }
-                    if faults.corrupt_rate > 0.0 && core.fault_rng.random_bool(faults.corrupt_rate)
-                    {
+                    if faults.corrupt_rate > 0.0 && rng.random_bool(faults.corrupt_rate) {
                         core.counter_stats.reads_corrupted += 1;
-                        return [STATUS_OK, v ^ (1 << core.fault_rng.random_range(0..8u32))];
+                        return [STATUS_OK, v ^ (1 << rng.random_range(0..8u32))];
                     }
                     [STATUS_OK, v]
                 }

@@ -61,6 +61,14 @@ pub struct ServoEvent {
     pub position: u8,
 }
 
+/// The fault-injection stream of `device`: the world seed's, on the device's own
+/// ChaCha stream.
+fn fault_rng(seed: u64, device: Device) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xFA17);
+    rng.set_stream(device as u64);
+    rng
+}
+
 /// Everything the threads share under one lock.
 pub(crate) struct Core {
     pub world: RoverWorld,
@@ -70,7 +78,10 @@ pub(crate) struct Core {
     pub counter: CounterBoard,
     pub counter_stats: CounterStats,
     pub faults: [Faults; 3],
-    pub fault_rng: ChaCha8Rng,
+    /// One fault stream per device (indexed by [`Device`]), so what a device's
+    /// faults do depends on the seed and its own traffic, not on how its thread
+    /// interleaves with the others.
+    pub fault_rngs: [ChaCha8Rng; 3],
     pub events: Vec<ServoChange>,
     pub cfg: World,
     pub seed: u64,
@@ -79,7 +90,7 @@ pub(crate) struct Core {
 impl Core {
     /// Passes a byte of `device` through its faults, counting what happened.
     pub fn inject(&mut self, device: Device, byte: u8) -> (Option<u8>, ByteFate) {
-        let fate = self.faults[device as usize].apply(byte, &mut self.fault_rng);
+        let fate = self.faults[device as usize].apply(byte, &mut self.fault_rngs[device as usize]);
         let out = match fate {
             ByteFate::Kept(b) | ByteFate::Corrupted(b) => Some(b),
             ByteFate::Dropped => None,
@@ -351,7 +362,7 @@ impl Simulator {
             counter: CounterBoard::new(w.counter),
             counter_stats: CounterStats::default(),
             faults: [w.faults.sv203, w.faults.gx1, w.faults.counter],
-            fault_rng: ChaCha8Rng::seed_from_u64(opts.seed ^ 0xFA17),
+            fault_rngs: Device::ALL.map(|d| fault_rng(opts.seed, d)),
             events: Vec::new(),
             cfg: w.clone(),
             seed: opts.seed,
@@ -558,5 +569,50 @@ mod tests {
         assert!(err.contains("hal-sim-gx1-test"), "{err}");
         assert!(err.contains("bias capture overflowed"), "{err}");
         assert!(!err.contains('\n'), "{err}");
+    }
+
+    /// Corrupts `n` bytes of each device in an order given by `pattern` and returns
+    /// what came out of the 3DM-GX1's line.
+    fn gx1_bytes_after(sim: &Simulator, pattern: &[Device], n: usize) -> Vec<Option<u8>> {
+        let mut core = sim.shared.lock();
+        let mut gx1 = Vec::new();
+        for i in 0..n {
+            for &d in pattern {
+                let (out, _) = core.inject(d, i as u8);
+                if d == Device::Gx1 {
+                    gx1.push(out);
+                }
+            }
+        }
+        gx1
+    }
+
+    #[test]
+    fn one_device_is_corrupted_the_same_way_whatever_the_other_devices_do() {
+        let noisy = Faults {
+            corrupt_rate: 0.3,
+            drop_rate: 0.1,
+            silent: false,
+        };
+        let mut runs = Vec::new();
+        for (name, pattern) in [
+            ("fault-a", vec![Device::Gx1]),
+            ("fault-b", vec![Device::Sv203, Device::Gx1, Device::Counter]),
+            (
+                "fault-c",
+                vec![Device::Counter, Device::Counter, Device::Gx1],
+            ),
+        ] {
+            let sim = start(name);
+            for d in Device::ALL {
+                sim.set_fault(d, noisy);
+            }
+            runs.push(gx1_bytes_after(&sim, &pattern, 2000));
+        }
+        assert!(runs[0].iter().any(|b| b.is_none()), "some bytes dropped");
+        assert!(
+            runs[1] == runs[0] && runs[2] == runs[0],
+            "the gx1 stream differs"
+        );
     }
 }
