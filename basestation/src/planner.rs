@@ -29,13 +29,15 @@ pub enum Branching {
 /// What a planning call may spend.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Budget {
-    /// Wall time; the best plan so far is returned when it is up.
+    /// Wall time, counted from the call; the best plan so far is returned when it is
+    /// up. Any value works: one past the clock's range means no limit.
     pub time_limit: Duration,
     /// Branching factor control.
     pub branching: Branching,
     /// Seed of the randomised dives.
     pub seed: u64,
-    /// Worker threads (0 counts as 1).
+    /// Worker threads: 0 counts as 1, and more than [`THREADS_PER_CPU`] per available
+    /// CPU count as that many.
     pub threads: usize,
     /// Optional cap on expansions: with one thread the result is then reproducible
     /// bit for bit whatever the machine's speed.
@@ -140,11 +142,11 @@ fn plan_from(
 ) -> Result<PlanOutcome, PlanError> {
     let widths = widths(budget.branching, model.tasks.len())?;
     let (roots, warnings) = emergency::roots(model);
-    let threads = budget.threads.max(1);
+    let threads = worker_threads(budget.threads);
     let shared = Shared {
         model,
         roots: &roots,
-        deadline: started + budget.time_limit,
+        deadline: deadline(started, budget.time_limit),
         cancel,
         max_expansions: budget.max_expansions,
         stop: AtomicBool::new(false),
@@ -230,6 +232,27 @@ fn report_improvements(
     }
 }
 
+/// Most worker threads per available CPU: more only add switching, and an absurd count
+/// would exhaust the process's threads before the search started.
+pub const THREADS_PER_CPU: usize = 4;
+
+/// The number of workers for a requested count: at least one, at most
+/// [`THREADS_PER_CPU`] per CPU.
+fn worker_threads(requested: usize) -> usize {
+    let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    requested.clamp(1, cpus.saturating_mul(THREADS_PER_CPU).max(1))
+}
+
+/// When a search started at `started` must stop; a limit past the clock's range
+/// (`Duration::MAX`, say) saturates to a century, which no planning call outlives.
+fn deadline(started: Instant, limit: Duration) -> Instant {
+    const CENTURY: Duration = Duration::from_secs(100 * 365 * 24 * 3600);
+    started
+        .checked_add(limit)
+        .or_else(|| started.checked_add(CENTURY))
+        .unwrap_or(started)
+}
+
 /// The branching factors the walk goes through.
 fn widths(branching: Branching, tasks: usize) -> Result<Vec<usize>, PlanError> {
     // A width at or above the number of tasks keeps every child: nothing wider exists.
@@ -257,6 +280,24 @@ fn widths(branching: Branching, tasks: usize) -> Result<Vec<usize>, PlanError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_absurd_thread_count_is_clamped_to_a_few_per_cpu() {
+        let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+        assert_eq!(worker_threads(0), 1);
+        assert_eq!(worker_threads(1), 1);
+        assert_eq!(worker_threads(usize::MAX), cpus * THREADS_PER_CPU);
+    }
+
+    #[test]
+    fn a_time_limit_past_the_clock_saturates_instead_of_overflowing() {
+        let now = Instant::now();
+        assert!(deadline(now, Duration::MAX) > now + Duration::from_secs(365 * 24 * 3600));
+        assert_eq!(
+            deadline(now, Duration::from_millis(5)),
+            now + Duration::from_millis(5)
+        );
+    }
 
     #[test]
     fn widening_goes_up_to_the_number_of_tasks_and_no_further() {

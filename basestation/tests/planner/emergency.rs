@@ -360,3 +360,33 @@ fn doers(plan: &Plan, task: &str) -> Vec<String> {
         .agents()
         .to_vec()
 }
+
+#[test]
+fn an_endless_time_limit_and_an_absurd_thread_count_still_plan() {
+    let s = builtin::scenario("thesis-24").unwrap();
+    // The expansion cap ends the search; the limit must not overflow the clock.
+    let endless = Budget {
+        time_limit: Duration::MAX,
+        max_expansions: Some(2_000),
+        ..budget(0)
+    };
+    let plan = Planner::plan(&s, &endless, &CancelToken::new(), |_| {})
+        .unwrap()
+        .plan;
+    assert!(plan.tasks_done > 0);
+    // Far more threads than the machine has: clamped, not spawned one by one.
+    let crowded = Budget {
+        threads: usize::MAX,
+        ..budget(50)
+    };
+    let started = std::time::Instant::now();
+    let plan = Planner::plan(&s, &crowded, &CancelToken::new(), |_| {})
+        .unwrap()
+        .plan;
+    assert!(plan.tasks_done > 0);
+    assert!(
+        started.elapsed() < Duration::from_secs(2),
+        "took {:?}",
+        started.elapsed()
+    );
+}
