@@ -177,6 +177,11 @@ impl Default for PlannerConfig {
 pub struct MonitorConfig {
     /// An agent silent this long (wall s) is lost (`spec/protocol.md`: 2.0 s).
     pub agent_timeout_s: f64,
+    /// The agents' own link timeout (wall s; `spec/protocol.md`: 1.0 s): a rover
+    /// that heard nothing for this long has stopped and will not resume its Goto by
+    /// itself, so the executive sends the step under way again when it hears from an
+    /// agent after a silence this long.
+    pub link_timeout_s: f64,
     /// A connection that has not said Hello within this time is closed, s.
     pub hello_timeout_s: f64,
     /// Heartbeat period to every agent, s (below the rover's 1 s link timeout).
@@ -198,6 +203,7 @@ impl Default for MonitorConfig {
     fn default() -> Self {
         Self {
             agent_timeout_s: 2.0,
+            link_timeout_s: 1.0,
             hello_timeout_s: 5.0,
             heartbeat_s: 0.5,
             rate_hz: 10.0,
@@ -385,23 +391,39 @@ fn check_planner(p: &PlannerConfig) -> Result<(), (&'static str, &'static str)> 
 }
 
 fn check_monitor(m: &MonitorConfig) -> Result<(), (&'static str, &'static str)> {
-    let positive = [
-        ("monitor.agent_timeout_s", m.agent_timeout_s),
-        ("monitor.hello_timeout_s", m.hello_timeout_s),
-        ("monitor.heartbeat_s", m.heartbeat_s),
-        ("monitor.rate_hz", m.rate_hz),
-        ("monitor.arrival_tolerance_m", m.arrival_tolerance_m),
-        ("monitor.late_window_s", m.late_window_s),
-        ("monitor.late_replan_s", m.late_replan_s),
+    // Durations up to a day, rates up to 1 kHz: beyond these a value is a typo, and
+    // it would overflow the timers built from it.
+    const DAY_S: f64 = 86_400.0;
+    let bounded = [
+        ("monitor.agent_timeout_s", m.agent_timeout_s, DAY_S),
+        ("monitor.link_timeout_s", m.link_timeout_s, DAY_S),
+        ("monitor.hello_timeout_s", m.hello_timeout_s, DAY_S),
+        ("monitor.heartbeat_s", m.heartbeat_s, DAY_S),
+        ("monitor.rate_hz", m.rate_hz, 1000.0),
+        ("monitor.arrival_tolerance_m", m.arrival_tolerance_m, 1.0e6),
+        ("monitor.late_window_s", m.late_window_s, DAY_S),
+        ("monitor.late_replan_s", m.late_replan_s, DAY_S),
     ];
-    for (key, v) in positive {
+    for (key, v, max) in bounded {
         if !(v.is_finite() && v > 0.0) {
             return Err((key, "must be a positive number"));
+        }
+        if v > max {
+            return Err((
+                key,
+                "is too large (durations up to 86400 s, rates up to 1000 Hz)",
+            ));
         }
     }
     if m.heartbeat_s >= m.agent_timeout_s {
         return Err((
             "monitor.heartbeat_s",
+            "must be shorter than monitor.agent_timeout_s",
+        ));
+    }
+    if m.link_timeout_s >= m.agent_timeout_s {
+        return Err((
+            "monitor.link_timeout_s",
             "must be shorter than monitor.agent_timeout_s",
         ));
     }

@@ -46,6 +46,23 @@ fn bad_budgets_and_timeouts_name_their_key() {
 }
 
 #[test]
+fn timer_values_that_would_overflow_are_refused_at_load() {
+    for (key, value) in [
+        ("rate_hz", "1e10"),
+        ("hello_timeout_s", "1e300"),
+        ("agent_timeout_s", "inf"),
+        ("link_timeout_s", "nan"),
+    ] {
+        let text = format!("scenario = \"thesis-base\"\n[monitor]\n{key} = {value}\n");
+        let err = load(&text).unwrap_err();
+        assert!(err.to_string().contains(&format!("monitor.{key}")), "{err}");
+    }
+    let text = "scenario = \"thesis-base\"\n[monitor]\nlink_timeout_s = 3.0\n";
+    let err = load(text).unwrap_err();
+    assert!(err.to_string().contains("monitor.link_timeout_s"), "{err}");
+}
+
+#[test]
 fn a_key_file_readable_by_others_is_refused() {
     use std::os::unix::fs::PermissionsExt;
     let dir = std::env::temp_dir().join(format!("mission-key-{}", std::process::id()));
