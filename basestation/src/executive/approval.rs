@@ -58,7 +58,8 @@ impl Executive {
         self.route_approval(task, approval);
     }
 
-    /// Sends `approval` to the first astronaut who can answer, or accepts the result.
+    /// Sends `approval` to the first astronaut who can answer, or, when no astronaut
+    /// is left who could, accepts the result and says so in the log.
     fn route_approval(&mut self, task: usize, mut approval: Approval) {
         let Some(k) = self.approver() else {
             self.approvals.remove(&task);
@@ -88,15 +89,15 @@ impl Executive {
         self.approvals.insert(task, approval);
     }
 
-    /// An astronaut who can be asked now: connected, in the plan, not in trouble.
+    /// The astronaut to ask: one on a live link first, else one whose link dropped
+    /// for a moment (asked again when it returns); never one who left, is lost or is
+    /// in trouble.
     fn approver(&self) -> Option<usize> {
-        self.agents.iter().position(|a| {
-            a.is_astronaut()
-                && a.link == LinkState::Connected
-                && !a.left
-                && !a.in_emergency()
-                && !a.holding
-        })
+        let can_answer = |a: &super::state::AgentState, link: LinkState| {
+            a.is_astronaut() && a.link == link && !a.left && !a.in_emergency() && !a.holding
+        };
+        let on = |link| self.agents.iter().position(|a| can_answer(a, link));
+        on(LinkState::Connected).or_else(|| on(LinkState::Disconnected))
     }
 
     /// Moves every request whose astronaut was lost, left the plan or is in trouble.

@@ -6,7 +6,7 @@ use protocol::HelpType;
 use super::core::Executive;
 use super::event::{ExecEvent, ReplanReason};
 use super::lateness::{Lateness, judge};
-use super::state::{Step, StepKind, TaskStatus};
+use super::state::{LinkState, Step, StepKind, TaskStatus};
 use crate::scenario::{HelpRequest, Scenario};
 
 impl Executive {
@@ -66,7 +66,11 @@ impl Executive {
     fn nearest_rescuer(&self, i: usize) -> Option<usize> {
         let at = self.agents[i].pos;
         (0..self.agents.len())
-            .filter(|&j| j != i && self.agents[j].spec.life_support && self.agents[j].available())
+            .filter(|&j| {
+                let a = &self.agents[j];
+                // Connected: a rescuer behind a dropped link would not hear the Goto.
+                j != i && a.spec.life_support && a.available() && a.link == LinkState::Connected
+            })
             .min_by(|&a, &b| {
                 self.agents[a]
                     .travel_s(at)

@@ -269,8 +269,11 @@ impl Executive {
                 self.resend_current(i);
                 self.resend_approvals(i);
             }
-            // A latecomer to a mission already planned without it joins the team.
-            LinkState::Absent if self.plan.is_some() => self.request_plan(ReplanReason::AgentBack),
+            // A latecomer to a mission already planned (or being planned) without it
+            // joins the team.
+            LinkState::Absent if self.plan.is_some() || self.planning.is_some() => {
+                self.request_plan(ReplanReason::AgentBack)
+            }
             _ => {}
         }
         if self.plan.is_none() && self.planning.is_none() && self.team_complete() {
@@ -303,6 +306,19 @@ impl Executive {
         let Some(i) = self.agent_index(agent) else {
             return;
         };
+        if let ToExecutive::Update(u) = &message
+            && ![u.x, u.y, u.heading, u.speed, u.energy]
+                .iter()
+                .all(|v| v.is_finite())
+        {
+            // Counted by the event; the agent's last good state stands.
+            self.event(ExecEvent::MessageDropped {
+                agent: agent.into(),
+                reason: "update with a non-finite value".into(),
+            });
+            return;
+        }
+        let silent_s = self.now_s - self.agents[i].last_heard_s;
         self.agents[i].last_heard_s = self.now_s;
         if self.agents[i].link == LinkState::Lost {
             self.agents[i].link = LinkState::Connected;
@@ -311,6 +327,8 @@ impl Executive {
             });
             self.request_plan(ReplanReason::AgentBack);
         }
+        let mut was_stopped = silent_s > self.cfg.monitor.link_timeout_s
+            && self.agents[i].link == LinkState::Connected;
         match message {
             ToExecutive::Update(u) => self.on_update(i, &u, at_s),
             ToExecutive::Arrived { x, y } => {
@@ -334,8 +352,31 @@ impl Executive {
                 }
             }
             ToExecutive::Answer { task, yes } => self.on_answer(i, task as usize, yes),
-            // A Hello on a live link changes nothing: registration happened already.
-            ToExecutive::Hello(_) => {}
+            // A Hello on a live link: the agent restarted behind a link that stayed up
+            // (a serial radio) and has forgotten its command and any question.
+            ToExecutive::Hello(_) => {
+                was_stopped = false;
+                self.event(ExecEvent::Resent {
+                    agent: agent.into(),
+                    reason: "said Hello again".into(),
+                });
+                self.resend_current(i);
+                self.resend_approvals(i);
+            }
+        }
+        // Its own link timeout stopped it, and it never resumes an old Goto by itself
+        // (spec/protocol.md): a traverse still under way after this message goes again.
+        if was_stopped
+            && self.agents[i]
+                .current
+                .as_ref()
+                .is_some_and(|c| c.step.is_motion())
+        {
+            self.event(ExecEvent::Resent {
+                agent: agent.into(),
+                reason: format!("silent for {silent_s:.1} s"),
+            });
+            self.resend_current(i);
         }
     }
 

@@ -216,6 +216,13 @@ impl Executive {
             return;
         }
         self.planning = None;
+        // The team waits, unmoving, for its first plan: that plan starts when it is
+        // applied. A re-plan starts from the state it was given, when it was asked.
+        let origin_s = if reason == ReplanReason::Initial {
+            self.mission_s()
+        } else {
+            origin_s
+        };
         match result {
             Ok(outcome) => self.apply_plan(outcome, reason, origin_s),
             Err(error) => self.event(ExecEvent::PlanFailed { error }),
@@ -254,9 +261,12 @@ impl Executive {
                 )
             {
                 // The step under way is the new plan's first: it carries on.
+                // Lateness is judged from the new plan's start: the time already spent
+                // is in the new plan's state, not a delay against it.
                 if let (Some(active), Some(first)) =
                     (self.agents[i].current.as_mut(), queue.pop_front())
                 {
+                    active.started_s = first.planned_start_s;
                     active.step = first;
                 }
             }

@@ -51,6 +51,22 @@ pub enum ExecEvent {
         /// Why.
         reason: String,
     },
+    /// The step under way was sent to an agent again: it said Hello on a live link
+    /// (a restart) or was silent past its own link timeout (it has stopped).
+    Resent {
+        /// Agent id.
+        agent: String,
+        /// Why.
+        reason: String,
+    },
+    /// A message with an unusable value (a non-finite position, speed or energy)
+    /// was dropped.
+    MessageDropped {
+        /// Agent id.
+        agent: String,
+        /// Why.
+        reason: String,
+    },
     /// A link was refused at registration.
     LinkRefused {
         /// Where from.
@@ -212,7 +228,8 @@ pub enum ExecEvent {
         /// `shift` (dependent actions wait) or `replan`.
         action: String,
     },
-    /// Messages to an agent were dropped because its link is too slow.
+    /// A message to an agent found its link too far behind: the link was closed, and
+    /// the agent is sent its step afresh when it reconnects.
     OutboxFull {
         /// Agent id.
         agent: String,

@@ -19,6 +19,13 @@ pub struct Step {
     pub planned_end_s: f64,
 }
 
+impl Step {
+    /// A traverse (a Goto or a rescue), as opposed to a task.
+    pub fn is_motion(&self) -> bool {
+        !matches!(self.kind, StepKind::Task { .. })
+    }
+}
+
 /// The kinds of step.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]

@@ -604,3 +604,192 @@ fn an_astronaut_back_on_a_new_link_is_asked_again() {
             && matches!(m, ToAgent::ApprovalRequest { task: 2, image: 7 }))
     );
 }
+
+fn events(effects: &[Effect]) -> Vec<&ExecEvent> {
+    effects
+        .iter()
+        .filter_map(|f| match f {
+            Effect::Event(t) => Some(&t.event),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_rover_heard_again_after_its_link_timeout_gets_its_goto_again() {
+    let (mut e, _) = running(vec![goto("rover1", [10.0, 50.0], 0.0, 50.0)]);
+    let steady = msg(&mut e, 0.5, "rover1", update([10.0, 1.0], None));
+    assert!(sends(&steady).is_empty(), "updates in time change nothing");
+    // 1.2 s of silence: past the rover's 1 s link timeout, short of agent_timeout.
+    let back = msg(&mut e, 1.7, "rover1", update([10.0, 2.0], None));
+    let sent = sends(&back);
+    assert!(
+        sent.iter().any(|(a, m)| a == "rover1"
+            && matches!(m, ToAgent::Goto { x, y } if *x == 10.0 && *y == 50.0)),
+        "{sent:?}"
+    );
+    assert!(
+        events(&back)
+            .iter()
+            .any(|ev| matches!(ev, ExecEvent::Resent { agent, .. } if agent == "rover1"))
+    );
+}
+
+#[test]
+fn a_hello_on_a_live_link_resends_the_step_under_way() {
+    let (mut e, _) = running(vec![goto("rover1", [10.0, 50.0], 0.0, 50.0)]);
+    let hello = ToExecutive::Hello(protocol::Hello {
+        name: protocol::name("rover1").unwrap(),
+        kind: protocol::AgentKind::Rover,
+        competences: heapless::Vec::new(),
+        protocol_version: protocol::PROTOCOL_VERSION,
+    });
+    let sent = sends(&msg(&mut e, 0.5, "rover1", hello));
+    assert_eq!(sent.len(), 1, "{sent:?}");
+    assert!(matches!(sent[0], (ref a, ToAgent::Goto { .. }) if a == "rover1"));
+}
+
+#[test]
+fn an_update_with_a_non_finite_value_is_dropped_and_the_last_position_kept() {
+    let (mut e, _) = running(vec![goto("rover1", [10.0, 50.0], 0.0, 50.0)]);
+    msg(&mut e, 0.5, "rover1", update([10.0, 3.0], None));
+    let bad = msg(&mut e, 0.6, "rover1", update([f64::NAN, 3.0], None));
+    assert!(
+        events(&bad)
+            .iter()
+            .any(|ev| matches!(ev, ExecEvent::MessageDropped { agent, .. } if agent == "rover1"))
+    );
+    let snap = e.snapshot();
+    assert_eq!(snap.agents[1].position, [10.0, 3.0]);
+}
+
+#[test]
+fn the_rescuer_is_the_nearest_agent_that_can_hear_the_goto() {
+    let (mut e, _) = running(vec![]);
+    msg(&mut e, 0.5, "rover1", update([1.0, 0.0], None));
+    msg(&mut e, 0.5, "rover2", update([29.0, 0.0], None));
+    e.handle(
+        0.6,
+        Input::Disconnected {
+            agent: "rover1".into(),
+            conn: 1,
+            reason: "radio".into(),
+        },
+    );
+    let effects = msg(
+        &mut e,
+        0.7,
+        "astronaut0",
+        update([0.0, 0.0], help(Some(HelpType::Emergency), false)),
+    );
+    let gotos: Vec<_> = sends(&effects)
+        .into_iter()
+        .filter(|(_, m)| matches!(m, ToAgent::Goto { .. }))
+        .collect();
+    assert_eq!(gotos.len(), 1, "{gotos:?}");
+    assert_eq!(
+        gotos[0].0, "rover2",
+        "rover1 is nearer but its link is down"
+    );
+}
+
+#[test]
+fn a_kept_goto_is_judged_late_from_the_replan_not_from_its_first_dispatch() {
+    let (mut e, _) = running(vec![goto("rover1", [10.0, 50.0], 0.0, 50.0)]);
+    let t = 20.0;
+    msg(&mut e, t, "rover1", update([10.0, 20.0], None));
+    msg(&mut e, t, "astronaut0", update([0.0, 0.0], None));
+    msg(&mut e, t, "rover2", update([30.0, 0.0], None));
+    // An astronaut's tool request re-plans; the new plan keeps rover1's traverse.
+    let asked = msg(
+        &mut e,
+        t,
+        "astronaut0",
+        update(
+            [0.0, 0.0],
+            help(
+                Some(HelpType::Competence(protocol::name("C").unwrap())),
+                false,
+            ),
+        ),
+    );
+    let request = plan_request(&asked).expect("a re-plan");
+    e.handle(
+        t + 0.1,
+        Input::Planned {
+            generation: request.generation,
+            result: Ok(plan(vec![goto("rover1", [10.0, 50.0], 0.0, 30.0)])),
+        },
+    );
+    let snap = e.snapshot();
+    let (step, started) = snap.agents[1].current.clone().expect("still travelling");
+    assert!(matches!(step.kind, super::state::StepKind::Goto { .. }));
+    assert!(
+        (started - t).abs() < 1e-6,
+        "started {started}, re-planned at {t}"
+    );
+    assert!((step.planned_end_s - (t + 30.0)).abs() < 1e-6);
+}
+
+#[test]
+fn an_agent_connecting_during_the_first_planning_is_planned_in_afterwards() {
+    let mut e = Executive::new(scenario(), config());
+    for (i, id) in ["astronaut0", "rover1"].into_iter().enumerate() {
+        e.handle(
+            0.0,
+            Input::Connected {
+                agent: id.into(),
+                conn: i as u64,
+                peer: "p".into(),
+            },
+        );
+    }
+    // The team timeout passes: planning starts without rover2.
+    let started = e.handle(31.0, Input::Tick);
+    let first = plan_request(&started).expect("planned without the missing agent");
+    assert_eq!(first.scenario.state.disabled, vec!["rover2".to_string()]);
+    e.handle(
+        31.1,
+        Input::Connected {
+            agent: "rover2".into(),
+            conn: 2,
+            peer: "p".into(),
+        },
+    );
+    let applied = e.handle(
+        32.0,
+        Input::Planned {
+            generation: first.generation,
+            result: Ok(plan(vec![work(&["rover1"], "t0", 0.0, 2.0)])),
+        },
+    );
+    let next = plan_request(&applied).expect("a re-plan for the latecomer");
+    assert_eq!(next.reason, ReplanReason::AgentBack);
+    assert!(next.scenario.state.disabled.is_empty());
+}
+
+#[test]
+fn the_first_plan_is_timed_from_when_it_is_applied() {
+    let mut e = Executive::new(scenario(), config());
+    let mut effects = Vec::new();
+    for (i, id) in ["astronaut0", "rover1", "rover2"].into_iter().enumerate() {
+        effects = e.handle(
+            0.0,
+            Input::Connected {
+                agent: id.into(),
+                conn: i as u64,
+                peer: "p".into(),
+            },
+        );
+    }
+    let request = plan_request(&effects).expect("initial plan");
+    // The search takes its whole 2 s budget.
+    e.handle(
+        2.0,
+        Input::Planned {
+            generation: request.generation,
+            result: Ok(plan(vec![work(&["rover1"], "t0", 0.0, 2.0)])),
+        },
+    );
+    assert_eq!(e.snapshot().tasks[0].planned_end_s, Some(4.0));
+}
