@@ -75,11 +75,15 @@ pub async fn run_mission(
     let _ = stop_tx.send(true);
     drop(stop_rx);
     let _ = tcp.await;
+    // Every link and radio loop ends, so nothing writes to the log after this returns.
+    server.shutdown(Duration::from_secs(2)).await;
     Ok(summary)
 }
 
 struct Shell<'a> {
     started: Instant,
+    /// Mission clock rate, for the shell's own events.
+    speedup: f64,
     outboxes: HashMap<String, (u64, mpsc::Sender<ToAgent>)>,
     cancel: Option<CancelToken>,
     plan_tx: mpsc::Sender<Input>,
@@ -99,6 +103,7 @@ async fn drive(
     let (plan_tx, mut plan_rx) = mpsc::channel(8);
     let mut shell = Shell {
         started: Instant::now(),
+        speedup: exec.cfg.speedup,
         outboxes: HashMap::new(),
         cancel: None,
         plan_tx,
@@ -202,13 +207,19 @@ impl Shell<'_> {
             return;
         };
         if let Err(mpsc::error::TrySendError::Full(_)) = outbox.try_send(message) {
+            // A link this far behind is of no use: closing it (dropping its outbox)
+            // makes the agent reconnect, and the step under way is then sent afresh,
+            // so no command is lost for good.
+            self.outboxes.remove(agent);
+            tracing::warn!("{agent}: outbox full, closing its link");
             let e = TimedEvent {
-                t_s: self.started.elapsed().as_secs_f64(),
+                t_s: self.started.elapsed().as_secs_f64() * self.speedup,
                 event: ExecEvent::OutboxFull {
                     agent: agent.into(),
                 },
             };
             self.log.record("/executive/event", &e);
+            let _ = self.events.send(e);
         }
     }
 
@@ -230,5 +241,39 @@ impl Shell<'_> {
                 result,
             });
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_full_outbox_closes_the_link_instead_of_losing_the_command_silently() {
+        let log = MissionLog::disabled();
+        let (events, mut seen) = broadcast::channel(4);
+        let (plan_tx, _plan_rx) = mpsc::channel(1);
+        let (outbox, mut rx) = mpsc::channel(1);
+        let mut shell = Shell {
+            started: Instant::now(),
+            speedup: 1.0,
+            outboxes: HashMap::from([("rover1".to_string(), (7, outbox))]),
+            cancel: None,
+            plan_tx,
+            log: &log,
+            events: &events,
+            summary: None,
+        };
+        shell.send("rover1", ToAgent::Stop);
+        assert!(shell.outboxes.contains_key("rover1"), "room for one");
+        shell.send("rover1", ToAgent::Stop);
+        assert!(!shell.outboxes.contains_key("rover1"));
+        assert!(matches!(
+            seen.try_recv().map(|e| e.event),
+            Ok(ExecEvent::OutboxFull { agent }) if agent == "rover1"
+        ));
+        // The connection drains what was queued, then sees its outbox closed.
+        assert_eq!(rx.try_recv(), Ok(ToAgent::Stop));
+        assert_eq!(rx.try_recv(), Err(mpsc::error::TryRecvError::Disconnected));
     }
 }

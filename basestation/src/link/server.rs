@@ -101,6 +101,8 @@ pub struct LinkServer {
     agent_timeout: Duration,
     events: mpsc::Sender<LinkEvent>,
     log: MissionLog,
+    /// Turns true when the mission is over: every link and radio loop ends.
+    stop: watch::Sender<bool>,
 }
 
 impl LinkServer {
@@ -136,7 +138,18 @@ impl LinkServer {
             agent_timeout: Duration::from_secs_f64(mission.monitor.agent_timeout_s),
             events,
             log,
+            stop: watch::channel(false).0,
         })
+    }
+
+    /// Ends every link and serial radio loop, and waits (at most `wait`) until they
+    /// have let go of the server, so the mission log is no longer written to.
+    pub async fn shutdown(self: Arc<Self>, wait: Duration) {
+        self.stop.send_replace(true);
+        let deadline = Instant::now() + wait;
+        while Arc::strong_count(&self) > 1 && Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
     }
 
     /// Accepts TCP agents on `listener` until `shutdown` completes.
@@ -175,9 +188,10 @@ impl LinkServer {
                 continue;
             };
             let server = Arc::clone(self);
+            let mut stop = self.stop.subscribe();
             tokio::spawn(async move {
                 let shown = device.display().to_string();
-                loop {
+                while !*stop.borrow_and_update() {
                     let port =
                         tokio_serial::SerialStream::open(&tokio_serial::new(shown.clone(), baud));
                     match port {
@@ -186,7 +200,10 @@ impl LinkServer {
                             "cannot open serial radio {shown}: {e} - check the device path and that the user is in the dialout group"
                         ),
                     }
-                    tokio::time::sleep(Duration::from_secs(1)).await;
+                    tokio::select! {
+                        _ = stop.changed() => {}
+                        () = tokio::time::sleep(Duration::from_secs(1)) => {}
+                    }
                 }
             });
         }
@@ -225,6 +242,7 @@ impl LinkServer {
                 outbox,
             })
             .await;
+        let mut stop = self.stop.subscribe();
         let mut reason = match link.feed(&greeting.rest) {
             Ok(()) => String::new(),
             Err(e) => e.to_string(),
@@ -253,6 +271,7 @@ impl LinkServer {
                     None => reason = "dropped by the executive".into(),
                 },
                 _ = closed.changed() => reason = "replaced by a newer link".into(),
+                _ = stop.changed() => reason = "mission over".into(),
             }
         }
         let drops = link.drops();

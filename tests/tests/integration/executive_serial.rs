@@ -98,29 +98,43 @@ fn an_agent_on_a_serial_radio_link_registers_and_completes_its_tasks() {
     link.transport = TransportKind::Serial;
     link.device = Some(radio.clone());
 
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("tokio runtime");
-    let mut events = Vec::new();
+    let log = std::env::temp_dir().join(format!("executive-serial-{}.mcap", std::process::id()));
     let started = Instant::now();
-    let (summary, sim) = rt.block_on(async {
-        let master = PtyMaster::new(pty.master).expect("the master as a tokio stream");
-        let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
-        let sim_mission = m.clone();
-        let sim = tokio::spawn(async move {
-            sim_agent::run_on(&sim_mission, AGENT, master, async move {
-                let _ = stop_rx.changed().await;
-            })
-            .await
+    // On a thread of its own, so a mission that never lets go of its log (a radio
+    // loop outliving the mission) fails the test instead of hanging it.
+    let (done_tx, done_rx) = std::sync::mpsc::channel();
+    let log_path = log.clone();
+    std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .expect("tokio runtime");
+        let mut events = Vec::new();
+        let (summary, sim) = rt.block_on(async {
+            let master = PtyMaster::new(pty.master).expect("the master as a tokio stream");
+            let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
+            let sim_mission = m.clone();
+            let sim = tokio::spawn(async move {
+                sim_agent::run_on(&sim_mission, AGENT, master, async move {
+                    let _ = stop_rx.changed().await;
+                })
+                .await
+            });
+            // The TCP agents are simulated as usual; the one for the serial agent finds
+            // no `agent_device` and ends at once, leaving the radio to the simulator
+            // above, which stays on the radio until the mission has returned.
+            let summary =
+                run_with_sim_agents(&m, Some(&log_path), WALL_LIMIT, |e| events.push(e.clone()))
+                    .await;
+            let _ = stop_tx.send(true);
+            (summary, sim.await)
         });
-        // The TCP agents are simulated as usual; the one for the serial agent finds no
-        // `agent_device` and ends at once, leaving the radio to the simulator above.
-        let summary = run_with_sim_agents(&m, None, WALL_LIMIT, |e| events.push(e.clone())).await;
-        let _ = stop_tx.send(true);
-        (summary, sim.await)
+        let _ = done_tx.send((summary, sim, events, pty.slave));
     });
+    let (summary, sim, events, slave) = done_rx
+        .recv_timeout(Duration::from_secs(50))
+        .expect("the mission and its log end while the radio agent is still on the link");
     let took = started.elapsed();
     let summary = summary.unwrap_or_else(|e| panic!("mission did not complete: {e}\n{events:#?}"));
     eprintln!("serial mission: {took:?} wall");
@@ -129,7 +143,11 @@ fn an_agent_on_a_serial_radio_link_registers_and_completes_its_tasks() {
         matches!(sim, Ok(Ok(SimExit::Stopped))),
         "the simulator ran until stopped: {sim:?}"
     );
-    drop(pty.slave);
+    drop(slave);
+    let read = basestation::mission_log::summarize_file(&log).expect("the log reads back");
+    assert!(!read.truncated, "the log was finished cleanly");
+    assert!(read.end.is_some(), "the summary is in the log");
+    let _ = std::fs::remove_file(&log);
 
     let peer = events.iter().find_map(|e| match &e.event {
         ExecEvent::AgentConnected { agent, peer } if agent == AGENT => Some(peer.clone()),
