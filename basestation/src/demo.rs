@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use tokio::net::TcpListener;
+use tokio::sync::broadcast;
 
 use crate::builtin;
 use crate::executive::{ExecEvent, MissionSummary, TimedEvent, run_mission};
@@ -185,7 +186,16 @@ pub async fn run_with_sim_agents_on(
         |obs| {
             let mut rx = obs.events.subscribe();
             tokio::spawn(async move {
-                while let Ok(e) = rx.recv().await {
+                loop {
+                    let e = match rx.recv().await {
+                        Ok(e) => e,
+                        // A slow terminal misses some lines, never the rest of them.
+                        Err(broadcast::error::RecvError::Lagged(n)) => {
+                            tracing::warn!("{n} events not shown (the terminal fell behind)");
+                            continue;
+                        }
+                        Err(broadcast::error::RecvError::Closed) => break,
+                    };
                     if events_tx.send(e).is_err() {
                         break;
                     }

@@ -10,6 +10,7 @@ use basestation::plan::{Action, Plan};
 use basestation::{Branching, Budget, CancelToken, Planner, Scenario, validate};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use tokio::sync::broadcast::error::RecvError;
 
 /// Plans, dispatches and monitors a mixed team of rovers and astronauts.
 #[derive(Parser)]
@@ -391,8 +392,15 @@ fn run_mission(path: &Path) -> anyhow::Result<()> {
             basestation::executive::run_mission(&mission, listener, log, shutdown, |obs| {
                 let mut rx = obs.events.subscribe();
                 tokio::spawn(async move {
-                    while let Ok(e) = rx.recv().await {
-                        println!("{}", basestation::demo::render(&e));
+                    loop {
+                        match rx.recv().await {
+                            Ok(e) => println!("{}", basestation::demo::render(&e)),
+                            // A slow terminal misses some lines, never the rest of them.
+                            Err(RecvError::Lagged(n)) => {
+                                tracing::warn!("{n} events not shown (the terminal fell behind)")
+                            }
+                            Err(RecvError::Closed) => break,
+                        }
                     }
                 });
             })

@@ -118,7 +118,14 @@ impl MissionLog {
         let path = path.to_path_buf();
         let handle = std::thread::Builder::new()
             .name("mission-log".into())
-            .spawn(move || write_loop(writer, rx, &path))
+            .spawn(move || {
+                let result = write_loop(writer, rx, &path);
+                if let Err(e) = &result {
+                    // Said at once, not only when the mission ends and the log is closed.
+                    tracing::error!("{e}: the mission log stopped; later records are lost");
+                }
+                result
+            })
             .map_err(|source| LogError::Create {
                 path: shown,
                 source,
