@@ -20,6 +20,7 @@ use crate::portbus::{CounterStats, serve_port_bus};
 use crate::pty::{Pty, remove_if_present, replace_symlink};
 use crate::rover::{RoverWorld, ServoTargets};
 use crate::serial_server::{LineDevice, SerialServer, TxChunk};
+use crate::servo_log::{SERVO_EVENT_CAPACITY, ServoLog};
 use crate::sv203::{ServoChange, Sv203Pair, Sv203Stats};
 use crate::truth::GroundTruth;
 use crate::world::World;
@@ -82,7 +83,7 @@ pub(crate) struct Core {
     /// faults do depends on the seed and its own traffic, not on how its thread
     /// interleaves with the others.
     pub fault_rngs: [ChaCha8Rng; 3],
-    pub events: Vec<ServoChange>,
+    pub events: ServoLog,
     pub cfg: World,
     pub seed: u64,
 }
@@ -166,7 +167,7 @@ fn record(
     chunks: &mut Vec<TxChunk>,
     at: Duration,
 ) {
-    core.events.extend_from_slice(&out.changes);
+    core.events.extend(&out.changes);
     if !out.reply.is_empty() {
         chunks.push(TxChunk {
             bytes: out.reply,
@@ -363,7 +364,7 @@ impl Simulator {
             counter_stats: CounterStats::default(),
             faults: [w.faults.sv203, w.faults.gx1, w.faults.counter],
             fault_rngs: Device::ALL.map(|d| fault_rng(opts.seed, d)),
-            events: Vec::new(),
+            events: ServoLog::new(SERVO_EVENT_CAPACITY),
             cfg: w.clone(),
             seed: opts.seed,
         };
@@ -460,19 +461,39 @@ impl Simulator {
         self.shared.lock().sv203.servo_position(board, servo)
     }
 
-    /// Every servo position change that took effect so far, in order.
+    /// The servo position changes that took effect so far, in order: the last
+    /// [`SERVO_EVENT_CAPACITY`](crate::SERVO_EVENT_CAPACITY) of them (see
+    /// [`Simulator::servo_events_dropped`]). A caller that polls should use
+    /// [`Simulator::servo_events_since`], which copies only what is new.
     pub fn servo_events(&self) -> Vec<ServoEvent> {
-        let epoch = self.shared.epoch;
+        self.servo_events_since(0).0
+    }
+
+    /// The servo changes numbered `cursor` or later (numbered from 0 since start)
+    /// that are still kept, and the cursor to pass next time. Start with 0.
+    pub fn servo_events_since(&self, cursor: u64) -> (Vec<ServoEvent>, u64) {
         let core = self.shared.lock();
-        core.events
-            .iter()
-            .map(|c| ServoEvent {
-                at: epoch + c.at,
-                board: c.board,
-                servo: c.servo,
-                position: c.position,
-            })
-            .collect()
+        let events = core
+            .events
+            .since(cursor)
+            .map(|c| self.servo_event(c))
+            .collect();
+        (events, core.events.end())
+    }
+
+    /// Servo changes dropped from the front of the log to keep it within
+    /// [`SERVO_EVENT_CAPACITY`](crate::SERVO_EVENT_CAPACITY).
+    pub fn servo_events_dropped(&self) -> u64 {
+        self.shared.lock().events.dropped()
+    }
+
+    fn servo_event(&self, c: &ServoChange) -> ServoEvent {
+        ServoEvent {
+            at: self.shared.epoch + c.at,
+            board: c.board,
+            servo: c.servo,
+            position: c.position,
+        }
     }
 
     /// What the SV203 pair has counted.
@@ -614,5 +635,24 @@ mod tests {
             runs[1] == runs[0] && runs[2] == runs[0],
             "the gx1 stream differs"
         );
+    }
+
+    #[test]
+    fn servo_events_keep_the_newest_up_to_the_capacity_and_count_the_rest() {
+        let sim = start("servo-cap");
+        let change = |i: usize| ServoChange {
+            at: Duration::from_micros(i as u64),
+            board: 1,
+            servo: 1,
+            position: (i % 256) as u8,
+        };
+        let changes: Vec<ServoChange> = (0..SERVO_EVENT_CAPACITY + 5).map(change).collect();
+        sim.shared.lock().events.extend(&changes);
+        let events = sim.servo_events();
+        assert_eq!(events.len(), SERVO_EVENT_CAPACITY);
+        assert_eq!(sim.servo_events_dropped(), 5);
+        assert_eq!(events[0].at, sim.shared.epoch + Duration::from_micros(5));
+        let (tail, next) = sim.servo_events_since(SERVO_EVENT_CAPACITY as u64 + 3);
+        assert_eq!((tail.len(), next), (2, SERVO_EVENT_CAPACITY as u64 + 5));
     }
 }

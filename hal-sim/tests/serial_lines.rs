@@ -174,3 +174,43 @@ fn a_host_at_the_wrong_baud_rate_reads_garbage_and_the_bytes_are_counted() {
         vec![0xF1, 0x04, 0xD2, 0x05, 0xC3]
     );
 }
+
+#[test]
+fn a_servo_event_cursor_returns_only_the_changes_since_the_last_call() {
+    let sim = start("sv203-cursor", World::default());
+    let mut port = open(&sim.paths().sv203, 9600);
+    let wait_for = |cursor: u64| {
+        let deadline = Instant::now() + Duration::from_secs(2);
+        loop {
+            let (events, next) = sim.servo_events_since(cursor);
+            if !events.is_empty() {
+                return (events, next);
+            }
+            assert!(Instant::now() < deadline, "no servo event after {cursor}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    port.write_all(b"BD1SV1M90SV2M91\r").expect("write");
+    let (first, cursor) = wait_for(0);
+    assert_eq!(
+        first
+            .iter()
+            .map(|e| (e.servo, e.position))
+            .collect::<Vec<_>>(),
+        [(1, 90), (2, 91)]
+    );
+    assert_eq!(cursor, 2);
+    std::thread::sleep(Duration::from_millis(10));
+    port.write_all(b"BD1SV3M92\r").expect("write");
+    let (second, cursor) = wait_for(cursor);
+    assert_eq!(
+        second
+            .iter()
+            .map(|e| (e.servo, e.position))
+            .collect::<Vec<_>>(),
+        [(3, 92)]
+    );
+    assert_eq!(cursor, 3);
+    assert_eq!(sim.servo_events().len(), 3);
+    assert_eq!(sim.servo_events_dropped(), 0);
+}
