@@ -214,6 +214,11 @@ pub struct SpeedConfig {
     pub max_level: u8,
     /// Wheel rim speed per servo level, m/s (spec: 0.02).
     pub mps_per_level: f64,
+    /// Longest hold of the predicted level after a start, seconds: eq. 6.28
+    /// trims the command once the wheels are near the desired speed or after
+    /// this long, whichever comes first (on a slope the predicted level may
+    /// never get them there).
+    pub start_hold_max_s: f64,
 }
 
 impl Default for SpeedConfig {
@@ -225,6 +230,9 @@ impl Default for SpeedConfig {
             quantiser: LevelQuantiser::Dither,
             max_level: 6,
             mps_per_level: 0.02,
+            // The eq. 6.27 filter alone takes 1.4 s to show 90 % of a speed
+            // step at 10 Hz; servo latency and slew add a few tenths.
+            start_hold_max_s: 3.0,
         }
     }
 }
@@ -450,6 +458,12 @@ impl NavConfig {
             s.mps_per_level > 0.0,
             positive,
         )?;
+        check(
+            "speed.start_hold_max_s",
+            s.start_hold_max_s,
+            (0.0..=30.0).contains(&s.start_hold_max_s),
+            "must be in [0, 30] s",
+        )?;
         let q = &self.goal;
         check(
             "goal.reach_radius_m",
@@ -537,6 +551,17 @@ mod tests {
         let err = config.validate().expect_err("no stall time");
         assert!(
             err.to_string().contains("nav.odometry.stall_after_s"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_start_hold_past_thirty_seconds_is_refused() {
+        let mut config = NavConfig::default();
+        config.speed.start_hold_max_s = 45.0;
+        let err = config.validate().expect_err("hold too long");
+        assert!(
+            err.to_string().contains("nav.speed.start_hold_max_s"),
             "{err}"
         );
     }

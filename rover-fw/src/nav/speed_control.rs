@@ -46,6 +46,8 @@ pub struct SpeedController {
     residue: [f64; WHEEL_COUNT],
     /// Accelerating from a stop, not yet near the desired speed.
     starting: bool,
+    /// Time since the start, seconds (while `starting`).
+    starting_s: f64,
 }
 
 impl SpeedController {
@@ -59,6 +61,7 @@ impl SpeedController {
             direction: 0.0,
             residue: [0.0; WHEEL_COUNT],
             starting: false,
+            starting_s: 0.0,
         }
     }
 
@@ -68,6 +71,7 @@ impl SpeedController {
         self.direction = 0.0;
         self.residue = [0.0; WHEEL_COUNT];
         self.starting = false;
+        self.starting_s = 0.0;
     }
 
     /// One control step `dt_s` after the previous one.
@@ -87,7 +91,7 @@ impl SpeedController {
                 self.command = desired / self.config.mps_per_level;
                 self.direction = direction;
                 self.starting = true;
-            } else if self.starting && filtered < START_FRACTION * desired {
+            } else if self.spinning_up(dt_s, filtered, desired) {
                 // While the wheels spin up (servo line latency, servo slew and the
                 // eq. 6.27 filter's lag) the error says nothing about the level:
                 // adding it would wind the command up and overshoot.
@@ -116,6 +120,18 @@ impl SpeedController {
             command_levels: self.direction * self.command,
             filtered_mps: filtered,
         }
+    }
+
+    /// True while the start-up hold lasts: until the filtered speed reaches
+    /// [`START_FRACTION`] of the desired one, or, on terrain where the predicted
+    /// level never gets there (a slope, soft ground), until
+    /// `start_hold_max_s` has passed, so eq. 6.28 can make up the difference.
+    fn spinning_up(&mut self, dt_s: f64, filtered: f64, desired: f64) -> bool {
+        if !self.starting {
+            return false;
+        }
+        self.starting_s += dt_s.max(0.0);
+        filtered < START_FRACTION * desired && self.starting_s < self.config.start_hold_max_s
     }
 
     /// The thesis rounds to the nearest level, so a speed between two levels makes
@@ -256,5 +272,20 @@ mod tests {
             assert_eq!((output.levels[1], output.levels[4]), (4, 6));
             assert!((output.command_levels - 6.0 / fastest).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn the_start_up_hold_ends_after_its_time_limit_when_the_wheels_stay_slow() {
+        let mut c = controller(LevelQuantiser::Nearest);
+        c.step(0.1, input(0.08, 0.0));
+        // Uphill: the predicted level 4 only gives half the speed.
+        for _ in 0..25 {
+            assert_eq!(c.step(0.1, input(0.08, 0.04)).command_levels, 4.0);
+        }
+        // Past the 3 s default, eq. 6.28 raises the command to make up the speed.
+        let later = (0..10)
+            .map(|_| c.step(0.1, input(0.08, 0.04)).command_levels)
+            .fold(0.0, f64::max);
+        assert!(later > 4.5, "{later}");
     }
 }
