@@ -85,7 +85,7 @@ pub enum SimError {
     },
     /// A background thread panicked; the device it served no longer answers.
     #[error(
-        "simulator thread {thread} died: {message} - this is a bug in hal-sim, please report it with the world file"
+        "simulator thread {thread} died: {message} - its device no longer answers; this is a bug in hal-sim"
     )]
     ThreadDied {
         /// The thread's name.
