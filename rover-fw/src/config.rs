@@ -323,7 +323,24 @@ impl Config {
         self.counter.validate()?;
         self.nav
             .validate()
-            .map_err(|e| invalid("nav", e.to_string()))
+            .map_err(|e| invalid("nav", e.to_string()))?;
+        self.check_speed_limits()
+    }
+
+    /// The speed controller must stay within the levels the servo adapter lets
+    /// through, or the first fast command fails mid-drive and stops the rover.
+    fn check_speed_limits(&self) -> Result<(), ConfigError> {
+        let (wanted, safe) = (self.nav.speed.max_level, self.sv203.max_safe_level);
+        if wanted > safe && !self.sv203.allow_unsafe_speed {
+            return Err(invalid(
+                "nav.speed.max_level",
+                format!(
+                    "{wanted} is above sv203.max_safe_level = {safe}, and the servo boards \
+                     refuse faster levels - lower nav.speed.max_level to {safe} or less"
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -702,6 +719,20 @@ mod tests {
             let err = Config::parse(&text).unwrap_err().to_string();
             assert!(err.contains(key), "{to}: {err}");
         }
+    }
+
+    #[test]
+    fn a_speed_limit_above_the_servo_safe_level_is_refused_by_name() {
+        let text = format!("{SIM_TOML}\n[nav.speed]\nmax_level = 8\n");
+        let err = Config::parse(&text).unwrap_err().to_string();
+        assert!(
+            err.contains("nav.speed.max_level") && err.contains("sv203.max_safe_level = 6"),
+            "{err}"
+        );
+        let raised = text.replacen("[sv203]", "[sv203]\nmax_safe_level = 8", 1);
+        assert!(Config::parse(&raised).is_ok());
+        let unsafe_allowed = text.replacen("[sv203]", "[sv203]\nallow_unsafe_speed = true", 1);
+        assert!(Config::parse(&unsafe_allowed).is_ok());
     }
 
     #[test]

@@ -210,7 +210,8 @@ pub struct SpeedConfig {
     pub kp_levels_per_mps: f64,
     /// Nearest level (thesis) or dithering between neighbouring levels.
     pub quantiser: LevelQuantiser,
-    /// Highest speed level the controller may command (six are safe, spec).
+    /// Highest speed level the controller may command (six are safe, spec); at
+    /// most `sv203.max_safe_level` unless `sv203.allow_unsafe_speed` is set.
     pub max_level: u8,
     /// Wheel rim speed per servo level, m/s (spec: 0.02).
     pub mps_per_level: f64,
