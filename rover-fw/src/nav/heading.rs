@@ -81,19 +81,20 @@ impl HeadingEstimator {
     }
 
     /// Feeds one IMU reading taken `dt_s` after the previous one.
+    /// A failed step changes nothing, so the caller can retry the same interval.
     pub fn step(&mut self, dt_s: f64, imu: ImuSample) -> Result<HeadingEstimate, HeadingError> {
+        let yaw = match (self.source, imu.stabilised_yaw_rad) {
+            (HeadingSource::StabilisedYaw, None) => return Err(HeadingError::NoStabilisedYaw),
+            (HeadingSource::StabilisedYaw, yaw) => yaw,
+            (HeadingSource::Gyro, _) => None,
+        };
         let rate = self
             .filter
             .step(dt_s, self.yaw_sign * (imu.yaw_rate_rps - self.gyro_bias));
         self.current.rate_rps = rate;
-        match self.source {
-            HeadingSource::Gyro => self.integrate(dt_s, rate),
-            HeadingSource::StabilisedYaw => {
-                let yaw = imu
-                    .stabilised_yaw_rad
-                    .ok_or(HeadingError::NoStabilisedYaw)?;
-                self.follow_yaw(self.yaw_sign * yaw);
-            }
+        match yaw {
+            Some(yaw) => self.follow_yaw(self.yaw_sign * yaw),
+            None => self.integrate(dt_s, rate),
         }
         Ok(self.current)
     }
@@ -281,6 +282,11 @@ mod tests {
             estimator.step(0.05, gyro(0.0)),
             Err(HeadingError::NoStabilisedYaw)
         );
+        // The failed step left the rate filter alone.
+        assert_eq!(estimator.estimate().rate_rps, 0.0);
+        let failed = estimator.step(0.05, gyro(1.0));
+        assert_eq!(failed, Err(HeadingError::NoStabilisedYaw));
+        assert_eq!(estimator.estimate().rate_rps, 0.0);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use super::ackermann::{Ackermann, Curvature};
+use super::ackermann::{Ackermann, Curvature, WHEEL_COUNT};
 use super::config::NavConfig;
 use super::dead_reckoning::{DeadReckoning, OdometryInput};
 use super::encoder_stall::EncoderStall;
@@ -34,6 +34,9 @@ pub struct LocalisationLoop<I, O> {
     /// Time since the last successful update: a failed read defers its interval
     /// to the next cycle instead of losing it.
     pending_dt_s: f64,
+    /// Wheel travel read in a cycle whose heading step failed: the counters
+    /// report travel since their previous read, so it would be lost otherwise.
+    pending_travel_m: Option<[Option<f64>; WHEEL_COUNT]>,
 }
 
 impl<I: ImuSource, O: WheelOdometry> LocalisationLoop<I, O> {
@@ -47,6 +50,7 @@ impl<I: ImuSource, O: WheelOdometry> LocalisationLoop<I, O> {
             reckoning: DeadReckoning::new(start, &config.odometry, ackermann),
             stall: EncoderStall::new(&config.odometry),
             pending_dt_s: 0.0,
+            pending_travel_m: None,
         }
     }
 }
@@ -59,9 +63,21 @@ impl<I: ImuSource, O: WheelOdometry> NavLoop for LocalisationLoop<I, O> {
     fn cycle(&mut self, dt_s: f64, shared: &Shared) -> Result<(), HardwareError> {
         self.pending_dt_s += dt_s;
         let imu = self.imu.read()?;
-        let travel = self.odometry.read_travel()?;
+        let read = self.odometry.read_travel()?;
+        let travel = match self.pending_travel_m.take() {
+            Some(earlier) => add_travel(earlier, read),
+            None => read,
+        };
+        let heading = match self.heading.step(self.pending_dt_s, imu) {
+            Ok(heading) => heading,
+            Err(err) => {
+                // Nothing is consumed: the interval and the travel wait for the
+                // next cycle (a failed heading step changes nothing).
+                self.pending_travel_m = Some(travel);
+                return Err(err.into());
+            }
+        };
         let dt = std::mem::take(&mut self.pending_dt_s);
-        let heading = self.heading.step(dt, imu)?;
         let (curvature, direction) = {
             let state = shared.state();
             (state.curvature, state.direction)
@@ -90,6 +106,14 @@ impl<I: ImuSource, O: WheelOdometry> NavLoop for LocalisationLoop<I, O> {
         }
         Ok(())
     }
+}
+
+/// Travel over two reads, per wheel; a wheel missing from either is left out.
+fn add_travel(
+    a: [Option<f64>; WHEEL_COUNT],
+    b: [Option<f64>; WHEEL_COUNT],
+) -> [Option<f64>; WHEEL_COUNT] {
+    std::array::from_fn(|i| Some(a[i]? + b[i]?))
 }
 
 /// Goal management (thesis: 20 Hz).
@@ -253,7 +277,7 @@ impl<A: DriveActuator> NavLoop for ControlLoop<A> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nav::ackermann::WHEEL_COUNT;
+    use crate::nav::config::HeadingSource;
     use crate::nav::dead_reckoning::all_wheels;
     use crate::nav::goal::Waypoint;
     use crate::nav::heading::ImuSample;
@@ -393,5 +417,39 @@ mod tests {
             .send(&DriveCommand::STOP, shared.failsafe())
             .expect("stop sent");
         assert_eq!(recorder.commands().len(), 2);
+    }
+
+    /// An outdoor IMU whose first reading lacks the stabilised yaw.
+    struct YawLateImu {
+        reads: u32,
+    }
+
+    impl ImuSource for YawLateImu {
+        fn read(&mut self) -> Result<ImuSample, HardwareError> {
+            self.reads += 1;
+            Ok(ImuSample {
+                yaw_rate_rps: 0.0,
+                stabilised_yaw_rad: (self.reads > 1).then_some(0.0),
+            })
+        }
+    }
+
+    #[test]
+    fn travel_read_in_a_cycle_whose_heading_step_fails_is_not_lost() {
+        let mut config = NavConfig::default();
+        config.heading.source = HeadingSource::StabilisedYaw;
+        let (_, _, shared) = rig();
+        let odometry = SetOdometry::default();
+        odometry.set(0.004);
+        let imu = YawLateImu { reads: 0 };
+        let mut localisation = LocalisationLoop::new(&config, Pose::default(), imu, odometry);
+        assert!(localisation.cycle(0.05, &shared).is_err());
+        localisation.cycle(0.05, &shared).expect("localised");
+        let (odometer, x) = {
+            let state = shared.state();
+            (state.odometer_m, state.pose.x)
+        };
+        assert!((odometer - 0.008).abs() < 1e-12, "odometer {odometer}");
+        assert!((x - 0.008).abs() < 1e-12, "x {x}");
     }
 }
