@@ -5,6 +5,9 @@
 //! and count the waiting against a budget, so every read has a deadline and a
 //! silent device becomes a timeout error instead of a hang. Time spent inside the
 //! bus itself is not counted, so a real timeout is never shorter than configured.
+//! Nor is time spent while bytes keep arriving: a line that never falls quiet
+//! (noise, another device) never spends the budget, so every loop that reads
+//! until it finds something also caps the bytes it takes.
 
 use embedded_hal::delay::DelayNs;
 use embedded_hal_nb::serial::{Read, Write};

@@ -19,6 +19,16 @@ pub enum Gx1Error<E> {
         /// How long the driver waited.
         timeout_ms: u32,
     },
+    /// Bytes kept arriving but none of them made a valid reply.
+    #[error(
+        "3dm-gx1 imu: {bytes} bytes arrived without a valid reply to command 0x{command:02x} - is another device on this port, or the unit at another baud rate?"
+    )]
+    NoFrame {
+        /// Command whose reply was awaited.
+        command: u8,
+        /// Bytes read before giving up.
+        bytes: u32,
+    },
     /// The port did not take the command in time.
     #[error("3dm-gx1 imu: command 0x{command:02x} could not be written in time")]
     WriteTimeout {

@@ -53,6 +53,13 @@ pub struct Gx1Config {
     pub stop_settle_us: u32,
     /// Seconds per timer tick (6.5536 ms by default).
     pub tick_s: f64,
+    /// A read gives up once this many longest replies' worth of bytes
+    /// ([`frame::MAX_REPLY_LEN`], 31 bytes each) arrived without the frame it waits
+    /// for (8). The reply timeout only runs while the line is quiet, so without
+    /// this cap noise or another device streaming on the port would hold a read
+    /// for ever; 8 x 31 bytes take 22 ms at 115200 and 65 ms at 38400, inside
+    /// the default reply timeout, and ride out a run of corrupted stream frames.
+    pub max_frames_per_read: u32,
 }
 
 impl Default for Gx1Config {
@@ -64,6 +71,7 @@ impl Default for Gx1Config {
             stream_poll_us: 2_000,
             stop_settle_us: 30_000,
             tick_s: frame::DEFAULT_TICK_S,
+            max_frames_per_read: 8,
         }
     }
 }
@@ -338,29 +346,23 @@ where
         self.wait_continuous_ack(0)
     }
 
-    /// The next good frame of the continuous stream, within the reply timeout.
+    /// The next good frame of the continuous stream, within the reply timeout
+    /// and the byte cap of [`Gx1Config::max_frames_per_read`].
     pub fn next_frame(&mut self) -> Result<Frame, Gx1Error<S::Error>> {
         let mut deadline = Deadline::new(self.config.reply_timeout_us, self.config.stream_poll_us);
+        let mut bytes = ByteBudget::new(&self.config);
         let reader = self.stream.as_mut().ok_or(Gx1Error::NotStreaming)?;
-        loop {
-            match nb_io::read_byte(&mut self.serial, &mut self.delay, &mut deadline) {
-                Ok(byte) => {
-                    if let Some(frame) = reader.push(byte) {
-                        return Ok(frame);
-                    }
-                }
-                Err(ReadFailure::Timeout) => {
-                    return Err(Gx1Error::Timeout {
-                        command: reader_command(reader),
-                        timeout_ms: self.config.reply_timeout_us / 1000,
-                    });
-                }
-                Err(ReadFailure::Bus(e)) => {
-                    reader.reset();
-                    return Err(Gx1Error::Serial(e));
-                }
-            }
+        let found = hunt_frame(
+            &mut self.serial,
+            &mut self.delay,
+            reader,
+            &mut deadline,
+            &mut bytes,
+        );
+        if matches!(found, Err(HuntFailure::Bus(_))) {
+            reader.reset();
         }
+        found.map_err(|f| f.into_error(reader.command(), deadline.budget_us()))
     }
 
     /// The next 0x31 reading of a stream started with `start_continuous(0x31)`.
@@ -388,16 +390,19 @@ where
         self.drain()?;
         self.send(bytes)?;
         let mut deadline = Deadline::new(timeout_us, self.config.poll_us);
-        self.hunt(&mut reader, &mut deadline)
+        let mut bytes = ByteBudget::new(&self.config);
+        self.hunt(&mut reader, &mut deadline, &mut bytes)
     }
 
     fn wait_continuous_ack(&mut self, command: u8) -> Result<(), Gx1Error<S::Error>> {
         let mut reader =
             FrameReader::new(cmd::CONTINUOUS).ok_or(Gx1Error::UnknownCommand(cmd::CONTINUOUS))?;
-        // One deadline for the whole wait, however many lookalikes go by.
+        // One deadline and one byte cap for the whole wait, however many
+        // lookalikes go by.
         let mut deadline = Deadline::new(self.config.reply_timeout_us, self.config.poll_us);
+        let mut bytes = ByteBudget::new(&self.config);
         loop {
-            let ack = self.hunt(&mut reader, &mut deadline)?;
+            let ack = self.hunt(&mut reader, &mut deadline, &mut bytes)?;
             // `10 00 cmd ticks chk`: a stream frame may hold a lookalike; check the echo.
             if ack.as_bytes()[1] == 0 && ack.as_bytes()[2] == command {
                 return Ok(());
@@ -409,25 +414,11 @@ where
         &mut self,
         reader: &mut FrameReader,
         deadline: &mut Deadline,
+        bytes: &mut ByteBudget,
     ) -> Result<Frame, Gx1Error<S::Error>> {
-        let timeout_us = deadline.budget_us();
         let before = reader.stats();
-        let result = loop {
-            match nb_io::read_byte(&mut self.serial, &mut self.delay, deadline) {
-                Ok(byte) => {
-                    if let Some(frame) = reader.push(byte) {
-                        break Ok(frame);
-                    }
-                }
-                Err(ReadFailure::Timeout) => {
-                    break Err(Gx1Error::Timeout {
-                        command: reader_command(reader),
-                        timeout_ms: timeout_us / 1000,
-                    });
-                }
-                Err(ReadFailure::Bus(e)) => break Err(Gx1Error::Serial(e)),
-            }
-        };
+        let result = hunt_frame(&mut self.serial, &mut self.delay, reader, deadline, bytes)
+            .map_err(|f| f.into_error(reader.command(), deadline.budget_us()));
         let after = reader.stats();
         self.reply_stats.bad_checksums += after.bad_checksums - before.bad_checksums;
         self.reply_stats.lost_bytes += after.lost_bytes - before.lost_bytes;
@@ -453,8 +444,84 @@ where
     }
 }
 
-fn reader_command(reader: &FrameReader) -> u8 {
-    reader.command()
+/// How many bytes one read may take in without finding its frame.
+#[derive(Debug, Clone, Copy)]
+struct ByteBudget {
+    left: u32,
+    cap: u32,
+}
+
+impl ByteBudget {
+    fn new(config: &Gx1Config) -> Self {
+        let cap = config
+            .max_frames_per_read
+            .max(1)
+            .saturating_mul(frame::MAX_REPLY_LEN as u32);
+        Self { left: cap, cap }
+    }
+
+    /// Takes one byte; `false` once the cap is used up.
+    fn take(&mut self) -> bool {
+        match self.left.checked_sub(1) {
+            Some(left) => {
+                self.left = left;
+                true
+            }
+            None => false,
+        }
+    }
+}
+
+/// Why a hunt for a frame gave up.
+enum HuntFailure<E> {
+    /// The line stayed quiet for the whole deadline.
+    Timeout,
+    /// The byte cap was used up without a valid frame.
+    TooManyBytes(u32),
+    /// The bus failed.
+    Bus(E),
+}
+
+impl<E> HuntFailure<E> {
+    fn into_error(self, command: u8, timeout_us: u32) -> Gx1Error<E> {
+        match self {
+            HuntFailure::Timeout => Gx1Error::Timeout {
+                command,
+                timeout_ms: timeout_us / 1000,
+            },
+            HuntFailure::TooManyBytes(bytes) => Gx1Error::NoFrame { command, bytes },
+            HuntFailure::Bus(e) => Gx1Error::Serial(e),
+        }
+    }
+}
+
+/// Feeds bytes to `reader` until it yields a frame, the deadline runs out while
+/// the line is quiet, or `bytes` is used up while bytes keep coming.
+fn hunt_frame<S, D>(
+    serial: &mut S,
+    delay: &mut D,
+    reader: &mut FrameReader,
+    deadline: &mut Deadline,
+    bytes: &mut ByteBudget,
+) -> Result<Frame, HuntFailure<S::Error>>
+where
+    S: Read<u8>,
+    D: DelayNs,
+{
+    loop {
+        if !bytes.take() {
+            return Err(HuntFailure::TooManyBytes(bytes.cap));
+        }
+        match nb_io::read_byte(serial, delay, deadline) {
+            Ok(byte) => {
+                if let Some(frame) = reader.push(byte) {
+                    return Ok(frame);
+                }
+            }
+            Err(ReadFailure::Timeout) => return Err(HuntFailure::Timeout),
+            Err(ReadFailure::Bus(e)) => return Err(HuntFailure::Bus(e)),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -303,3 +303,152 @@ fn reading_a_stream_that_was_never_started_is_an_error() {
     );
     assert_eq!(imu.next_frame(), Err(Gx1Error::NotStreaming));
 }
+
+/// Simulated time shared by [`NoiseLine`] and [`NoiseDelay`], ns.
+type SimClock = std::sync::Arc<std::sync::atomic::AtomicU64>;
+
+/// A line on which something other than a 3DM-GX1 sends pseudo-random bytes
+/// without pause: every read returns a byte at once and costs one byte time at
+/// 38400 baud on the shared clock. Some bytes equal the expected header, so the
+/// reader keeps assembling candidate frames that fail their checksum.
+struct NoiseLine {
+    clock: SimClock,
+    state: u32,
+    written: Vec<u8>,
+    /// Clock reading at the last flush, when the last command went out, ns.
+    flushed_at_ns: u64,
+}
+
+/// One character of 10 bits at 38400 baud, ns.
+const NOISE_BYTE_NS: u64 = 10 * 1_000_000_000 / 38_400;
+
+impl NoiseLine {
+    fn new(clock: SimClock) -> Self {
+        Self {
+            clock,
+            state: 0x1234_5678,
+            written: Vec::new(),
+            flushed_at_ns: 0,
+        }
+    }
+}
+
+impl embedded_hal_nb::serial::ErrorType for NoiseLine {
+    type Error = crate::drivers::mock::MockError;
+}
+
+impl Read<u8> for NoiseLine {
+    fn read(&mut self) -> nb::Result<u8, Self::Error> {
+        use std::sync::atomic::Ordering;
+        self.clock.fetch_add(NOISE_BYTE_NS, Ordering::Relaxed);
+        // A small LCG: repeatable garbage with every byte value in it.
+        self.state = self
+            .state
+            .wrapping_mul(1_664_525)
+            .wrapping_add(1_013_904_223);
+        Ok((self.state >> 24) as u8)
+    }
+}
+
+impl Write<u8> for NoiseLine {
+    fn write(&mut self, word: u8) -> nb::Result<(), Self::Error> {
+        self.written.push(word);
+        Ok(())
+    }
+
+    fn flush(&mut self) -> nb::Result<(), Self::Error> {
+        self.flushed_at_ns = self.clock.load(std::sync::atomic::Ordering::Relaxed);
+        Ok(())
+    }
+}
+
+/// A delay that advances the shared clock.
+struct NoiseDelay(SimClock);
+
+impl DelayNs for NoiseDelay {
+    fn delay_ns(&mut self, ns: u32) {
+        self.0
+            .fetch_add(u64::from(ns), std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+fn noisy_unit() -> (Gx1<NoiseLine, NoiseDelay>, SimClock) {
+    let clock = SimClock::default();
+    let imu = Gx1::new(
+        NoiseLine::new(clock.clone()),
+        NoiseDelay(clock.clone()),
+        Gx1Config::default(),
+    );
+    (imu, clock)
+}
+
+fn elapsed_us(clock: &SimClock) -> u64 {
+    clock.load(std::sync::atomic::Ordering::Relaxed) / 1000
+}
+
+/// Time since the driver last sent a command, µs.
+fn since_sent_us(imu: &mut Gx1<NoiseLine, NoiseDelay>, clock: &SimClock) -> u64 {
+    elapsed_us(clock) - imu.serial_mut().flushed_at_ns / 1000
+}
+
+#[test]
+fn a_polled_read_on_a_line_of_endless_garbage_gives_up_within_its_timeout() {
+    let (mut imu, clock) = noisy_unit();
+    let timeout_us = u64::from(Gx1Config::default().reply_timeout_us);
+    let err = imu.euler_accel_rate().unwrap_err();
+    assert_eq!(
+        err,
+        Gx1Error::NoFrame {
+            command: cmd::EULER_ACCEL_RATE,
+            bytes: 8 * 31
+        }
+    );
+    assert!(err.to_string().contains("another device"), "{err}");
+    // The drain before the command is bounded by its own byte limit; the wait
+    // for the reply, which used to run for as long as bytes came, is inside
+    // the reply timeout.
+    let waited = since_sent_us(&mut imu, &clock);
+    assert!(waited <= timeout_us, "reply wait took {waited} µs");
+    assert!(imu.reply_stats().lost_bytes > 0);
+}
+
+#[test]
+fn a_stream_read_on_a_line_of_endless_garbage_gives_up_within_its_timeout() {
+    let (mut imu, clock) = noisy_unit();
+    imu.stream = FrameReader::new(cmd::EULER_ACCEL_RATE);
+    let timeout_us = u64::from(Gx1Config::default().reply_timeout_us);
+    for _ in 0..3 {
+        let started = elapsed_us(&clock);
+        assert_eq!(
+            imu.next_frame(),
+            Err(Gx1Error::NoFrame {
+                command: cmd::EULER_ACCEL_RATE,
+                bytes: 8 * 31
+            })
+        );
+        let spent = elapsed_us(&clock) - started;
+        assert!(spent <= timeout_us, "next_frame took {spent} µs");
+    }
+    assert!(
+        imu.stream_stats().bad_checksums > 0,
+        "no lookalike frame was tried"
+    );
+}
+
+#[test]
+fn waiting_for_the_continuous_ack_on_a_line_of_endless_garbage_gives_up_within_its_timeout() {
+    let (mut imu, clock) = noisy_unit();
+    let timeout_us = u64::from(Gx1Config::default().reply_timeout_us);
+    let err = imu.start_continuous(cmd::EULER_ACCEL_RATE).unwrap_err();
+    assert_eq!(
+        err,
+        Gx1Error::NoFrame {
+            command: cmd::CONTINUOUS,
+            bytes: 8 * 31
+        }
+    );
+    // The second stop of the robust stop went out; its ack wait gave up in time.
+    let waited = since_sent_us(&mut imu, &clock);
+    assert!(waited <= timeout_us, "ack wait took {waited} µs");
+    assert_eq!(imu.release().0.written, [0x10, 0, 0, 0x10, 0, 0]);
+}

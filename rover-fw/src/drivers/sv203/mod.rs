@@ -35,6 +35,9 @@ pub const DEFAULT_LINE_GAP_US: u32 = 3_500;
 pub const BITS_PER_CHAR: u32 = 10;
 /// Longest decimal answer the boards send (`8190`-style values and A/D counts).
 const MAX_REPLY_DIGITS: usize = 5;
+/// Most bytes one decimal answer may take, leading LFs and the CR included: a
+/// line that keeps sending LFs must not hold a read past its timeout.
+const MAX_REPLY_BYTES: usize = MAX_REPLY_DIGITS + 4;
 /// Longest help text kept, bytes.
 const MAX_HELP_BYTES: usize = 2048;
 
@@ -439,7 +442,7 @@ where
         let mut deadline = Deadline::new(self.config.read_timeout_us, self.config.poll_us);
         let mut value: u32 = 0;
         let mut digits = 0;
-        loop {
+        for _ in 0..MAX_REPLY_BYTES {
             let byte = match nb_io::read_byte(&mut self.serial, &mut self.delay, &mut deadline) {
                 Ok(byte) => byte,
                 Err(ReadFailure::Timeout) => return Err(self.timeout(board)),
@@ -450,13 +453,16 @@ where
                     value = value * 10 + u32::from(byte - b'0');
                     digits += 1;
                 }
-                LINE_END if digits > 0 => break,
+                LINE_END if digits > 0 => {
+                    return u16::try_from(value)
+                        .map_err(|_| Sv203Error::BadReply { board: board.0 });
+                }
                 // Some firmware sends CR LF; a leading LF belongs to the previous answer.
                 b'\n' if digits == 0 => {}
                 _ => return Err(Sv203Error::BadReply { board: board.0 }),
             }
         }
-        u16::try_from(value).map_err(|_| Sv203Error::BadReply { board: board.0 })
+        Err(Sv203Error::BadReply { board: board.0 })
     }
 
     fn start_query(

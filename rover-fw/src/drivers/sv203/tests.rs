@@ -258,3 +258,13 @@ fn a_read_that_fails_on_the_bus_makes_the_next_command_restate_its_board() {
     sv.write_ram(BoardId(2), 52, 30).unwrap();
     assert_eq!(written(sv), "BD2WR51 20\rBD2WR52 30\r");
 }
+
+#[test]
+fn an_answer_of_endless_line_feeds_is_a_bad_reply_not_a_hang() {
+    let mut sv = driver_with_replies(vec!["\n".repeat(10_000)]);
+    assert_eq!(
+        sv.read_adc(BoardId(1), 1),
+        Err(Sv203Error::BadReply { board: 1 })
+    );
+    assert_eq!(sv.serial_mut().input.len(), 10_000 - (MAX_REPLY_DIGITS + 4));
+}
