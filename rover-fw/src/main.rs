@@ -7,6 +7,8 @@ use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 use rover_fw::config::Config;
 use rover_fw::drivers::check;
+use rover_fw::nav::drive::failure_line;
+use rover_fw::nav::drive_command::DriveSummary;
 
 /// Onboard firmware for the rover's PC/104 computer.
 #[derive(Parser)]
@@ -87,9 +89,15 @@ fn run_drive(
         )
         .with_writer(std::io::stderr)
         .init();
-    let goals = rover_fw::nav::drive::parse_waypoints(waypoints)?;
-    let config = Config::load(config, device_dir).context("cannot start the drive")?;
-    let summary = rover_fw::nav::drive_command::run_drive(&config, device_dir, &goals)?;
+    let summary = match drive_summary(config, device_dir, waypoints) {
+        Ok(summary) => summary,
+        Err(err) => {
+            // The last stdout line is the JSON result whatever happens; the error
+            // itself still goes to stderr with a non-zero exit.
+            println!("{}", failure_line(&format!("{err:#}")));
+            return Err(err);
+        }
+    };
     eprintln!("{}", serde_json::to_string(&summary.outcome.status)?);
     println!("{}", serde_json::to_string(&summary.report)?);
     match summary.outcome.failure {
@@ -99,4 +107,18 @@ fn run_drive(
             Ok(ExitCode::FAILURE)
         }
     }
+}
+
+/// Everything of a drive up to its end: the arguments, the config, the devices
+/// and the drive itself.
+fn drive_summary(
+    config: &std::path::Path,
+    device_dir: Option<&std::path::Path>,
+    waypoints: &str,
+) -> anyhow::Result<DriveSummary> {
+    let goals = rover_fw::nav::drive::parse_waypoints(waypoints)?;
+    let config = Config::load(config, device_dir).context("cannot start the drive")?;
+    Ok(rover_fw::nav::drive_command::run_drive(
+        &config, device_dir, &goals,
+    )?)
 }

@@ -258,9 +258,64 @@ pub struct DriveReport {
     pub truth: Option<ReportPose>,
 }
 
+/// The last line of a `rover-fw drive` that failed before driving (a bad
+/// argument or config, a device that would not open, a failed calibration): the
+/// [`DriveReport`] fields with `reached` false and no poses, plus why.
+pub fn failure_line(error: &str) -> String {
+    /// [`DriveReport`]'s fields in its order, then the error.
+    #[derive(Serialize)]
+    struct FailureReport<'a> {
+        reached: bool,
+        believed: Option<ReportPose>,
+        truth: Option<ReportPose>,
+        error: &'a str,
+    }
+    let report = FailureReport {
+        reached: false,
+        believed: None,
+        truth: None,
+        error,
+    };
+    // Plain fields and a string always serialise; the fallback keeps the
+    // contract even so.
+    serde_json::to_string(&report).unwrap_or_else(|_| {
+        r#"{"reached":false,"believed":null,"truth":null,"error":"unprintable error"}"#.to_owned()
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_drive_that_cannot_start_reports_the_same_fields_with_no_poses_and_the_error() {
+        let line = failure_line("cannot prepare the 3dm-gx1 imu at gx1: timed out");
+        let json: serde_json::Value = serde_json::from_str(&line).expect("one json object");
+        assert_eq!(json["reached"], serde_json::Value::Bool(false));
+        assert!(json["believed"].is_null() && json["truth"].is_null());
+        assert_eq!(
+            json["error"].as_str(),
+            Some("cannot prepare the 3dm-gx1 imu at gx1: timed out")
+        );
+        assert!(!line.contains('\n'));
+        assert!(line.starts_with(r#"{"reached":false,"believed":null,"truth":null,"#));
+        // Every field of a completed drive's report is there, plus the error.
+        let report = DriveReport {
+            reached: true,
+            believed: Pose::default().into(),
+            truth: None,
+        };
+        let success = serde_json::to_value(report).expect("json");
+        let keys = |v: &serde_json::Value| {
+            v.as_object()
+                .map(|o| o.keys().cloned().collect::<Vec<_>>())
+                .unwrap_or_default()
+        };
+        let mut expected = keys(&success);
+        expected.push("error".to_owned());
+        expected.sort();
+        assert_eq!(keys(&json), expected);
+    }
 
     #[test]
     fn waypoints_parse_from_space_separated_pairs() {
