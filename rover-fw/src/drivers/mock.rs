@@ -40,6 +40,9 @@ pub struct MockSerial {
     responder: Option<Responder>,
     /// When set, the next read or write fails with [`MockError`].
     pub fail_next: bool,
+    /// When set to n, n more bytes are written and then one write fails with
+    /// [`MockError`]: a line cut part-way, as an unplugged cable cuts it.
+    pub fail_write_after: Option<usize>,
     /// Every baud rate the driver switched the line to.
     pub bauds: Vec<u32>,
 }
@@ -84,6 +87,15 @@ impl Write<u8> for MockSerial {
     fn write(&mut self, word: u8) -> nb::Result<(), MockError> {
         if core::mem::take(&mut self.fail_next) {
             return Err(nb::Error::Other(MockError));
+        }
+        match self.fail_write_after {
+            Some(0) => {
+                self.fail_write_after = None;
+                self.pending.clear();
+                return Err(nb::Error::Other(MockError));
+            }
+            Some(n) => self.fail_write_after = Some(n - 1),
+            None => {}
         }
         self.written.push(word);
         self.pending.push(word);

@@ -2,10 +2,11 @@
 
 use std::time::{Duration, Instant};
 
-use hal_sim::World;
+use hal_sim::{Sv203Pair, World};
+use rover_fw::drivers::mock::{MockDelay, MockSerial};
 use rover_fw::drivers::sv203::{
-    BoardId, DriveCalibration, OutputScheduler, SchedulerConfig, ServoPosition, SpeedLevel,
-    Sv203Error,
+    BoardId, DriveCalibration, OutputScheduler, SchedulerConfig, ServoPosition, SpeedLevel, Sv203,
+    Sv203Config, Sv203Error,
 };
 
 use super::drivers_harness::{quiet_world, servo, start};
@@ -133,4 +134,43 @@ fn unsafe_speed_levels_never_reach_the_board() {
         .expect("safe level");
     let position = rig.sim.servo_position(1, 1).expect("servo exists");
     assert_eq!(cal.level(ServoPosition(position)).get(), 4);
+}
+
+/// Feeds what a driver wrote to an emulated pair of boards, one byte time per
+/// byte and the board's gap after every CR, and returns the boards.
+fn boards_after(wire: &[u8]) -> Sv203Pair {
+    let mut pair = Sv203Pair::new(hal_sim::Sv203Config::default());
+    let mut at = Duration::ZERO;
+    for &byte in wire {
+        at += Sv203Pair::byte_time();
+        pair.feed(byte, at);
+        if byte == b'\r' {
+            at += Duration::from_millis(5);
+        }
+    }
+    pair.poll(at + Duration::from_secs(1));
+    pair
+}
+
+#[test]
+fn a_line_cut_by_a_write_error_never_moves_a_servo_of_the_emulated_boards() {
+    let mut line = MockSerial::default();
+    // The cable goes after `BD2SV1M1` of `BD2SV1M128`.
+    line.fail_write_after = Some(8);
+    let mut boards = Sv203::new(line, MockDelay::default(), Sv203Config::default());
+    boards
+        .move_servo(servo(2, 1), ServoPosition(128))
+        .expect_err("the write fails part-way");
+    boards
+        .move_servo(servo(2, 2), ServoPosition(100))
+        .expect("the next line goes out");
+    let wire = boards.release().0.written;
+    let pair = boards_after(&wire);
+    // Steering servo 1 stays straight instead of swinging to position 1, and the
+    // next line is not swallowed into the cut one.
+    assert_eq!(pair.servo_position(2, 1), Some(128));
+    assert_eq!(pair.servo_position(2, 2), Some(100));
+    assert_eq!(pair.stats().dropped_too_long, 1);
+    // What the cut line alone would have done.
+    assert_eq!(boards_after(b"BD2SV1M1\r").servo_position(2, 1), Some(1));
 }

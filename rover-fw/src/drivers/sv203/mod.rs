@@ -31,6 +31,17 @@ pub const DEFAULT_BAUD: u32 = 9600;
 /// Gap kept between two lines, µs: devices.md §1 says a board needs about 3 ms;
 /// 0.5 ms more absorbs the timing jitter of the OS and the UART.
 pub const DEFAULT_LINE_GAP_US: u32 = 3_500;
+/// Sent before the next line after a write failed or the line was reopened:
+/// more than [`MAX_LINE_CHARS`] separators, then CR. Whatever part of a cut line
+/// the boards hold, with this it makes a line too long to run, which they discard
+/// whole (devices.md §1, assumed), so the cut line can neither run on its own nor
+/// join the next line into a wrong command. A lone CR would run the fragment:
+/// `BD2SV1M1` cut from `BD2SV1M128` steers to position 1.
+pub const LINE_BREAK: [u8; MAX_LINE_CHARS + 2] = {
+    let mut bytes = [b' '; MAX_LINE_CHARS + 2];
+    bytes[MAX_LINE_CHARS + 1] = LINE_END;
+    bytes
+};
 /// Bits per character on the wire: start, 8 data, stop (8N1).
 pub const BITS_PER_CHAR: u32 = 10;
 /// Longest decimal answer the boards send (`8190`-style values and A/D counts).
@@ -101,6 +112,8 @@ pub struct Sv203Stats {
     pub lines: u64,
     /// Characters written, CRs included.
     pub chars: u64,
+    /// [`LINE_BREAK`]s sent after a failed write or a reopen (also in `lines`).
+    pub line_breaks: u64,
 }
 
 /// The servo boards on one serial line.
@@ -112,6 +125,9 @@ pub struct Sv203<S, D> {
     /// read timeout or bus error (a board that did not answer may have been
     /// re-powered or replugged, and then has nothing selected).
     selected: Option<BoardId>,
+    /// Whether the boards may hold part of a line (a write failed, or the line was
+    /// reopened): [`LINE_BREAK`] goes out before the next line.
+    line_broken: bool,
     stats: Sv203Stats,
 }
 
@@ -123,6 +139,7 @@ impl<S, D> Sv203<S, D> {
             delay,
             config,
             selected: None,
+            line_broken: false,
             stats: Sv203Stats::default(),
         }
     }
@@ -147,9 +164,19 @@ impl<S, D> Sv203<S, D> {
         &mut self.serial
     }
 
-    /// Forgets which board is selected, so the next line restates it.
+    /// Forgets which board is selected, so the next line restates it; call it
+    /// after reopening the line. The next line is also preceded by
+    /// [`LINE_BREAK`], in case the boards hold part of a line.
     pub fn forget_selection(&mut self) {
         self.selected = None;
+        self.line_broken = true;
+    }
+
+    /// A write failed or the port failed: the boards may hold part of a line and
+    /// a reopened port may face boards that restarted.
+    fn line_failed(&mut self) {
+        self.selected = None;
+        self.line_broken = true;
     }
 }
 
@@ -166,17 +193,27 @@ where
         if line.is_empty() {
             return Ok(());
         }
-        let bytes = line.wire_bytes();
+        if self.line_broken {
+            self.write_line_bytes(&LINE_BREAK)?;
+            self.line_broken = false;
+            self.stats.line_breaks += 1;
+        }
+        self.write_line_bytes(&line.wire_bytes())?;
+        self.note_selection(line);
+        Ok(())
+    }
+
+    /// Writes one line's bytes, then waits for its wire time and the board's gap.
+    fn write_line_bytes(&mut self, bytes: &[u8]) -> Result<(), Sv203Error<S::Error>> {
         let mut deadline = Deadline::new(self.config.read_timeout_us, self.config.poll_us);
-        let written = nb_io::write_all(&mut self.serial, &mut self.delay, &mut deadline, &bytes);
+        let written = nb_io::write_all(&mut self.serial, &mut self.delay, &mut deadline, bytes);
         if let Err(failure) = written {
-            self.selected = None;
+            self.line_failed();
             return Err(match failure {
                 ReadFailure::Bus(e) => Sv203Error::Serial(e),
                 ReadFailure::Timeout => Sv203Error::WriteTimeout,
             });
         }
-        self.note_selection(line);
         self.stats.lines += 1;
         self.stats.chars += bytes.len() as u64;
         let wait_us = self.config.line_cost_us(bytes.len()).ceil() as u32;
@@ -425,11 +462,11 @@ where
     /// A read that failed on the line leaves the selection unknown: the next
     /// command restates `BDn` rather than trust a board that may have restarted.
     fn forget_selection_on_error<T>(&mut self, result: &Result<T, Sv203Error<S::Error>>) {
-        if matches!(
-            result,
-            Err(Sv203Error::Timeout { .. } | Sv203Error::Serial(_) | Sv203Error::BadReply { .. })
-        ) {
-            self.selected = None;
+        match result {
+            // The port closes on a bus error and is reopened on next use.
+            Err(Sv203Error::Serial(_)) => self.line_failed(),
+            Err(Sv203Error::Timeout { .. } | Sv203Error::BadReply { .. }) => self.selected = None,
+            _ => {}
         }
     }
 

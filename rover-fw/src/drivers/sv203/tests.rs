@@ -256,7 +256,8 @@ fn a_read_that_fails_on_the_bus_makes_the_next_command_restate_its_board() {
         Err(Sv203Error::Serial(crate::drivers::mock::MockError))
     );
     sv.write_ram(BoardId(2), 52, 30).unwrap();
-    assert_eq!(written(sv), "BD2WR51 20\rBD2WR52 30\r");
+    // A failed port is reopened, so the line break goes first too.
+    assert_eq!(written(sv), format!("BD2WR51 20\r{BREAK}BD2WR52 30\r"));
 }
 
 #[test]
@@ -267,4 +268,36 @@ fn an_answer_of_endless_line_feeds_is_a_bad_reply_not_a_hang() {
         Err(Sv203Error::BadReply { board: 1 })
     );
     assert_eq!(sv.serial_mut().input.len(), 10_000 - (MAX_REPLY_DIGITS + 4));
+}
+
+/// 21 spaces and CR: a line the boards discard whole, whatever they already hold.
+const BREAK: &str = "                     \r";
+
+#[test]
+fn a_line_cut_by_a_write_error_is_made_too_long_to_run_before_the_next_line() {
+    let mut sv = driver_with_replies(Vec::new());
+    sv.serial_mut().fail_write_after = Some(8);
+    assert_eq!(
+        sv.move_servo(addr(2, 1), ServoPosition(128)),
+        Err(Sv203Error::Serial(crate::drivers::mock::MockError))
+    );
+    sv.move_servo(addr(2, 1), ServoPosition(128)).unwrap();
+    sv.move_servo(addr(2, 2), ServoPosition(128)).unwrap();
+    assert_eq!(sv.stats().line_breaks, 1);
+    // `BD2SV1M1` alone would steer to position 1; padded past 20 characters it is
+    // discarded, and the retried line starts clean. Only one break is needed.
+    assert_eq!(
+        written(sv),
+        format!("BD2SV1M1{BREAK}BD2SV1M128\rBD2SV2M128\r")
+    );
+}
+
+#[test]
+fn after_the_line_is_reopened_the_next_line_is_preceded_by_a_break() {
+    let mut sv = driver_with_replies(Vec::new());
+    sv.on_board(BoardId(1), &[Command::PinSet(1)]).unwrap();
+    sv.forget_selection();
+    sv.on_board(BoardId(1), &[Command::PinSet(2)]).unwrap();
+    assert_eq!(written(sv), format!("BD1PS1\r{BREAK}BD1PS2\r"));
+    assert_eq!(LINE_BREAK.len(), MAX_LINE_CHARS + 2);
 }
