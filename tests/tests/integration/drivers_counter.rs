@@ -21,7 +21,11 @@ fn encoders() -> EncoderConfig {
 #[test]
 fn counters_follow_pulses_across_the_16_bit_wrap_into_64_bit_totals() {
     let rig = start("counter-wrap", quiet_world());
-    let mut wheels = EncoderWheels::new(rig.counter_board(), encoders()).expect("board set up");
+    // 40000 counts between samples is no wheel's travel, so the plausibility
+    // bound is lifted: this test is about the wrap arithmetic.
+    let mut wheels = EncoderWheels::new(rig.counter_board(), encoders())
+        .expect("board set up")
+        .with_max_counts_per_sample(u16::MAX);
     let before = wheels.sample().expect("first sample");
     // More than a wrap on the front-left wheel, two on the rear-right (chip 2).
     rig.sim.feed_encoder_pulses(1, 40_000);

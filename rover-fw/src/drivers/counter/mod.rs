@@ -96,17 +96,56 @@ pub struct EncoderConfig {
     pub metres_per_count: f64,
 }
 
+/// Largest count difference one sample accepts by default (1000 counts, 1.87 m).
+///
+/// Derived from the top wheel speed and the read interval: level 10 is a rim
+/// speed of 0.2 m/s (devices.md §1), 107 counts/s at 1.866 mm per count, so the
+/// 10 Hz loop sees about 11 counts a sample; 1000 counts leave room for a loop
+/// that stalls for 9 s at top speed. A board that was reset or re-powered reads
+/// near zero again, and the difference modulo 2^16 from the last raw value is
+/// then up to 65535 counts (122 m): larger than this bound in 98.5% of cases.
+pub const DEFAULT_MAX_COUNTS_PER_SAMPLE: u16 = 1000;
+
+/// Counters of what [`EncoderWheels`] refused.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct EncoderStats {
+    /// Per-wheel differences larger than the plausible maximum, dropped (the
+    /// board was most likely reset); the wheel re-synced to the new raw count.
+    pub implausible_jumps: u64,
+}
+
 /// Six single-channel wheel encoders on an AM9513A board.
 pub struct EncoderWheels<P> {
     board: Am9513<P>,
     config: EncoderConfig,
+    max_counts_per_sample: u16,
     last_raw: [u16; WHEELS],
     counts: [i64; WHEELS],
     /// Direction counts are taken in: the last commanded one that was not Stopped.
     sign: [i64; WHEELS],
+    stats: EncoderStats,
 }
 
 impl<P> EncoderWheels<P> {
+    /// Sets the largest count difference one sample accepts per wheel
+    /// ([`DEFAULT_MAX_COUNTS_PER_SAMPLE`] unless set); a larger one is dropped and
+    /// counted in [`EncoderStats::implausible_jumps`]. Raise it for a slower read
+    /// interval or a faster rover; `u16::MAX` accepts every difference.
+    pub fn with_max_counts_per_sample(mut self, counts: u16) -> Self {
+        self.max_counts_per_sample = counts;
+        self
+    }
+
+    /// The largest count difference one sample accepts per wheel.
+    pub fn max_counts_per_sample(&self) -> u16 {
+        self.max_counts_per_sample
+    }
+
+    /// What the wheels refused so far.
+    pub fn stats(&self) -> EncoderStats {
+        self.stats
+    }
+
     /// Gives the board back.
     pub fn release(self) -> Am9513<P> {
         self.board
@@ -131,6 +170,8 @@ impl<P: PortIo> EncoderWheels<P> {
             last_raw: [0; WHEELS],
             counts: [0; WHEELS],
             sign: [1; WHEELS],
+            max_counts_per_sample: DEFAULT_MAX_COUNTS_PER_SAMPLE,
+            stats: EncoderStats::default(),
         })
     }
 
@@ -148,6 +189,8 @@ impl<P: PortIo> EncoderWheels<P> {
             last_raw: raw,
             counts: [0; WHEELS],
             sign: [1; WHEELS],
+            max_counts_per_sample: DEFAULT_MAX_COUNTS_PER_SAMPLE,
+            stats: EncoderStats::default(),
         })
     }
 }
@@ -162,9 +205,22 @@ impl<P: PortIo> WheelCounter for EncoderWheels<P> {
         for (i, &now) in raw.iter().enumerate() {
             // Counts only go up and wrap at 2^16 (~122 m of wheel travel); the
             // difference modulo 2^16 is right as long as we sample more often.
-            let delta = i64::from(now.wrapping_sub(self.last_raw[i]));
+            let delta = now.wrapping_sub(self.last_raw[i]);
             self.last_raw[i] = now;
-            self.counts[i] += self.sign[i] * delta;
+            if delta > self.max_counts_per_sample {
+                // No wheel gets that far between two reads: the board restarted
+                // (reset, re-powered) and counts from zero again. Adding the wrapped
+                // difference would invent up to 122 m of travel.
+                self.stats.implausible_jumps += 1;
+                tracing::warn!(
+                    wheel = ?Wheel::ALL[i],
+                    counts = delta,
+                    limit = self.max_counts_per_sample,
+                    "counter board: wheel count jumped by more than a wheel can travel between reads (board reset?); dropped and re-synced"
+                );
+            } else {
+                self.counts[i] += self.sign[i] * i64::from(delta);
+            }
             travel.counts[i] = self.counts[i];
             travel.metres[i] = self.counts[i] as f64 * self.config.metres_per_count;
         }

@@ -43,14 +43,45 @@ fn the_16_bit_wrap_is_carried_into_the_64_bit_total() {
     let mut w = wheels();
     let mut total = 0i64;
     let mut raw = 0u16;
-    for _ in 0..10 {
-        raw = raw.wrapping_add(20_000);
-        total += 20_000;
+    // Steps just under the plausible maximum, so only the wrap is exercised.
+    let step = DEFAULT_MAX_COUNTS_PER_SAMPLE;
+    for _ in 0..100 {
+        raw = raw.wrapping_add(step);
+        total += i64::from(step);
         queue_sample(&mut w.board_mut().io, [raw; WHEELS]);
         let travel = w.sample().unwrap();
         assert_eq!(travel.counts, [total; WHEELS]);
     }
     assert!(total > i64::from(u16::MAX));
+}
+
+#[test]
+fn a_board_reset_is_dropped_and_counted_instead_of_adding_a_wrapped_jump() {
+    let mut w = wheels();
+    queue_sample(&mut w.board_mut().io, [500; WHEELS]);
+    assert_eq!(w.sample().unwrap().counts, [500; WHEELS]);
+    // The board re-powers on the middle-left wheel's chip side only: that
+    // wheel reads 3 again, which modulo 2^16 would be 65039 counts (121 m).
+    queue_sample(&mut w.board_mut().io, [520, 3, 520, 520, 520, 520]);
+    let travel = w.sample().unwrap();
+    assert_eq!(travel.counts, [520, 500, 520, 520, 520, 520]);
+    assert_eq!(w.stats().implausible_jumps, 1);
+    // Re-synced to the new raw count: travel goes on from there.
+    queue_sample(&mut w.board_mut().io, [530, 13, 530, 530, 530, 530]);
+    assert_eq!(w.sample().unwrap().counts, [530, 510, 530, 530, 530, 530]);
+    assert_eq!(w.stats().implausible_jumps, 1);
+}
+
+#[test]
+fn the_plausible_maximum_per_sample_can_be_raised() {
+    let mut w = wheels().with_max_counts_per_sample(u16::MAX);
+    queue_sample(&mut w.board_mut().io, [40_000; WHEELS]);
+    assert_eq!(w.sample().unwrap().counts, [40_000; WHEELS]);
+    assert_eq!(w.stats().implausible_jumps, 0);
+    let mut w = wheels().with_max_counts_per_sample(10);
+    queue_sample(&mut w.board_mut().io, [10, 11, 0, 0, 0, 0]);
+    assert_eq!(w.sample().unwrap().counts, [10, 0, 0, 0, 0, 0]);
+    assert_eq!(w.stats().implausible_jumps, 1);
 }
 
 #[test]
