@@ -16,7 +16,7 @@ use crc::{CRC_32_ISO_HDLC, Crc};
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
 
 use crate::drops::{DropReason, DropStats};
-use crate::message::Name;
+use crate::message::{FiniteValues, Name};
 use crate::signing::{SIGNATURE_LEN, Signature, Signer, Verifier};
 
 /// The protocol version this build speaks; a change of wire bytes bumps it.
@@ -122,7 +122,7 @@ pub fn seal(buf: &mut [u8], len: usize, out: &mut [u8]) -> Result<usize, EncodeE
 
 /// Decodes the bytes of one frame between delimiters (COBS-encoded, delimiter
 /// excluded), in place. A verifier, when given, decides on the signature.
-pub fn decode<M: DeserializeOwned>(
+pub fn decode<M: DeserializeOwned + FiniteValues>(
     encoded: &mut [u8],
     verifier: Option<&mut Verifier>,
 ) -> Result<Envelope<M>, DropReason> {
@@ -152,6 +152,9 @@ pub fn decode<M: DeserializeOwned>(
     if let Some(verifier) = verifier {
         verifier.verify(&envelope.sender, signed, signature.as_ref())?;
     }
+    if !envelope.message.is_finite() {
+        return Err(DropReason::Undecodable);
+    }
     Ok(envelope)
 }
 
@@ -165,13 +168,13 @@ pub struct FrameDecoder<M> {
     _message: PhantomData<fn() -> M>,
 }
 
-impl<M: DeserializeOwned> Default for FrameDecoder<M> {
+impl<M: DeserializeOwned + FiniteValues> Default for FrameDecoder<M> {
     fn default() -> Self {
         Self::new(None)
     }
 }
 
-impl<M: DeserializeOwned> FrameDecoder<M> {
+impl<M: DeserializeOwned + FiniteValues> FrameDecoder<M> {
     /// A decoder; with a verifier it checks signatures as that verifier says.
     pub fn new(verifier: Option<Verifier>) -> Self {
         Self {

@@ -26,8 +26,8 @@ pub use drops::{DropReason, DropStats};
 pub use frame::{Envelope, FrameDecoder, PROTOCOL_VERSION};
 pub use link::{Framing, Link, Received};
 pub use message::{
-    ActionKind, AgentKind, AstronautStatus, Hello, HelpType, ImageChunk, Name, Outcome,
-    ScheduledAction, ToAgent, ToExecutive, Update, name,
+    ActionKind, AgentKind, AstronautStatus, FiniteValues, Hello, HelpType, ImageChunk, Name,
+    Outcome, ScheduledAction, ToAgent, ToExecutive, Update, name,
 };
 pub use signing::{Key, Signer, Verifier};
 pub use text::TextDecoder;

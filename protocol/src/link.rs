@@ -8,7 +8,7 @@ use serde::{Serialize, de::DeserializeOwned};
 
 use crate::drops::DropStats;
 use crate::frame::{self, EncodeError, Envelope, FrameDecoder, MAX_FRAME};
-use crate::message::Name;
+use crate::message::{FiniteValues, Name};
 use crate::signing::{Signer, Verifier};
 use crate::text::{self, MAX_TEXT_FRAME, TextDecoder, TextMessage};
 use crate::transport::Transport;
@@ -81,7 +81,7 @@ impl<T, Out, In> Link<T, Out, In>
 where
     T: Transport,
     Out: Serialize + TextMessage,
-    In: DeserializeOwned + TextMessage,
+    In: DeserializeOwned + TextMessage + FiniteValues,
 {
     /// A binary-framed link speaking as `id`, signing with `signer` when given and
     /// checking received frames with `verifier` when given.

@@ -246,6 +246,45 @@ impl AgentKind {
     }
 }
 
+/// A message whose real numbers are all finite. The binary framing carries any
+/// IEEE value; a NaN or infinite position, time or energy is garbage on the wire, so
+/// decoders drop such a frame as undecodable (the text framing cannot even spell one).
+pub trait FiniteValues {
+    /// Whether every real number in the message is finite.
+    fn is_finite(&self) -> bool;
+}
+
+fn all_finite(values: &[f32]) -> bool {
+    values.iter().all(|v| v.is_finite())
+}
+
+impl FiniteValues for ToAgent {
+    fn is_finite(&self) -> bool {
+        match self {
+            Self::Goto { x, y } => all_finite(&[*x, *y]),
+            Self::Schedule { actions } => actions
+                .iter()
+                .all(|a| all_finite(&[a.x, a.y, a.start_s, a.end_s])),
+            Self::Execute { .. }
+            | Self::Stop
+            | Self::ApprovalRequest { .. }
+            | Self::Heartbeat { .. } => true,
+        }
+    }
+}
+
+impl FiniteValues for ToExecutive {
+    fn is_finite(&self) -> bool {
+        match self {
+            Self::Update(u) => all_finite(&[u.x, u.y, u.heading, u.speed, u.energy]),
+            Self::Arrived { x, y } => all_finite(&[*x, *y]),
+            Self::TaskCompletion { .. } | Self::Image(_) | Self::Answer { .. } | Self::Hello(_) => {
+                true
+            }
+        }
+    }
+}
+
 /// Makes a [`Name`] from a string that fits, or `None` when it is too long.
 pub fn name(s: &str) -> Option<Name> {
     let mut out = Name::new();

@@ -25,7 +25,7 @@ fn drain<T: Transport, O, I>(link: &mut Link<T, O, I>) -> Vec<Received<I>>
 where
     T::Error: core::fmt::Debug,
     O: serde::Serialize + text::TextMessage,
-    I: serde::de::DeserializeOwned + text::TextMessage,
+    I: serde::de::DeserializeOwned + text::TextMessage + protocol::FiniteValues,
 {
     let mut out = vec![];
     while let Some(r) = link.poll().unwrap() {

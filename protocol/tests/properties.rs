@@ -272,6 +272,30 @@ fn an_unsigned_frame_is_refused_on_a_link_that_requires_signing() {
     assert_eq!(d.stats().count(DropReason::Unsigned), 1);
 }
 
+proptest! {
+    /// Whatever IEEE value a sender puts in a position, the decoder hands on only
+    /// finite ones; the others are dropped and counted, and the next frame decodes.
+    #[test]
+    fn non_finite_reals_are_dropped_as_undecodable(
+        x in prop_oneof![
+            Just(f32::NAN),
+            Just(f32::INFINITY),
+            Just(f32::NEG_INFINITY),
+            any::<f32>(),
+        ],
+    ) {
+        let mut bytes = binary_frame(ToExecutive::Arrived { x, y: 1.0 }, None, 0);
+        bytes.extend(binary_frame(ToExecutive::Arrived { x: 2.0, y: 1.0 }, None, 0));
+        let mut d = FrameDecoder::<ToExecutive>::default();
+        let mut got = Vec::new();
+        d.feed(&bytes, |e| got.push(e.message));
+        let want_first = x.is_finite();
+        prop_assert_eq!(got.len(), if want_first { 2 } else { 1 });
+        prop_assert_eq!(d.stats().count(DropReason::Undecodable), u64::from(!want_first));
+        prop_assert_eq!(got.last(), Some(&ToExecutive::Arrived { x: 2.0, y: 1.0 }));
+    }
+}
+
 #[test]
 fn a_frame_of_another_protocol_version_is_counted_as_such() {
     let mut e = Envelope::new(name("x").unwrap(), 0, ToAgent::Stop);
