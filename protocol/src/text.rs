@@ -211,8 +211,9 @@ impl<M: TextMessage> TextDecoder<M> {
         self.stats
     }
 
-    /// True while the decoder is discarding garbage after a bad header. A server that
-    /// treats a bad header as fatal for the connection closes it when this is set.
+    /// True while the decoder is looking for the next header: after a bad header, a
+    /// frame that did not parse or a newline inside data. A server that treats only a
+    /// bad header as fatal watches the [`DropReason::BadHeader`] count instead.
     pub fn is_hunting(&self) -> bool {
         self.hunting
     }

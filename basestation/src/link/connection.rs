@@ -12,7 +12,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use protocol::frame::{self, Envelope, MAX_FRAME};
 use protocol::text::{self, MAX_TEXT_FRAME, TextDecoder, TextMessage};
-use protocol::{DropReason, DropStats, Framing, Name, Signer, Verifier};
+use protocol::{DropReason, DropStats, FiniteValues, Framing, Name, Signer, Verifier};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
@@ -59,7 +59,7 @@ struct BinaryDecoder {
 pub type SharedVerifier = Arc<Mutex<Verifier>>;
 
 impl BinaryDecoder {
-    fn push<In: DeserializeOwned>(&mut self, byte: u8) -> Option<Envelope<In>> {
+    fn push<In: DeserializeOwned + FiniteValues>(&mut self, byte: u8) -> Option<Envelope<In>> {
         if byte != frame::DELIMITER {
             if self.buf.len() < MAX_FRAME {
                 self.buf.push(byte);
@@ -118,7 +118,7 @@ impl<S, Out, In> Connection<S, Out, In>
 where
     S: AsyncRead + AsyncWrite + Unpin,
     Out: Serialize + TextMessage,
-    In: DeserializeOwned + TextMessage,
+    In: DeserializeOwned + TextMessage + FiniteValues,
 {
     /// A connection speaking as `id` in `framing`; in the binary framing it signs with
     /// `signer` and checks received frames with `verifier` when they are given.
@@ -175,13 +175,16 @@ where
                 }
             }
             Decoder::Text(d) => {
+                // Only a bad header is fatal; a well-framed message that does not parse
+                // is dropped and counted like any other bad frame.
+                let bad_headers = d.stats().count(DropReason::BadHeader);
                 d.feed(bytes, |message| {
                     ready.push_back(Inbound {
                         origin: None,
                         message,
                     })
                 });
-                if d.is_hunting() {
+                if d.stats().count(DropReason::BadHeader) > bad_headers {
                     return Err(LinkError::BadTextHeader);
                 }
             }
@@ -323,5 +326,23 @@ mod tests {
             exec.read_message().await,
             Err(LinkError::BadTextHeader)
         ));
+    }
+
+    #[tokio::test]
+    async fn a_well_framed_text_message_that_does_not_parse_is_dropped_not_fatal() {
+        let (mut a, b) = tokio::io::duplex(1024);
+        let mut exec: Connection<_, ToAgent, ToExecutive> =
+            Connection::new(b, name("basestation").unwrap(), Framing::Text, None, None);
+        // Type 07 does not exist; the frame ends exactly at the end of the write.
+        a.write_all(b"000003 07\nabc").await.unwrap();
+        let first =
+            tokio::time::timeout(std::time::Duration::from_millis(50), exec.read_message()).await;
+        assert!(first.is_err(), "still waiting for a message: {first:?}");
+        let mut good = [0u8; MAX_TEXT_FRAME];
+        let n = text::encode(&update(2.0), &mut good).unwrap();
+        a.write_all(&good[..n]).await.unwrap();
+        let got = exec.read_message().await.unwrap().expect("the next frame");
+        assert_eq!(got.message, update(2.0));
+        assert_eq!(exec.drops().count(DropReason::Undecodable), 1);
     }
 }
