@@ -36,10 +36,9 @@ fn counters_follow_pulses_across_the_16_bit_wrap_into_64_bit_totals() {
     let fl = Wheel::FrontLeft.index();
     let rr = Wheel::RearRight.index();
     assert_eq!(after.counts[fl] - before.counts[fl], 80_000);
-    assert!(
-        after.counts[rr] - before.counts[rr] >= 5,
-        "a full wrap between samples is invisible"
-    );
+    // The rover stands still, so only the fed pulses count: a full wrap between
+    // two samples is invisible, and exactly the 5 beyond it remain.
+    assert_eq!(after.counts[rr] - before.counts[rr], 5);
     assert!((after.metres[fl] - before.metres[fl] - 80_000.0 * METRES_PER_COUNT).abs() < 1e-9);
 }
 
