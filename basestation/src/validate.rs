@@ -37,6 +37,8 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
     let mut task_end: HashMap<usize, f64> = HashMap::new();
     let mut rescue_arrival: Option<f64> = None;
     let mut served = vec![false; model.help.len()];
+    // Agents already on an emergency: one rescuer stays with one astronaut.
+    let mut rescuers: Vec<usize> = Vec::new();
     let in_emergency: Vec<usize> = model
         .help
         .iter()
@@ -149,6 +151,9 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
                     ));
                 }
                 served[h] = true;
+                if model.help[h].need == Need::Emergency {
+                    rescuers.push(i);
+                }
                 let dest = agents[t].pos;
                 let d = agents[i].pos.distance(dest);
                 travel(
@@ -184,7 +189,7 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
     for (h, help) in model.help.iter().enumerate() {
         if help.need == Need::Emergency
             && !served[h]
-            && let Some(r) = possible_rescuer(model, help.astronaut)
+            && let Some(r) = possible_rescuer(model, help.astronaut, &rescuers)
         {
             errs.push(format!(
                 "the emergency of \"{}\" is not served by any rescue action, though \"{r}\" could reach it",
@@ -221,14 +226,16 @@ pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<String>> {
     }
 }
 
-/// An enabled agent with life support that has the energy to reach `astronaut`.
-fn possible_rescuer(model: &Model, astronaut: usize) -> Option<&str> {
+/// An enabled agent with life support, not already rescuing someone, that has the
+/// energy to reach `astronaut`.
+fn possible_rescuer<'m>(model: &'m Model, astronaut: usize, rescuers: &[usize]) -> Option<&'m str> {
     let target = model.agents[astronaut].start;
     model
         .agents
         .iter()
         .enumerate()
         .filter(|&(i, a)| i != astronaut && a.life_support && !a.disabled)
+        .filter(|(i, _)| !rescuers.contains(i))
         .filter(|&(i, _)| {
             !model
                 .help

@@ -349,6 +349,8 @@ fn with_one_rescuer_for_two_emergencies_the_first_listed_is_served_and_the_other
         outcome.warnings[0]
     );
     assert_eq!(outcome.plan.tasks_done, 1);
+    // The one rescuer is taken: the validator does not ask for a second rescue.
+    check_plan(&Model::new(&s).unwrap(), &outcome.plan).unwrap();
 }
 
 /// The agents the plan gives `task` to.
