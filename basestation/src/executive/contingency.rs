@@ -69,7 +69,18 @@ impl Executive {
             .filter(|&j| {
                 let a = &self.agents[j];
                 // Connected: a rescuer behind a dropped link would not hear the Goto.
-                j != i && a.spec.life_support && a.available() && a.link == LinkState::Connected
+                // Not already on its way to another astronaut in an emergency: one
+                // rescuer stays with one astronaut.
+                let rescuing = matches!(
+                    a.current.as_ref().map(|c| &c.step.kind),
+                    Some(StepKind::Rescue { target })
+                        if self.agent_index(target).is_some_and(|t| self.agents[t].in_emergency())
+                );
+                j != i
+                    && a.spec.life_support
+                    && a.available()
+                    && a.link == LinkState::Connected
+                    && !rescuing
             })
             .min_by(|&a, &b| {
                 self.agents[a]

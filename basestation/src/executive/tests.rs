@@ -793,3 +793,64 @@ fn the_first_plan_is_timed_from_when_it_is_applied() {
     );
     assert_eq!(e.snapshot().tasks[0].planned_end_s, Some(4.0));
 }
+
+#[test]
+fn a_second_emergency_does_not_take_the_first_ones_rescuer() {
+    let mut s = scenario();
+    s.agents.push(agent(
+        "astronaut3",
+        AgentKind::Astronaut,
+        [2.0, 0.0],
+        &["A"],
+    ));
+    let mut e = Executive::new(s, config());
+    let ids = ["astronaut0", "rover1", "rover2", "astronaut3"];
+    let mut effects = Vec::new();
+    for (i, id) in ids.into_iter().enumerate() {
+        effects = e.handle(
+            0.0,
+            Input::Connected {
+                agent: id.into(),
+                conn: i as u64,
+                peer: "p".into(),
+            },
+        );
+    }
+    let request = plan_request(&effects).expect("initial plan");
+    e.handle(
+        0.1,
+        Input::Planned {
+            generation: request.generation,
+            result: Ok(plan(vec![])),
+        },
+    );
+    msg(&mut e, 0.5, "rover1", update([1.0, 0.0], None));
+    msg(&mut e, 0.5, "rover2", update([29.0, 0.0], None));
+    let rescuer_of = |effects: &[Effect]| {
+        sends(effects)
+            .into_iter()
+            .find(|(_, m)| matches!(m, ToAgent::Goto { .. }))
+            .map(|(a, _)| a)
+    };
+    let first = msg(
+        &mut e,
+        0.6,
+        "astronaut0",
+        update([0.0, 0.0], help(Some(HelpType::Emergency), false)),
+    );
+    assert_eq!(rescuer_of(&first).as_deref(), Some("rover1"));
+    // rover1 is also nearest to astronaut3, but it is on its way to astronaut0.
+    let second = msg(
+        &mut e,
+        0.7,
+        "astronaut3",
+        update([2.0, 0.0], help(Some(HelpType::Emergency), false)),
+    );
+    assert_eq!(rescuer_of(&second).as_deref(), Some("rover2"));
+    assert!(
+        !sends(&second)
+            .iter()
+            .any(|(a, m)| a == "rover1" && matches!(m, ToAgent::Stop)),
+        "rover1 keeps its rescue"
+    );
+}
