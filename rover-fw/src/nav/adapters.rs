@@ -91,9 +91,13 @@ impl DriveActuator for ServoActuator {
             .map_or(100_000.0, |last| (now - last).as_secs_f64() * 1e6);
         let report = self.scheduler.step(dt_us);
         for line in &report.lines {
-            self.boards
-                .send_line(line)
-                .map_err(|e| hardware("sv203", e))?;
+            if let Err(e) = self.boards.send_line(line) {
+                // The scheduler counted these targets as sent when it planned the
+                // lines; lost on the wire, they must go out on the next step, not
+                // only at the next idle-time refresh.
+                self.scheduler.resend_all();
+                return Err(hardware("sv203", e));
+            }
         }
         Ok(())
     }

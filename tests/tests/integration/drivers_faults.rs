@@ -8,7 +8,12 @@ use hal_sim::{Device, Faults};
 use rover_fw::drivers::counter::{CounterError, PortError};
 use rover_fw::drivers::gx1::{Gx1Error, cmd};
 use rover_fw::drivers::serial::SerialError;
-use rover_fw::drivers::sv203::{BoardId, ServoPosition, Sv203Error};
+use rover_fw::drivers::sv203::{
+    BoardId, DriveCalibration, OutputScheduler, SchedulerConfig, ServoPosition, SpeedLevel,
+    SteeringAngle, SteeringCalibration, Sv203Error,
+};
+use rover_fw::nav::adapters::ServoActuator;
+use rover_fw::nav::hardware::{DriveActuator, DriveCommand};
 
 use super::drivers_harness::{Rig, eventually, quiet_world, servo, start};
 
@@ -119,6 +124,77 @@ fn an_unplugged_servo_line_gives_a_clear_error_then_works_again_after_replug() {
     let value = eventually(Duration::from_secs(3), || boards.read_ram(BoardId(1), 52))
         .expect("replugged line answers again without restarting the driver");
     assert_eq!(value, 90);
+}
+
+/// Drive levels and steering angles of the `n`-th command, all different.
+fn nth_command(n: u8) -> DriveCommand {
+    let level = 1 + (n % 5) as i8;
+    DriveCommand {
+        wheel_levels: [level; 6],
+        steering_rad: [0.05 * f64::from(n % 7); 4],
+    }
+}
+
+#[test]
+fn targets_lost_to_a_failed_servo_write_go_out_again_on_the_next_cycle() {
+    let rig = start("fault-unplug-resend", quiet_world());
+    let boards = rig.servos();
+    let drive: Vec<_> = (1..=6).map(|n| servo(1, n)).collect();
+    let steering: Vec<_> = (1..=4).map(|n| servo(2, n)).collect();
+    let config = SchedulerConfig {
+        line: *boards.config(),
+        // No idle-time refresh: only an explicit resend can repair lost targets.
+        refresh_s: 0.0,
+        ..SchedulerConfig::default()
+    };
+    let all: Vec<_> = drive.iter().chain(&steering).copied().collect();
+    let scheduler = OutputScheduler::new::<()>(config, &all).expect("servo map fits");
+    let mut actuator = ServoActuator::new(
+        boards,
+        scheduler,
+        drive.clone(),
+        steering.clone(),
+        DriveCalibration::default(),
+        vec![SteeringCalibration::default(); 4],
+    )
+    .expect("servo map is complete");
+    actuator.apply(&nth_command(0)).expect("plugged in");
+    rig.sim.unplug(Device::Sv203);
+    // New targets every cycle until one cycle's lines fail on the wire.
+    let mut n = 0;
+    let failed = eventually(Duration::from_secs(2), || {
+        n += 1;
+        match actuator.apply(&nth_command(n)) {
+            Ok(()) => Err(()),
+            Err(e) => Ok(e),
+        }
+    });
+    failed.expect("writes to an unplugged line fail");
+    let lost = nth_command(n);
+    rig.sim.replug(Device::Sv203);
+    // The loop goes on asking for the same, unchanged command.
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_millis(800) {
+        let _ = actuator.apply(&lost);
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let drive_at =
+        DriveCalibration::default().position(SpeedLevel::new(lost.wheel_levels[0]).expect("level"));
+    for address in &drive {
+        assert_eq!(
+            rig.sim.servo_position(1, address.servo.get()),
+            Some(drive_at.0),
+            "{address}"
+        );
+    }
+    let steer_at = SteeringCalibration::default().position(SteeringAngle(lost.steering_rad[0]));
+    for address in &steering {
+        assert_eq!(
+            rig.sim.servo_position(2, address.servo.get()),
+            Some(steer_at.0),
+            "{address}"
+        );
+    }
 }
 
 /// Selects a board id that is not fitted, from a second handle on the line, so
