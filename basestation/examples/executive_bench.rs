@@ -4,7 +4,7 @@
 //! 2. executive CPU and dispatch latency with many agents updating at 30 Hz, the
 //!    agents running in a child process so the CPU figure is the executive's own.
 //!
-//! `cargo run --release -p basestation --example executive_bench [-- --agents N --seconds S]`
+//! `cargo run --release -p basestation --example executive_bench [-- --agents N --seconds S --log FILE]`
 
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
@@ -39,9 +39,15 @@ fn main() -> anyhow::Result<()> {
         ));
     }
     rt.block_on(help_latency(200))?;
+    let log = args
+        .iter()
+        .position(|a| a == "--log")
+        .and_then(|i| args.get(i + 1))
+        .map(std::path::PathBuf::from);
     rt.block_on(many_agents(
         get("--agents", 100.0) as usize,
         get("--seconds", 10.0),
+        log,
     ))
 }
 
@@ -276,7 +282,20 @@ fn crowd(n: usize) -> Scenario {
 
 /// The executive side: plans, dispatches and monitors `n` agents run by a child
 /// process; prints its own CPU use and the child's dispatch latencies.
-async fn many_agents(n: usize, seconds: f64) -> anyhow::Result<()> {
+async fn many_agents(
+    n: usize,
+    seconds: f64,
+    log_path: Option<std::path::PathBuf>,
+) -> anyhow::Result<()> {
+    // With a log, every message in and out is written as in a real mission, and the
+    // writer thread's CPU is counted with the rest.
+    let (log, _writer) = match &log_path {
+        Some(p) => {
+            let (l, w) = MissionLog::create(p)?;
+            (l, Some(w))
+        }
+        None => (MissionLog::disabled(), None),
+    };
     let mut mission = Mission::loopback(crowd(n), 1.0);
     mission.planner.initial_s = 1.0;
     mission.monitor.agent_timeout_s = 10.0;
@@ -299,7 +318,7 @@ async fn many_agents(n: usize, seconds: f64) -> anyhow::Result<()> {
         run_mission(
             &m,
             listener,
-            MissionLog::disabled(),
+            log,
             tokio::time::sleep(Duration::from_secs_f64(seconds + 30.0)),
             |o| {
                 let _ = obs_tx.send(o);
@@ -335,8 +354,15 @@ async fn many_agents(n: usize, seconds: f64) -> anyhow::Result<()> {
     tokio::time::sleep(Duration::from_secs_f64(seconds)).await;
     let (cpu1, wall) = (process_cpu_s(), t0.elapsed().as_secs_f64());
     let status = child.wait().await?;
+    let logged = match &log_path {
+        Some(p) => format!(
+            ", mission log on ({:.1} MB written)",
+            std::fs::metadata(p).map_or(0, |m| m.len()) as f64 / 1e6
+        ),
+        None => ", mission log off".into(),
+    };
     println!(
-        "executive + link server CPU with {n} agents updating at 30 Hz: {:.1} % of one core over {wall:.1} s",
+        "executive + link server CPU with {n} agents updating at 30 Hz: {:.1} % of one core over {wall:.1} s{logged}",
         (cpu1 - cpu0) / wall * 100.0
     );
     exec.abort();

@@ -62,7 +62,7 @@ pub async fn run_mission(
         speedup: mission.speedup,
         planner: mission.planner.clone(),
         monitor: mission.monitor.clone(),
-        team_timeout_s: 30.0,
+        team_timeout_s: mission.monitor.team_timeout_s,
     };
     let exec = Executive::new(mission.scenario.clone(), cfg);
     let (snap_tx, snap_rx) = watch::channel(exec.snapshot());

@@ -197,6 +197,9 @@ pub struct MonitorConfig {
     pub late_replan_s: f64,
     /// How often a failed task is planned again before it is given up.
     pub max_task_retries: u32,
+    /// Wall s to wait for the whole team to say Hello before the first plan is made
+    /// without the agents still missing (they are planned in when they arrive).
+    pub team_timeout_s: f64,
 }
 
 impl Default for MonitorConfig {
@@ -211,6 +214,7 @@ impl Default for MonitorConfig {
             late_window_s: 3.0,
             late_replan_s: 30.0,
             max_task_retries: 1,
+            team_timeout_s: 30.0,
         }
     }
 }
@@ -403,6 +407,7 @@ fn check_monitor(m: &MonitorConfig) -> Result<(), (&'static str, &'static str)> 
         ("monitor.arrival_tolerance_m", m.arrival_tolerance_m, 1.0e6),
         ("monitor.late_window_s", m.late_window_s, DAY_S),
         ("monitor.late_replan_s", m.late_replan_s, DAY_S),
+        ("monitor.team_timeout_s", m.team_timeout_s, DAY_S),
     ];
     for (key, v, max) in bounded {
         if !(v.is_finite() && v > 0.0) {

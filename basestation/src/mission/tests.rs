@@ -57,6 +57,9 @@ fn timer_values_that_would_overflow_are_refused_at_load() {
         let err = load(&text).unwrap_err();
         assert!(err.to_string().contains(&format!("monitor.{key}")), "{err}");
     }
+    let text = "scenario = \"thesis-base\"\n[monitor]\nteam_timeout_s = 0\n";
+    let err = load(text).unwrap_err();
+    assert!(err.to_string().contains("monitor.team_timeout_s"), "{err}");
     let text = "scenario = \"thesis-base\"\n[monitor]\nlink_timeout_s = 3.0\n";
     let err = load(text).unwrap_err();
     assert!(err.to_string().contains("monitor.link_timeout_s"), "{err}");
