@@ -17,6 +17,9 @@ pub struct SimConfig {
     pub duration_sigma: f64,
     /// A task whose drawn time exceeds this multiple of the expected time fails.
     pub failure_threshold: f64,
+    /// Chance that a task fails whatever its time (thesis 4.1.2: a random number
+    /// compared with a threshold), 0..=1.
+    pub failure_probability: f64,
     /// Update rate, per wall second (thesis: 30 Hz).
     pub update_hz: f64,
     /// Probability that a simulated astronaut approves a result.
@@ -40,6 +43,7 @@ impl Default for SimConfig {
             perturbation_rate_hz: 0.1,
             duration_sigma: 0.1,
             failure_threshold: 1.5,
+            failure_probability: 0.0,
             update_hz: 30.0,
             approval_yes_probability: 1.0,
             emergency_rate_per_hour: 0.0,
@@ -99,6 +103,12 @@ impl SimConfig {
                 100.0,
             ),
             ("sim.failure_threshold", self.failure_threshold, 1.0, 100.0),
+            (
+                "sim.failure_probability",
+                self.failure_probability,
+                0.0,
+                1.0,
+            ),
             ("sim.update_hz", self.update_hz, 0.1, 1000.0),
             (
                 "sim.emergency_rate_per_hour",

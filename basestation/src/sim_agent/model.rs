@@ -37,7 +37,17 @@ pub struct SimAgent {
     spec: AgentSpec,
     tasks: Vec<TaskSpec>,
     cfg: SimConfig,
+    /// Task times, failures and approval answers, drawn in command order.
     rng: ChaCha8Rng,
+    /// Speed perturbations, drawn on their own so their times do not depend on how
+    /// the mission clock is stepped.
+    speed_rng: ChaCha8Rng,
+    /// An astronaut's unexpected events, likewise.
+    events_rng: ChaCha8Rng,
+    /// Mission time of the next speed perturbation, s.
+    next_perturbation_s: f64,
+    /// Mission time of the next unexpected event, s.
+    next_event_s: f64,
     /// Mission time, s.
     t_s: f64,
     pos: [f64; 2],
@@ -66,7 +76,15 @@ impl SimAgent {
             .cloned()
             .collect();
         events.sort_by(|a, b| b.at_s.total_cmp(&a.at_s));
+        let mut speed_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0000_0000_0001);
+        let mut events_rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0000_0000_0002);
+        let next_perturbation_s = exponential(&mut speed_rng, cfg.perturbation_rate_hz);
+        let next_event_s = exponential(&mut events_rng, event_rate_hz(&cfg));
         Self {
+            speed_rng,
+            events_rng,
+            next_perturbation_s,
+            next_event_s,
             pos: spec.position,
             energy: spec.energy,
             spec,
@@ -117,8 +135,8 @@ impl SimAgent {
         }
         self.t_s += dt_s;
         self.scripted_events();
-        self.random_events(dt_s);
-        self.perturb_speed(dt_s);
+        self.random_events();
+        self.perturb_speed();
         self.advance(dt_s, &mut out);
         let now = self.t_s;
         let (due, later): (Vec<_>, Vec<_>) = self.answers.drain(..).partition(|(t, _)| *t <= now);
@@ -158,7 +176,8 @@ impl SimAgent {
         let expected = spec.duration.max(0.0);
         let drawn = gaussian(&mut self.rng, expected, self.cfg.duration_sigma * expected).max(0.0);
         let limit = self.cfg.failure_threshold * expected;
-        let fails = std::mem::take(&mut self.fail_next) || drawn > limit;
+        let unlucky = self.rng.random::<f64>() < self.cfg.failure_probability;
+        let fails = std::mem::take(&mut self.fail_next) || drawn > limit || unlucky;
         // Energy is linear in time (thesis 4.1.2): the expected energy at the expected
         // time, proportionally more when the task takes longer.
         let energy_per_s = if expected > 0.0 {
@@ -283,39 +302,46 @@ impl SimAgent {
         }
     }
 
-    fn random_events(&mut self, dt_s: f64) {
-        if self.spec.kind != AgentKind::Astronaut || self.left || self.help.is_some() {
+    /// An astronaut's unexpected events at Poisson times of the mission clock; one
+    /// that comes while the astronaut already needs help or has left is lost.
+    fn random_events(&mut self) {
+        if self.spec.kind != AgentKind::Astronaut {
             return;
         }
-        let per_s = |per_hour: f64| (per_hour / 3600.0 * dt_s).clamp(0.0, 1.0);
-        if self
-            .rng
-            .random_bool(per_s(self.cfg.emergency_rate_per_hour))
-        {
-            self.apply(&SimEventKind::Emergency);
-        } else if self.rng.random_bool(per_s(self.cfg.leave_rate_per_hour)) {
-            self.apply(&SimEventKind::Leave);
-        } else if self
-            .rng
-            .random_bool(per_s(self.cfg.tool_help_rate_per_hour))
-        {
-            let c = self
-                .tasks
-                .iter()
-                .flat_map(|t| t.competences.iter())
-                .next()
-                .cloned();
-            if let Some(c) = c {
-                self.apply(&SimEventKind::ToolHelp(c));
+        let rate = event_rate_hz(&self.cfg);
+        while self.t_s >= self.next_event_s {
+            self.next_event_s += exponential(&mut self.events_rng, rate);
+            let pick = self.events_rng.random::<f64>() * rate * 3600.0;
+            if self.left || self.help.is_some() {
+                continue;
+            }
+            let c = &self.cfg;
+            if pick < c.emergency_rate_per_hour {
+                self.apply(&SimEventKind::Emergency);
+            } else if pick < c.emergency_rate_per_hour + c.leave_rate_per_hour {
+                self.apply(&SimEventKind::Leave);
+            } else {
+                let c = self
+                    .tasks
+                    .iter()
+                    .flat_map(|t| t.competences.iter())
+                    .next()
+                    .cloned();
+                if let Some(c) = c {
+                    self.apply(&SimEventKind::ToolHelp(c));
+                }
             }
         }
     }
 
-    /// Gaussian speed perturbations at random (Poisson) times, thesis 4.1.1.
-    fn perturb_speed(&mut self, dt_s: f64) {
-        let p = (self.cfg.perturbation_rate_hz * dt_s).clamp(0.0, 1.0);
-        if self.rng.random_bool(p) {
-            self.speed_factor = gaussian(&mut self.rng, 1.0, self.cfg.speed_sigma).clamp(0.2, 2.0);
+    /// Gaussian speed perturbations at Poisson times of the mission clock, thesis
+    /// 4.1.1: the same seed gives the same perturbations however the clock is stepped.
+    fn perturb_speed(&mut self) {
+        while self.t_s >= self.next_perturbation_s {
+            self.speed_factor =
+                gaussian(&mut self.speed_rng, 1.0, self.cfg.speed_sigma).clamp(0.2, 2.0);
+            self.next_perturbation_s +=
+                exponential(&mut self.speed_rng, self.cfg.perturbation_rate_hz);
         }
     }
 
@@ -356,6 +382,20 @@ impl SimAgent {
     }
 }
 
+/// The total rate of an astronaut's unexpected events, per second.
+fn event_rate_hz(cfg: &SimConfig) -> f64 {
+    (cfg.emergency_rate_per_hour + cfg.leave_rate_per_hour + cfg.tool_help_rate_per_hour) / 3600.0
+}
+
+/// A Poisson process's next interval, s; never, for a zero rate.
+fn exponential(rng: &mut ChaCha8Rng, rate_hz: f64) -> f64 {
+    if rate_hz.is_nan() || rate_hz <= 0.0 {
+        return f64::INFINITY;
+    }
+    // 1 - U lies in (0, 1]: its logarithm is finite.
+    -(1.0 - rng.random::<f64>()).ln() / rate_hz
+}
+
 fn gaussian(rng: &mut ChaCha8Rng, mean: f64, sigma: f64) -> f64 {
     match Normal::new(mean, sigma.max(0.0)) {
         Ok(n) => n.sample(rng),
@@ -368,4 +408,114 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::AgentSpec;
+
+    fn walker(kind: AgentKind, cfg: SimConfig) -> SimAgent {
+        let spec = AgentSpec {
+            id: "a0".into(),
+            kind,
+            position: [0.0, 0.0],
+            speed: 1.0,
+            energy: 1e6,
+            energy_per_meter: 0.0,
+            competences: vec!["CAMERA".into()],
+            life_support: false,
+        };
+        SimAgent::new(spec, Vec::new(), cfg)
+    }
+
+    /// Steps `a` to mission time `t` in steps of `dt(i)` (the last one cut to fit).
+    fn step_to(a: &mut SimAgent, t: f64, dt: &dyn Fn(u32) -> f64, i: &mut u32) {
+        while a.t_s < t - 1e-9 {
+            *i += 1;
+            a.step(dt(*i).min(t - a.t_s), &[]);
+        }
+    }
+
+    #[test]
+    fn speed_perturbations_do_not_depend_on_how_the_clock_is_stepped() {
+        let cfg = SimConfig {
+            perturbation_rate_hz: 0.5,
+            ..SimConfig::default()
+        };
+        let mut even = walker(AgentKind::Rover, cfg.clone());
+        let mut uneven = walker(AgentKind::Rover, cfg);
+        // Irregular steps of 1-37 ms, as a loaded machine's wall clock gives them.
+        let irregular = |i: u32| f64::from((i * 7919) % 37 + 1) * 1e-3;
+        let (mut i, mut j) = (0, 0);
+        let mut seen = Vec::new();
+        for k in 1..=300 {
+            let t = f64::from(k);
+            step_to(&mut even, t, &|_| 0.01, &mut i);
+            step_to(&mut uneven, t, &irregular, &mut j);
+            assert_eq!(even.speed_factor, uneven.speed_factor, "at {t} s");
+            assert_eq!(even.next_perturbation_s, uneven.next_perturbation_s);
+            seen.push(even.speed_factor);
+        }
+        seen.dedup();
+        assert!(
+            seen.len() > 50,
+            "{} perturbations in 300 s at 0.5 Hz",
+            seen.len()
+        );
+    }
+
+    #[test]
+    fn an_astronauts_first_unexpected_event_comes_at_the_same_mission_time() {
+        let cfg = SimConfig {
+            emergency_rate_per_hour: 60.0,
+            ..SimConfig::default()
+        };
+        let first_help = |steps: &mut dyn Iterator<Item = f64>| {
+            let mut a = walker(AgentKind::Astronaut, cfg.clone());
+            for dt in steps {
+                a.step(dt, &[]);
+                if a.help.is_some() {
+                    return Some(a.t_s);
+                }
+            }
+            None
+        };
+        let even = first_help(&mut (0..1_000_000).map(|_| 0.01)).expect("an emergency");
+        let uneven = first_help(&mut (0..1_000_000).map(|i| f64::from((i * 7919) % 37 + 1) * 1e-3))
+            .expect("an emergency");
+        assert!((even - uneven).abs() < 0.04, "{even} vs {uneven}");
+    }
+
+    #[test]
+    fn tasks_fail_at_the_configured_rate_whatever_their_time() {
+        let cfg = SimConfig {
+            failure_probability: 0.25,
+            duration_sigma: 0.0,
+            ..SimConfig::default()
+        };
+        let task = TaskSpec {
+            id: "t0".into(),
+            kind: "TAKE_PICTURE".into(),
+            position: [0.0, 0.0],
+            competences: Vec::new(),
+            duration: 1.0,
+            energy: 1.0,
+            after: Vec::new(),
+            approval: false,
+            value: 1.0,
+        };
+        let mut a = walker(AgentKind::Rover, cfg);
+        a.tasks = vec![task];
+        let mut failed = 0;
+        for _ in 0..2000 {
+            a.motion = Motion::Idle;
+            a.start_task(0);
+            if matches!(a.motion, Motion::Executing { fails: true, .. }) {
+                failed += 1;
+            }
+        }
+        // 2000 draws at p = 0.25: 500 expected, sd about 19.
+        assert!((420..=580).contains(&failed), "{failed} of 2000 failed");
+    }
 }
