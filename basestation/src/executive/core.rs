@@ -14,7 +14,7 @@ use super::state::{AgentState, LinkState, TaskState, TaskStatus};
 use crate::mission::{MonitorConfig, PlannerConfig};
 use crate::plan::Plan;
 use crate::planner::{Branching, Budget, PlanOutcome};
-use crate::scenario::Scenario;
+use crate::scenario::{AgentSpec, Scenario};
 
 /// Events kept for the snapshot.
 const RECENT_EVENTS: usize = 64;
@@ -126,6 +126,10 @@ pub struct Executive {
     pub(super) tasks: Vec<TaskState>,
     pub(super) plan: Option<Plan>,
     pub(super) planning: Option<(u64, ReplanReason, f64)>,
+    /// The agents as the planning under way was given them (positions, energies).
+    pub(super) planning_agents: Vec<AgentSpec>,
+    /// The agents as the plan applied last was made from.
+    pub(super) plan_agents: Vec<AgentSpec>,
     pub(super) pending_replan: Option<ReplanReason>,
     pub(super) generation: u64,
     pub(super) now_s: f64,
@@ -168,6 +172,8 @@ impl Executive {
             tasks,
             plan: None,
             planning: None,
+            planning_agents: Vec::new(),
+            plan_agents: Vec::new(),
             pending_replan: None,
             generation: 0,
             now_s: 0.0,
@@ -492,6 +498,7 @@ impl Executive {
         self.generation += 1;
         self.planning = Some((self.generation, reason.clone(), self.mission_s()));
         let scenario = self.replan_scenario();
+        self.planning_agents = scenario.agents.clone();
         self.event(ExecEvent::PlanStarted {
             reason: reason.clone(),
             budget_s: limit_s,

@@ -306,6 +306,7 @@ impl Executive {
         self.effects
             .push(Effect::PlanApplied(Box::new(plan.clone())));
         self.plan = Some(plan);
+        self.plan_agents = std::mem::take(&mut self.planning_agents);
         for i in 0..self.agents.len() {
             if self.agents[i].link == LinkState::Connected {
                 self.send_schedule(i);

@@ -2,13 +2,12 @@
 //! traverse costs distance times energy per metre, each member pays a task's energy).
 
 use crate::plan::{Action, Plan};
-use crate::scenario::Scenario;
+use crate::scenario::{AgentSpec, Scenario};
 
-/// Energy `agent` spends over the whole of `plan`.
-pub fn planned_use(scenario: &Scenario, plan: &Plan, agent: &str) -> f64 {
-    let Some(spec) = scenario.agents.iter().find(|a| a.id == agent) else {
-        return 0.0;
-    };
+/// Energy `agent` spends over the whole of `plan`, starting from `spec` (where and
+/// with what the plan found it).
+pub fn planned_use(scenario: &Scenario, plan: &Plan, spec: &AgentSpec) -> f64 {
+    let agent = spec.id.as_str();
     let mut at = spec.position;
     let mut used = 0.0;
     for action in plan

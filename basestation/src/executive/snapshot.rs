@@ -64,17 +64,21 @@ impl Executive {
             .agents
             .iter()
             .map(|a| {
-                let planned_use: f64 = self
-                    .plan
-                    .as_ref()
-                    .map(|p| crate::executive::energy::planned_use(&self.scenario, p, &a.spec.id))
-                    .unwrap_or(0.0);
+                // From where and with what energy the plan found the agent.
+                let basis = self
+                    .plan_agents
+                    .iter()
+                    .find(|b| b.id == a.spec.id)
+                    .unwrap_or(&a.spec);
+                let planned_end = self.plan.as_ref().map(|p| {
+                    basis.energy - crate::executive::energy::planned_use(&self.scenario, p, basis)
+                });
                 AgentView {
                     id: a.spec.id.clone(),
                     link: a.link,
                     position: a.pos,
                     energy: a.energy,
-                    energy_planned_end: self.plan.as_ref().map(|_| a.spec.energy - planned_use),
+                    energy_planned_end: planned_end,
                     current: a.current.as_ref().map(|c| (c.step.clone(), c.started_s)),
                     queue: a.queue.iter().cloned().collect(),
                     delay_s: a.delay_s,

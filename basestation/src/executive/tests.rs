@@ -854,3 +854,33 @@ fn a_second_emergency_does_not_take_the_first_ones_rescuer() {
         "rover1 keeps its rescue"
     );
 }
+
+#[test]
+fn planned_energy_after_a_replan_counts_from_where_the_replan_found_the_agent() {
+    let (mut e, _) = running(vec![goto("rover1", [10.0, 50.0], 0.0, 50.0)]);
+    msg(&mut e, 5.0, "rover1", update([10.0, 20.0], None));
+    msg(&mut e, 5.0, "rover2", update([30.0, 0.0], None));
+    let asked = msg(
+        &mut e,
+        5.0,
+        "astronaut0",
+        update(
+            [0.0, 0.0],
+            help(
+                Some(HelpType::Competence(protocol::name("C").unwrap())),
+                false,
+            ),
+        ),
+    );
+    let request = plan_request(&asked).expect("a re-plan");
+    e.handle(
+        5.1,
+        Input::Planned {
+            generation: request.generation,
+            result: Ok(plan(vec![goto("rover1", [10.0, 30.0], 0.0, 10.0)])),
+        },
+    );
+    // Reported 90 at (10, 20); 10 m more at 1 per metre leaves 80.
+    let end = e.snapshot().agents[1].energy_planned_end;
+    assert!(end.is_some_and(|v| (v - 80.0).abs() < 1e-9), "{end:?}");
+}
