@@ -117,6 +117,13 @@ impl Executive {
         }
     }
 
+    /// A Goto taken back while under way: its arrival report may still come.
+    fn remember_superseded(&mut self, i: usize, step: &Step) {
+        if let StepKind::Goto { to } = step.kind {
+            self.agents[i].superseded_goal = Some(to);
+        }
+    }
+
     fn command_for(&self, step: &Step) -> Option<ToAgent> {
         match &step.kind {
             StepKind::Goto { to } => Some(goto(*to)),
@@ -164,6 +171,14 @@ impl Executive {
         let remaining = distance(pos, goal);
         let t = self.mission_s();
         self.agents[i].progress.record(t, remaining);
+        if reported
+            && remaining > 2.0 * tol + 1.0
+            && let Some(old) = self.agents[i].superseded_goal.take()
+            && distance(pos, old) <= 2.0 * tol + 1.0
+        {
+            // The report of the Goto taken back, crossing the new one on the link.
+            return;
+        }
         // A rescuer reports arrival at the goal it was sent to; the astronaut may have
         // moved a little since, so its report counts within twice the tolerance.
         // A Goto's own arrival report ends it wherever the agent stopped.
@@ -176,6 +191,7 @@ impl Executive {
         let Some(active) = self.agents[i].current.take() else {
             return;
         };
+        self.agents[i].superseded_goal = None;
         let id = self.agents[i].spec.id.clone();
         match target {
             None => self.event(ExecEvent::Arrived {
@@ -192,6 +208,7 @@ impl Executive {
         let Some(active) = self.agents[i].current.take() else {
             return;
         };
+        self.remember_superseded(i, &active.step);
         let id = self.agents[i].spec.id.clone();
         if let StepKind::Task { task, .. } = active.step.kind {
             let others = self.running_members(task);
@@ -270,7 +287,15 @@ impl Executive {
                     active.step = first;
                 }
             }
-            if !keep && self.agents[i].current.take().is_some() && queue.is_empty() {
+            let dropped = if keep {
+                None
+            } else {
+                self.agents[i].current.take()
+            };
+            if let Some(active) = &dropped {
+                self.remember_superseded(i, &active.step);
+            }
+            if dropped.is_some() && queue.is_empty() {
                 let id = self.agents[i].spec.id.clone();
                 self.send(&id, ToAgent::Stop);
             }

@@ -105,6 +105,9 @@ pub struct AgentState {
     pub delay_s: f64,
     /// Mission time of the last lateness re-plan caused by this agent.
     pub late_replan_at_s: f64,
+    /// Goal of a Goto taken back while under way: an arrival report for it may
+    /// still be on the link and must not end the Goto sent since.
+    pub superseded_goal: Option<[f64; 2]>,
     /// Last whole image received.
     pub last_image: Option<super::approval::StoredImage>,
     /// Outbound link, when connected.
@@ -130,6 +133,7 @@ impl AgentState {
             progress: super::lateness::ProgressWindow::new(window_s),
             delay_s: 0.0,
             late_replan_at_s: f64::NEG_INFINITY,
+            superseded_goal: None,
             last_image: None,
             conn: None,
         }

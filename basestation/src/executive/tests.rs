@@ -884,3 +884,60 @@ fn planned_energy_after_a_replan_counts_from_where_the_replan_found_the_agent() 
     let end = e.snapshot().agents[1].energy_planned_end;
     assert!(end.is_some_and(|v| (v - 80.0).abs() < 1e-9), "{end:?}");
 }
+
+#[test]
+fn an_arrival_report_for_a_goto_taken_back_does_not_end_the_new_one() {
+    let (mut e, _) = running(vec![goto("rover1", [10.0, 50.0], 0.0, 50.0)]);
+    msg(&mut e, 5.0, "rover1", update([10.0, 45.0], None));
+    msg(&mut e, 5.0, "rover2", update([30.0, 0.0], None));
+    let asked = msg(
+        &mut e,
+        5.0,
+        "astronaut0",
+        update(
+            [0.0, 0.0],
+            help(
+                Some(HelpType::Competence(protocol::name("C").unwrap())),
+                false,
+            ),
+        ),
+    );
+    let request = plan_request(&asked).expect("a re-plan");
+    let replanned = e.handle(
+        5.1,
+        Input::Planned {
+            generation: request.generation,
+            result: Ok(plan(vec![goto("rover1", [40.0, 0.0], 0.0, 60.0)])),
+        },
+    );
+    assert!(
+        sends(&replanned)
+            .iter()
+            .any(|(a, m)| a == "rover1" && matches!(m, ToAgent::Goto { x, .. } if *x == 40.0))
+    );
+    // rover1 reached the old goal before it heard of the new one.
+    let stale = msg(
+        &mut e,
+        5.2,
+        "rover1",
+        ToExecutive::Arrived { x: 10.0, y: 50.0 },
+    );
+    assert!(
+        !events(&stale)
+            .iter()
+            .any(|ev| matches!(ev, ExecEvent::Arrived { .. })),
+        "the stale report ends nothing"
+    );
+    assert!(e.snapshot().agents[1].current.is_some());
+    let real = msg(
+        &mut e,
+        30.0,
+        "rover1",
+        ToExecutive::Arrived { x: 40.0, y: 0.0 },
+    );
+    assert!(
+        events(&real)
+            .iter()
+            .any(|ev| matches!(ev, ExecEvent::Arrived { agent, .. } if agent == "rover1"))
+    );
+}
