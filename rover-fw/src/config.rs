@@ -9,7 +9,10 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::drivers::counter::{Am9513Config, CounterId, EncoderConfig, WHEELS};
+use crate::drivers::counter::{
+    Am9513, Am9513Config, CounterError, CounterId, DEFAULT_MAX_COUNTS_PER_SAMPLE, EncoderConfig,
+    EncoderWheels, PortIo, WHEELS,
+};
 use crate::drivers::gx1::{FACTORY_BAUD, FAST_BAUD, Gx1Config};
 use crate::drivers::sv203::{
     BoardId, DriveCalibration, SchedulerConfig, ServoAddress, ServoId, SteeringCalibration,
@@ -210,6 +213,9 @@ pub struct ImuConfig {
     pub yaw_sign: f64,
     /// Command streamed in continuous mode (0x31: Euler, acceleration, rate).
     pub stream_command: u8,
+    /// A read gives up after this many longest replies' worth of bytes without
+    /// its frame (noise or another device on the line), 1-1000.
+    pub max_frames_per_read: u32,
 }
 
 impl Default for ImuConfig {
@@ -224,6 +230,7 @@ impl Default for ImuConfig {
             tick_ms: 6.5536,
             yaw_sign: -1.0,
             stream_command: crate::drivers::gx1::cmd::EULER_ACCEL_RATE,
+            max_frames_per_read: Gx1Config::default().max_frames_per_read,
         }
     }
 }
@@ -256,6 +263,10 @@ pub struct CounterConfig {
     pub metres_per_count: f64,
     /// Socket backend: how long one port access may take, ms.
     pub timeout_ms: u32,
+    /// Largest count difference one read accepts per wheel; a larger one is
+    /// taken for a board reset and dropped. Raise it for a slower localisation
+    /// rate or a faster rover.
+    pub max_counts_per_sample: u16,
 }
 
 impl Default for CounterConfig {
@@ -268,6 +279,7 @@ impl Default for CounterConfig {
             wheels: [1, 2, 3, 4, 5, 6],
             metres_per_count: 0.001_866,
             timeout_ms: 200,
+            max_counts_per_sample: DEFAULT_MAX_COUNTS_PER_SAMPLE,
         }
     }
 }
@@ -566,7 +578,14 @@ impl ImuConfig {
                 format!("0x{:02x} is not a data command", self.stream_command),
             ));
         }
-        Ok(())
+        // Below one frame no reply could ever be read; far above, noise would hold
+        // a read for seconds past the reply timeout.
+        check_range(
+            "imu.max_frames_per_read",
+            f64::from(self.max_frames_per_read),
+            1.0,
+            1000.0,
+        )
     }
 
     /// The driver's settings.
@@ -575,6 +594,7 @@ impl ImuConfig {
             reply_timeout_us: self.reply_timeout_ms.saturating_mul(1000),
             bias_timeout_us: self.bias_timeout_ms.saturating_mul(1000),
             tick_s: self.tick_ms / 1000.0,
+            max_frames_per_read: self.max_frames_per_read,
             ..Gx1Config::default()
         }
     }
@@ -619,7 +639,27 @@ impl CounterConfig {
             f64::from(self.timeout_ms),
             1.0,
             10_000.0,
-        )
+        )?;
+        // Zero would drop every count a moving wheel gives.
+        if self.max_counts_per_sample == 0 {
+            return Err(invalid(
+                "counter.max_counts_per_sample",
+                format!(
+                    "must be at least 1 (default {DEFAULT_MAX_COUNTS_PER_SAMPLE}; 65535 accepts every difference)"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Sets up the wheel encoders on `board` with this config's counters, scale
+    /// and per-read limit.
+    pub fn encoder_wheels<P: PortIo>(
+        &self,
+        board: Am9513<P>,
+    ) -> Result<EncoderWheels<P>, CounterError<P::Error>> {
+        Ok(EncoderWheels::new(board, self.encoder_config())?
+            .with_max_counts_per_sample(self.max_counts_per_sample))
     }
 
     /// The board's settings.
@@ -699,6 +739,21 @@ mod tests {
             ),
             ("[counter]", "[counter]\nchips = 1", "counter.wheels[5]"),
             (
+                "[counter]",
+                "[counter]\nmax_counts_per_sample = 0",
+                "counter.max_counts_per_sample",
+            ),
+            (
+                "[imu]",
+                "[imu]\nmax_frames_per_read = 0",
+                "imu.max_frames_per_read",
+            ),
+            (
+                "[imu]",
+                "[imu]\nmax_frames_per_read = 1001",
+                "imu.max_frames_per_read",
+            ),
+            (
                 "[sv203]",
                 "[sv203.servos]\ncamera_tilt = [1, 9]\n[sv203]",
                 "sv203.servos.camera_tilt",
@@ -719,6 +774,31 @@ mod tests {
             let err = Config::parse(&text).unwrap_err().to_string();
             assert!(err.contains(key), "{to}: {err}");
         }
+    }
+
+    #[test]
+    fn the_driver_limits_from_the_config_reach_the_drivers() {
+        let text = SIM_TOML
+            .replacen("[imu]", "[imu]\nmax_frames_per_read = 3", 1)
+            .replacen("[counter]", "[counter]\nmax_counts_per_sample = 4000", 1);
+        let config = Config::parse(&text).unwrap();
+        assert_eq!(config.imu.driver_config().max_frames_per_read, 3);
+        let board = Am9513::new(
+            crate::drivers::mock::MockPorts::default(),
+            config.counter.board_config(),
+        );
+        let wheels = config.counter.encoder_wheels(board).unwrap();
+        assert_eq!(wheels.max_counts_per_sample(), 4000);
+        // Left out, they are the drivers' own defaults.
+        let defaults = Config::parse(SIM_TOML).unwrap();
+        assert_eq!(
+            defaults.imu.driver_config().max_frames_per_read,
+            Gx1Config::default().max_frames_per_read
+        );
+        assert_eq!(
+            defaults.counter.max_counts_per_sample,
+            DEFAULT_MAX_COUNTS_PER_SAMPLE
+        );
     }
 
     #[test]

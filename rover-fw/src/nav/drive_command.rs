@@ -189,7 +189,9 @@ where
     crate::drivers::counter::CounterError<P::Error>: std::fmt::Display,
 {
     let board = Am9513::new(bus, config.counter.board_config());
-    let wheels = EncoderWheels::new(board, config.counter.encoder_config())
+    let wheels = config
+        .counter
+        .encoder_wheels(board)
         .map_err(|e| device_error("counter board", &config.counter.path, e))?;
     Ok(CounterOdometry::new(wheels))
 }
