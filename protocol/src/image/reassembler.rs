@@ -196,6 +196,30 @@ mod tests {
     }
 
     #[test]
+    fn refuses_a_well_formed_chunk_that_disagrees_with_the_image_s_layout() {
+        let data = image(2 * IMAGE_CHUNK_LEN);
+        let chunks: Vec<_> = split(1, &data).unwrap().collect();
+        let mut r = Reassembler::new(1 << 20, 1000, 4);
+        assert_eq!(r.accept(&chunks[0], 0), Ok(None));
+        // Each passes `check_chunk` on its own; only the image's first chunk says
+        // they cannot belong to it.
+        let shorter = split(1, &data[..IMAGE_CHUNK_LEN + 1])
+            .unwrap()
+            .nth(1)
+            .unwrap();
+        assert_eq!(check_chunk(&shorter), Ok(()));
+        assert_eq!(r.accept(&shorter, 0), Err(ChunkError::Inconsistent));
+        let longer = split(1, &image(3 * IMAGE_CHUNK_LEN))
+            .unwrap()
+            .nth(2)
+            .unwrap();
+        assert_eq!(check_chunk(&longer), Ok(()));
+        assert_eq!(r.accept(&longer, 0), Err(ChunkError::Inconsistent));
+        assert_eq!(r.stats().rejected_chunks, 2);
+        assert_eq!(r.accept(&chunks[1], 0), Ok(Some(data)));
+    }
+
+    #[test]
     fn forgets_an_incomplete_image_after_the_timeout() {
         let data = image(2 * IMAGE_CHUNK_LEN);
         let chunks: Vec<_> = split(1, &data).unwrap().collect();
