@@ -108,13 +108,15 @@ pub fn encode<M: Serialize>(
 /// Frames a raw body: appends the CRC to `buf[..len]` and writes the COBS-encoded
 /// frame with its delimiter to `out`. `buf` needs [`CRC_LEN`] bytes of room after the
 /// body. Encoders use it after serialising; fuzzers use it to reach past the CRC.
+///
+/// Fails with [`EncodeError::TooLong`] when `len` plus the CRC does not fit `buf`, and
+/// with [`EncodeError::BufferTooSmall`] when the frame does not fit `out`.
 pub fn seal(buf: &mut [u8], len: usize, out: &mut [u8]) -> Result<usize, EncodeError> {
-    let crc = CRC32.checksum(&buf[..len]).to_le_bytes();
-    buf.get_mut(len..len + CRC_LEN)
-        .ok_or(EncodeError::TooLong)?
-        .copy_from_slice(&crc);
-    let n =
-        cobs::try_encode(&buf[..len + CRC_LEN], out).map_err(|_| EncodeError::BufferTooSmall)?;
+    let sealed_len = len.checked_add(CRC_LEN).ok_or(EncodeError::TooLong)?;
+    let sealed = buf.get_mut(..sealed_len).ok_or(EncodeError::TooLong)?;
+    let (body, crc) = sealed.split_at_mut(len);
+    crc.copy_from_slice(&CRC32.checksum(body).to_le_bytes());
+    let n = cobs::try_encode(sealed, out).map_err(|_| EncodeError::BufferTooSmall)?;
     let end = out.get_mut(n).ok_or(EncodeError::BufferTooSmall)?;
     *end = DELIMITER;
     Ok(n + 1)

@@ -363,3 +363,35 @@ fn text_encoding_refuses_values_the_framing_cannot_carry() {
         Err(frame::EncodeError::BadField)
     );
 }
+
+proptest! {
+    /// `seal` is how fuzzers and encoders frame a body they built themselves: a length
+    /// that overruns the buffer is the caller's mistake, answered with an error.
+    #[test]
+    fn sealing_a_body_longer_than_its_buffer_is_refused_not_a_panic(
+        room in 0usize..64,
+        over in prop_oneof![1usize..64, Just(usize::MAX - 64)],
+    ) {
+        let mut buf = vec![0x11u8; room];
+        let mut out = [0u8; frame::MAX_FRAME];
+        // Fits the buffer, but leaves no room for the CRC.
+        let len = room.saturating_sub(frame::CRC_LEN) + 1;
+        prop_assert_eq!(frame::seal(&mut buf, len, &mut out), Err(frame::EncodeError::TooLong));
+        prop_assert_eq!(
+            frame::seal(&mut buf, room + over, &mut out),
+            Err(frame::EncodeError::TooLong)
+        );
+    }
+}
+
+#[test]
+fn sealing_a_body_that_fits_frames_it_for_the_decoder() {
+    let envelope = Envelope::new(name("rover1").unwrap(), 3, ToAgent::Stop);
+    let mut buf = [0u8; frame::MAX_BODY];
+    let len = postcard::to_slice(&envelope, &mut buf).unwrap().len();
+    let mut out = [0u8; frame::MAX_FRAME];
+    let n = frame::seal(&mut buf[..len + frame::CRC_LEN], len, &mut out).unwrap();
+    let mut want = [0u8; frame::MAX_FRAME];
+    let m = frame::encode(&envelope, None, &mut want).unwrap();
+    assert_eq!(out[..n], want[..m]);
+}
