@@ -133,27 +133,45 @@ impl<D: LineDevice> SerialServer<D> {
             .into_iter()
             .flatten()
             .fold(now + IDLE_WAKE, Duration::min);
-            let wait = wake.saturating_sub(now);
-            let readable = match &self.pty {
-                Some(pty) if self.rx.len() < RX_BUFFER_LIMIT => {
-                    let ms = wait.as_micros().div_ceil(1000).min(u128::from(u16::MAX)) as u16;
-                    let mut fds = [PollFd::new(pty.master.as_fd(), PollFlags::POLLIN)];
-                    matches!(poll(&mut fds, PollTimeout::from(ms)), Ok(n) if n > 0)
-                }
-                _ => {
-                    std::thread::sleep(wait);
-                    false
-                }
-            };
+            let readable = self.wait_for_host(wake.saturating_sub(now));
             // Readable but nothing read (a hangup or error condition): do not spin.
             if readable && self.read_host(&mut buf) == 0 {
                 std::thread::sleep(Duration::from_millis(1));
+            }
+            if let Some(pty) = &mut self.pty {
+                pty.follow_hosts();
             }
             let now = self.shared.now();
             self.deliver(now);
             self.write_due(now);
         }
         remove_if_present(&self.link);
+    }
+
+    /// Sleeps up to `wait`, waking early when the host writes (unless the receive
+    /// buffer is full) or opens or closes the port; returns whether the master is
+    /// readable.
+    fn wait_for_host(&self, wait: Duration) -> bool {
+        let Some(pty) = &self.pty else {
+            std::thread::sleep(wait);
+            return false;
+        };
+        let listen = self.rx.len() < RX_BUFFER_LIMIT;
+        let master_events = if listen {
+            PollFlags::POLLIN
+        } else {
+            PollFlags::empty()
+        };
+        let mut fds = vec![PollFd::new(pty.master.as_fd(), master_events)];
+        fds.extend(
+            pty.host_watch_fd()
+                .map(|fd| PollFd::new(fd, PollFlags::POLLIN)),
+        );
+        let ms = wait.as_micros().div_ceil(1000).min(u128::from(u16::MAX)) as u16;
+        if poll(&mut fds, PollTimeout::from(ms)).is_err() {
+            return false;
+        }
+        listen && fds[0].revents().is_some_and(|r| !r.is_empty())
     }
 
     fn follow_plug_state(&mut self) {
@@ -243,6 +261,11 @@ impl<D: LineDevice> SerialServer<D> {
         };
         let due = self.tx.iter().take_while(|t| t.1 <= now).count();
         if due == 0 {
+            return;
+        }
+        if !pty.host_open() {
+            // Nobody has the port open: the bytes leave the device and are lost.
+            self.tx.drain(..due);
             return;
         }
         let host = if self.enforce_host_baud {

@@ -214,3 +214,41 @@ fn a_servo_event_cursor_returns_only_the_changes_since_the_last_call() {
     assert_eq!(sim.servo_events().len(), 3);
     assert_eq!(sim.servo_events_dropped(), 0);
 }
+
+/// The timer ticks of the first 0x31 frame in `bytes` whose checksum holds, hunting
+/// for the header byte as a driver does after opening mid-stream.
+fn first_0x31_ticks(bytes: &[u8]) -> Option<u16> {
+    bytes.windows(23).find_map(|f| {
+        let words: Vec<u16> = f[1..21]
+            .chunks(2)
+            .map(|w| u16::from_be_bytes([w[0], w[1]]))
+            .collect();
+        (f[0] == 0x31 && checksum(0x31, &words).to_be_bytes() == [f[21], f[22]]).then(|| words[9])
+    })
+}
+
+#[test]
+fn a_gx1_port_reopened_after_a_second_reads_fresh_frames_not_what_was_sent_while_closed() {
+    /// 3DM-GX1 timer tick (devices.md §2).
+    const TICK_S: f64 = 0.0065536;
+    let sim = start("gx1-reopen", World::default());
+    let mut port = open(&sim.paths().gx1, 38400);
+    port.write_all(&[0x10, 0, 0x31])
+        .expect("start continuous 0x31");
+    let streaming = read_for(port.as_mut(), 7 + 23 * 10, Duration::from_secs(2));
+    assert_eq!(streaming.len(), 7 + 23 * 10, "the unit streams");
+    // The firmware stops reading and closes the port (a restart); the unit streams on.
+    drop(port);
+    std::thread::sleep(Duration::from_secs(1));
+    let mut port = open(&sim.paths().gx1, 38400);
+    let first = read_for(port.as_mut(), 23 * 3, Duration::from_secs(2));
+    let now_ticks = (sim.truth().t_s / TICK_S) as u64 as u16;
+    let ticks = first_0x31_ticks(&first).expect("a whole 0x31 frame after reopening");
+    // Signed, so a frame stamped a step after the physics clock reads as fresh too.
+    let age_ticks = now_ticks.wrapping_sub(ticks) as i16;
+    assert!(
+        age_ticks.abs() <= 15,
+        "the first frame after reopening is {:.0} ms old",
+        f64::from(age_ticks) * TICK_S * 1000.0
+    );
+}
