@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use serde::Serialize;
 
+use super::ackermann::WHEEL_COUNT;
 use super::clock::Clock;
 use super::config::NavConfig;
 use super::goal::{GoalMode, Plan};
@@ -256,6 +257,25 @@ pub struct DriveReport {
     pub believed: ReportPose,
     /// Where the simulator says it is (`null` without a simulator).
     pub truth: Option<ReportPose>,
+    /// Wheels dead reckoning was leaving out at the end (their encoders
+    /// disagreed with the others), order FL ML RL FR MR RR.
+    pub excluded_wheels: [bool; WHEEL_COUNT],
+    /// Localisation steps each wheel was left out over the drive, same order.
+    pub exclusion_counts: [u64; WHEEL_COUNT],
+}
+
+impl DriveReport {
+    /// The report of a finished drive; `truth` is the simulator's pose, in the
+    /// start frame like the believed one.
+    pub fn new(outcome: &DriveOutcome, truth: Option<Pose>) -> Self {
+        Self {
+            reached: outcome.reached,
+            believed: outcome.believed.into(),
+            truth: truth.map(Into::into),
+            excluded_wheels: outcome.status.excluded_wheels,
+            exclusion_counts: outcome.status.exclusion_counts,
+        }
+    }
 }
 
 /// The last line of a `rover-fw drive` that failed before driving (a bad
@@ -268,18 +288,22 @@ pub fn failure_line(error: &str) -> String {
         reached: bool,
         believed: Option<ReportPose>,
         truth: Option<ReportPose>,
+        excluded_wheels: Option<[bool; WHEEL_COUNT]>,
+        exclusion_counts: Option<[u64; WHEEL_COUNT]>,
         error: &'a str,
     }
     let report = FailureReport {
         reached: false,
         believed: None,
         truth: None,
+        excluded_wheels: None,
+        exclusion_counts: None,
         error,
     };
     // Plain fields and a string always serialise; the fallback keeps the
     // contract even so.
     serde_json::to_string(&report).unwrap_or_else(|_| {
-        r#"{"reached":false,"believed":null,"truth":null,"error":"unprintable error"}"#.to_owned()
+        r#"{"reached":false,"believed":null,"truth":null,"excluded_wheels":null,"exclusion_counts":null,"error":"unprintable error"}"#.to_owned()
     })
 }
 
@@ -304,6 +328,8 @@ mod tests {
             reached: true,
             believed: Pose::default().into(),
             truth: None,
+            excluded_wheels: [false; WHEEL_COUNT],
+            exclusion_counts: [0; WHEEL_COUNT],
         };
         let success = serde_json::to_value(report).expect("json");
         let keys = |v: &serde_json::Value| {
@@ -354,6 +380,8 @@ mod tests {
             reached: true,
             believed: believed.into(),
             truth: None,
+            excluded_wheels: [false; WHEEL_COUNT],
+            exclusion_counts: [0; WHEEL_COUNT],
         };
         let json = serde_json::to_value(report).expect("json");
         assert_eq!(json["truth"], serde_json::Value::Null);

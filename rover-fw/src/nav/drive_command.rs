@@ -111,11 +111,7 @@ pub fn run_drive(
                 .map_err(|err| tracing::warn!(%err, "no ground truth"))
                 .ok()
         });
-    let report = DriveReport {
-        reached: outcome.reached,
-        believed: outcome.believed.into(),
-        truth: truth.map(Into::into),
-    };
+    let report = DriveReport::new(&outcome, truth);
     Ok(DriveSummary { report, outcome })
 }
 

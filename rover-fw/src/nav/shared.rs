@@ -63,6 +63,8 @@ pub struct NavState {
     pub direction: f64,
     /// Wheels dead reckoning is currently leaving out, servo order.
     pub excluded_wheels: [bool; WHEEL_COUNT],
+    /// Localisation steps each wheel has been left out since start, servo order.
+    pub exclusion_counts: [u64; WHEEL_COUNT],
     /// Required waypoints reached in the current plan.
     pub reached_required: usize,
     /// Required waypoints in the current plan.
@@ -84,6 +86,7 @@ impl Default for NavState {
             curvature: Curvature::STRAIGHT,
             direction: 0.0,
             excluded_wheels: [false; WHEEL_COUNT],
+            exclusion_counts: [0; WHEEL_COUNT],
             reached_required: 0,
             required_total: 0,
             skipped: 0,
@@ -106,6 +109,11 @@ pub struct NavStatus {
     pub required_total: usize,
     /// Why the failsafe stopped the rover, if it did.
     pub failsafe: Option<String>,
+    /// Wheels dead reckoning is leaving out now because their encoders disagree
+    /// with the others (stuck, slipping, lifted), order FL ML RL FR MR RR.
+    pub excluded_wheels: [bool; WHEEL_COUNT],
+    /// Localisation steps each wheel has been left out since start, same order.
+    pub exclusion_counts: [u64; WHEEL_COUNT],
     /// Per-loop timing.
     pub loops: Vec<LoopStats>,
 }
@@ -187,6 +195,8 @@ impl Shared {
             reached_required: state.reached_required,
             required_total: state.required_total,
             failsafe: self.failsafe.reason(),
+            excluded_wheels: state.excluded_wheels,
+            exclusion_counts: state.exclusion_counts,
             loops,
         }
     }

@@ -3,7 +3,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use super::ackermann::{Ackermann, Curvature, WHEEL_COUNT};
+use super::ackermann::{Ackermann, Curvature, WHEEL_COUNT, Wheel};
 use super::config::NavConfig;
 use super::dead_reckoning::{DeadReckoning, OdometryInput};
 use super::encoder_stall::EncoderStall;
@@ -88,12 +88,14 @@ impl<I: ImuSource, O: WheelOdometry> NavLoop for LocalisationLoop<I, O> {
             curvature,
         };
         let step = self.reckoning.step(dt, heading.heading_rad, input);
-        {
+        let was_excluded = {
             let mut state = shared.state();
             state.pose = step.pose;
             state.odometer_m += step.distance_m;
-            state.excluded_wheels = step.excluded;
-        }
+            state.exclusion_counts = self.reckoning.exclusion_counts();
+            std::mem::replace(&mut state.excluded_wheels, step.excluded)
+        };
+        log_exclusion_changes(was_excluded, step.excluded);
         if let Some(stall) = self.stall.step(dt, direction != 0.0, step.distance_m) {
             // Every encoder reading zero looks like standing still, not like a
             // failed read: only the time spent driving without travel shows it.
@@ -105,6 +107,24 @@ impl<I: ImuSource, O: WheelOdometry> NavLoop for LocalisationLoop<I, O> {
             return Err("no wheel encoder is working while driving - check the counter board and its wiring".into());
         }
         Ok(())
+    }
+}
+
+/// Traces every wheel that dead reckoning starts or stops leaving out: a wheel
+/// that keeps coming and going is a loose encoder or a slipping tyre.
+fn log_exclusion_changes(before: [bool; WHEEL_COUNT], now: [bool; WHEEL_COUNT]) {
+    for ((wheel, was), is) in Wheel::ALL.iter().zip(before).zip(now) {
+        match (was, is) {
+            (false, true) => tracing::warn!(
+                ?wheel,
+                "dead reckoning: leaving the wheel out, its encoder disagrees with the others"
+            ),
+            (true, false) => tracing::info!(
+                ?wheel,
+                "dead reckoning: the wheel agrees with the others again and is used"
+            ),
+            _ => {}
+        }
     }
 }
 
@@ -451,5 +471,55 @@ mod tests {
         };
         assert!((odometer - 0.008).abs() < 1e-12, "odometer {odometer}");
         assert!((x - 0.008).abs() < 1e-12, "x {x}");
+    }
+
+    /// Collects what a closure traces, as text.
+    fn traced(f: impl FnOnce()) -> String {
+        #[derive(Clone, Default)]
+        struct Buffer(Arc<Mutex<Vec<u8>>>);
+        impl std::io::Write for Buffer {
+            fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+                self.0
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .extend_from_slice(bytes);
+                Ok(bytes.len())
+            }
+            fn flush(&mut self) -> std::io::Result<()> {
+                Ok(())
+            }
+        }
+        let buffer = Buffer::default();
+        let writer = buffer.clone();
+        let subscriber = tracing_subscriber::fmt()
+            .with_writer(move || writer.clone())
+            .with_ansi(false)
+            .finish();
+        tracing::subscriber::with_default(subscriber, f);
+        let bytes = buffer.0.lock().unwrap_or_else(|p| p.into_inner()).clone();
+        String::from_utf8_lossy(&bytes).into_owned()
+    }
+
+    #[test]
+    fn each_wheel_left_out_or_taken_back_is_traced_once() {
+        let none = [false; WHEEL_COUNT];
+        let mut middle_right = none;
+        middle_right[Wheel::MiddleRight.index()] = true;
+        let out = traced(|| log_exclusion_changes(none, middle_right));
+        assert!(
+            out.contains("MiddleRight") && out.contains("leaving the wheel out"),
+            "{out}"
+        );
+        assert_eq!(out.lines().count(), 1, "{out}");
+        let back = traced(|| log_exclusion_changes(middle_right, none));
+        assert!(
+            back.contains("MiddleRight") && back.contains("agrees with the others again"),
+            "{back}"
+        );
+        // No change, no line: a wheel left out for a whole drive is traced once.
+        assert_eq!(
+            traced(|| log_exclusion_changes(middle_right, middle_right)),
+            ""
+        );
     }
 }

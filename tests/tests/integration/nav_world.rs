@@ -14,10 +14,11 @@
 //! wheel, a wrong sign, a broken integration rule) fails them.
 
 use rover_fw::nav::config::LevelQuantiser;
+use rover_fw::nav::drive::DriveReport;
 use rover_fw::nav::goal::GoalMode;
 use rover_fw::nav::{NavConfig, Point};
 
-use crate::nav_world_harness::{drive_in_world, out_and_back, square};
+use crate::nav_world_harness::{drive_in, drive_in_world, out_and_back, square};
 
 /// Largest believed-vs-true final position error accepted, per metre travelled.
 const POSITION_ERROR_PER_METRE: f64 = 0.08;
@@ -108,4 +109,32 @@ fn every_loop_keeps_its_rate_and_reports_no_overruns_on_the_simulated_clock() {
         assert_eq!(stats.hardware_errors, 0, "{stats:?}");
         assert_eq!(stats.overruns, 0, "{stats:?}");
     }
+}
+
+#[test]
+fn a_stuck_wheel_encoder_shows_up_in_the_status_and_the_drive_report() {
+    let mut world = hal_sim::World::default();
+    // Middle right (wheel 5) gives no pulses: a stuck encoder.
+    world.encoders.dead = vec![5];
+    let run = drive_in(&world, &NavConfig::default(), &[Point::new(1.0, 0.0)], 6);
+    assert!(run.outcome.reached, "{:?}", run.outcome.failure);
+    let status = &run.outcome.status;
+    assert_eq!(
+        status.excluded_wheels,
+        [false, false, false, false, true, false]
+    );
+    let counts = status.exclusion_counts;
+    // Left out for most of the 20 Hz steps of a 1 m drive at 0.08 m/s.
+    assert!(counts[4] > 100, "{counts:?}");
+    assert!(
+        counts
+            .iter()
+            .enumerate()
+            .all(|(i, &n)| i == 4 || n < counts[4] / 10),
+        "{counts:?}"
+    );
+    let report = DriveReport::new(&run.outcome, None);
+    let json = serde_json::to_value(report).expect("report serialises");
+    assert_eq!(json["excluded_wheels"][4], serde_json::Value::Bool(true));
+    assert_eq!(json["exclusion_counts"][4].as_u64(), Some(counts[4]));
 }
