@@ -211,6 +211,8 @@ impl<D: LineDevice> SerialServer<D> {
         }
         for &b in &buf[..n] {
             // The byte's bits take one byte time on the wire after the previous one.
+            // Timed from this read, so a late wake-up delays it (the SV203's gap
+            // slack, `sv203.gap_slack_ms`, allows for that).
             let arrival = now.max(self.rx_last) + byte_time(baud);
             self.rx_last = arrival;
             if silent {

@@ -55,8 +55,12 @@ pub struct Sv203Output {
 pub struct Sv203Stats {
     /// Lines executed by at least one board.
     pub lines_accepted: u64,
-    /// Lines dropped because they began less than the minimum gap after the last one.
+    /// Lines dropped because they began less than the minimum gap, less the slack,
+    /// after the last one.
     pub dropped_too_fast: u64,
+    /// Lines accepted although they began less than the minimum gap after the last
+    /// one, within `sv203.gap_slack_ms` of it.
+    pub gap_near_misses: u64,
     /// Lines discarded because they were longer than the limit.
     pub dropped_too_long: u64,
     /// Lines with a character or command the boards do not know (executed up to it).
@@ -256,17 +260,19 @@ impl Sv203Pair {
         // The line's first start bit began one byte time before its stop bit arrived.
         let line_start = first_at.saturating_sub(Self::byte_time());
         let gap = Duration::from_secs_f64(self.cfg.min_line_gap_ms / 1000.0);
+        let slack = Duration::from_secs_f64(self.cfg.gap_slack_ms / 1000.0);
         let mut executed = false;
         let mut dropped = false;
+        let mut near_miss = false;
         let (tokens, clean) = tokenize(line);
         let mut replies = 0;
         for b in 0..2 {
-            let busy = self.boards[b]
-                .free_at
-                .is_some_and(|free| line_start < free + gap);
-            if busy {
-                dropped = true;
-                continue;
+            if let Some(free) = self.boards[b].free_at {
+                if line_start < (free + gap).saturating_sub(slack) {
+                    dropped = true;
+                    continue;
+                }
+                near_miss |= line_start < free + gap;
             }
             executed = true;
             replies += self.execute(b, &tokens, cr_at);
@@ -275,6 +281,9 @@ impl Sv203Pair {
             self.stats.dropped_too_fast += 1;
         } else if executed {
             self.stats.lines_accepted += 1;
+            if near_miss {
+                self.stats.gap_near_misses += 1;
+            }
             if !clean {
                 self.stats.parse_errors += 1;
             }

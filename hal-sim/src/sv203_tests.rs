@@ -155,6 +155,64 @@ fn a_line_starting_less_than_3_ms_after_the_last_is_dropped_and_counted() {
     assert_eq!(p.servo_position(1, 1), Some(30));
 }
 
+/// Sends `BD1SV1M10` from time zero, then `M20` starting `gap` after its CR arrived;
+/// returns where servo 1 ended up.
+fn second_line_after(p: &mut Sv203Pair, gap: Duration) -> Option<u8> {
+    let end = send(p, &["BD1SV1M10\r"], Duration::ZERO, Duration::ZERO);
+    // `send` puts the first stop bit one byte time after its start: the line's start.
+    let end = send(p, &["M20\r"], end + gap, Duration::ZERO);
+    p.poll(end + Duration::from_secs(1));
+    p.servo_position(1, 1)
+}
+
+#[test]
+fn a_line_late_by_the_emulators_own_delay_is_taken_and_counted_as_a_near_miss() {
+    // 0.3 ms short of the 3 ms gap: inside the default 0.5 ms slack.
+    let mut p = pair();
+    assert_eq!(
+        second_line_after(&mut p, Duration::from_micros(2_700)),
+        Some(20)
+    );
+    assert_eq!(p.stats().lines_accepted, 2);
+    assert_eq!(p.stats().gap_near_misses, 1);
+    assert_eq!(p.stats().dropped_too_fast, 0);
+}
+
+#[test]
+fn a_line_short_of_the_gap_by_more_than_the_slack_is_dropped() {
+    let mut p = pair();
+    assert_eq!(
+        second_line_after(&mut p, Duration::from_micros(2_400)),
+        Some(10)
+    );
+    assert_eq!(p.stats().dropped_too_fast, 1);
+    assert_eq!(p.stats().gap_near_misses, 0);
+}
+
+#[test]
+fn with_no_slack_a_line_a_fraction_of_a_ms_short_is_dropped() {
+    let mut p = Sv203Pair::new(Sv203Config {
+        gap_slack_ms: 0.0,
+        ..Sv203Config::default()
+    });
+    assert_eq!(
+        second_line_after(&mut p, Duration::from_micros(2_700)),
+        Some(10)
+    );
+    assert_eq!(p.stats().dropped_too_fast, 1);
+}
+
+#[test]
+fn a_line_after_the_full_gap_is_not_a_near_miss() {
+    let mut p = pair();
+    assert_eq!(
+        second_line_after(&mut p, Duration::from_millis(3)),
+        Some(20)
+    );
+    assert_eq!(p.stats().gap_near_misses, 0);
+    assert_eq!(p.stats().dropped_too_fast, 0);
+}
+
 #[test]
 fn back_to_back_lines_lose_every_other_line() {
     let mut p = pair();

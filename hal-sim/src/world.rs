@@ -261,6 +261,12 @@ pub struct Sv203Config {
     pub board_ids: [u8; 2],
     /// Idle time a board needs after a line before the next one, milliseconds.
     pub min_line_gap_ms: f64,
+    /// How far short of `min_line_gap_ms` a line may start and still be accepted,
+    /// milliseconds (0-3). The emulator times a byte from when it reads it off the
+    /// pty, so a scheduler delay on a loaded machine moves one line's end later and
+    /// shortens the gap before the next; a real board sees no such delay. Lines
+    /// accepted inside the slack are counted as near misses.
+    pub gap_slack_ms: f64,
     /// Longest accepted line, characters before the CR.
     pub max_line_chars: usize,
     /// Values the A/D channels 1-5 read, per board (0-255).
@@ -272,6 +278,7 @@ impl Default for Sv203Config {
         Self {
             board_ids: [1, 2],
             min_line_gap_ms: 3.0,
+            gap_slack_ms: 0.5,
             max_line_chars: 20,
             adc: [[200, 128, 0, 0, 0], [0, 0, 0, 0, 0]],
         }

@@ -195,6 +195,11 @@ impl World {
                 self.sv203.min_line_gap_ms,
                 Closed(0.0, 1000.0),
             ),
+            (
+                "sv203.gap_slack_ms",
+                self.sv203.gap_slack_ms,
+                Closed(0.0, 3.0),
+            ),
             ("camera.focal_px", c.focal_px, Positive(1e5)),
             ("camera.height_m", c.height_m, Closed(0.0, 100.0)),
             ("camera.forward_m", c.forward_m, Closed(-10.0, 10.0)),
@@ -312,6 +317,7 @@ mod tests {
             ("gx1", "partial_command_timeout_s"),
             ("gx1", "bias_capture_s"),
             ("sv203", "min_line_gap_ms"),
+            ("sv203", "gap_slack_ms"),
         ] {
             for value in ["inf", "1e300", "nan", "-1.0"] {
                 let err = error_of(&format!("[{section}]\n{key} = {value}\n"));
@@ -319,6 +325,14 @@ mod tests {
                 assert!(!err.contains('\n'), "{err}");
             }
         }
+    }
+
+    #[test]
+    fn a_gap_slack_beyond_the_3_ms_gap_is_refused_by_name() {
+        let err = error_of("[sv203]\ngap_slack_ms = 3.5\n");
+        assert!(err.contains("`sv203.gap_slack_ms`"), "{err}");
+        let w = World::from_toml_str("[sv203]\ngap_slack_ms = 3.0\n").expect("3 ms is allowed");
+        assert_eq!(w.sv203.gap_slack_ms, 3.0);
     }
 
     #[test]
@@ -392,6 +406,7 @@ mod tests {
                 "gx1.continuous_rate_hz" => &mut self.gx1.continuous_rate_hz,
                 "gx1.partial_command_timeout_s" => &mut self.gx1.partial_command_timeout_s,
                 "sv203.min_line_gap_ms" => &mut self.sv203.min_line_gap_ms,
+                "sv203.gap_slack_ms" => &mut self.sv203.gap_slack_ms,
                 "camera.focal_px" => &mut self.camera.focal_px,
                 "camera.height_m" => &mut self.camera.height_m,
                 "camera.forward_m" => &mut self.camera.forward_m,
