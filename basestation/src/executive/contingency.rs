@@ -162,7 +162,11 @@ impl Executive {
             let verdict = judge(&self.agents[i].progress, planned_end, threshold);
             let id = self.agents[i].spec.id.clone();
             match verdict {
-                Lateness::OnTime => self.agents[i].delay_s = 0.0,
+                Lateness::OnTime => {
+                    if self.agents[i].delay_s != 0.0 {
+                        self.set_delay(i, 0.0);
+                    }
+                }
                 Lateness::Shift(d) => {
                     if (d - self.agents[i].delay_s).abs() >= 5.0 {
                         self.event(ExecEvent::Late {
@@ -172,7 +176,7 @@ impl Executive {
                         });
                     }
                     if (d - self.agents[i].delay_s).abs() >= 5.0 || self.agents[i].delay_s == 0.0 {
-                        self.agents[i].delay_s = d;
+                        self.set_delay(i, d);
                     }
                 }
                 Lateness::Replan(d) => {

@@ -341,9 +341,18 @@ impl Executive {
 
     /// Sends the agent its planned steps, as an astronaut's screen lists them.
     pub(super) fn send_schedule(&mut self, i: usize) {
+        let shifts = self.step_shifts();
         let a = &self.agents[i];
         let mut actions = heapless::Vec::new();
-        for s in a.current.iter().map(|c| &c.step).chain(a.queue.iter()) {
+        // The step under way ends late by the predicted delay; later steps move by
+        // their shift.
+        let current = a.current.iter().map(|c| (&c.step, 0.0, a.delay_s));
+        let queued = a
+            .queue
+            .iter()
+            .zip(shifts.get(i).into_iter().flatten())
+            .map(|(st, sh)| (st, *sh, *sh));
+        for (s, start_shift, end_shift) in current.chain(queued) {
             let (kind, task, at) = match &s.kind {
                 StepKind::Goto { to } => (ActionKind::Goto, None, *to),
                 StepKind::Task { task, members } => (
@@ -367,8 +376,8 @@ impl Executive {
                 task,
                 x: at[0] as f32,
                 y: at[1] as f32,
-                start_s: s.planned_start_s as f32,
-                end_s: s.planned_end_s as f32,
+                start_s: (s.planned_start_s + start_shift) as f32,
+                end_s: (s.planned_end_s + end_shift) as f32,
             };
             if actions.push(entry).is_err() {
                 break;

@@ -17,6 +17,7 @@ pub mod energy;
 pub mod event;
 pub mod lateness;
 pub mod runner;
+pub mod shift;
 pub mod snapshot;
 pub mod state;
 

@@ -24,7 +24,7 @@ pub struct AgentView {
     pub energy_planned_end: Option<f64>,
     /// The step under way and when it started (mission s).
     pub current: Option<(Step, f64)>,
-    /// Steps to come, with planned times.
+    /// Steps to come, with planned times moved by the delays predicted now.
     pub queue: Vec<Step>,
     /// Predicted delay of the step under way, mission s; later steps shift by it.
     pub delay_s: f64,
@@ -60,10 +60,12 @@ pub struct Snapshot {
 impl Executive {
     /// The state now.
     pub fn snapshot(&self) -> Snapshot {
+        let shifts = self.step_shifts();
         let agents = self
             .agents
             .iter()
-            .map(|a| {
+            .enumerate()
+            .map(|(k, a)| {
                 // From where and with what energy the plan found the agent.
                 let basis = self
                     .plan_agents
@@ -80,7 +82,16 @@ impl Executive {
                     energy: a.energy,
                     energy_planned_end: planned_end,
                     current: a.current.as_ref().map(|c| (c.step.clone(), c.started_s)),
-                    queue: a.queue.iter().cloned().collect(),
+                    queue: a
+                        .queue
+                        .iter()
+                        .zip(shifts.get(k).into_iter().flatten())
+                        .map(|(st, sh)| Step {
+                            planned_start_s: st.planned_start_s + sh,
+                            planned_end_s: st.planned_end_s + sh,
+                            ..st.clone()
+                        })
+                        .collect(),
                     delay_s: a.delay_s,
                     help: a.help_open.as_ref().map(|(h, _)| format!("{h:?}")),
                     left: a.left,

@@ -941,3 +941,54 @@ fn an_arrival_report_for_a_goto_taken_back_does_not_end_the_new_one() {
             .any(|ev| matches!(ev, ExecEvent::Arrived { agent, .. } if agent == "rover1"))
     );
 }
+
+#[test]
+fn a_small_delay_moves_the_partners_schedule_instead_of_replanning() {
+    let (mut e, _) = running(vec![
+        goto("rover1", [10.0, 50.0], 0.0, 50.0),
+        goto("rover2", [10.0, 50.0], 0.0, 40.0),
+        work(&["rover1", "rover2"], "t1", 50.0, 52.0),
+    ]);
+    let start_of_t1 = |s: &Snapshot, agent: usize| {
+        s.agents[agent]
+            .queue
+            .iter()
+            .find(|st| matches!(st.kind, super::state::StepKind::Task { task: 1, .. }))
+            .map(|st| st.planned_start_s)
+            .expect("t1 is queued")
+    };
+    let before = e.snapshot();
+    let planned = start_of_t1(&before, 1);
+    assert_eq!(start_of_t1(&before, 2), planned);
+    // rover1 covers 0.8 m/s where 1 m/s was planned (about 12 s late over 50 m);
+    // rover2 1 m/s where 1.25 m/s was planned (about 10 s late).
+    let mut schedules_to_rover2 = 0;
+    for k in 1..=40 {
+        let t = 0.1 + f64::from(k) * 0.1;
+        msg(&mut e, t, "rover1", update([10.0, 0.8 * (t - 0.1)], None));
+        msg(&mut e, t, "rover2", update([10.0, t - 0.1], None));
+        msg(&mut e, t, "astronaut0", update([0.0, 0.0], None));
+        let tick = e.handle(t, Input::Tick);
+        assert!(
+            plan_request(&tick).is_none(),
+            "no re-plan for a small delay"
+        );
+        schedules_to_rover2 += tick
+            .iter()
+            .filter(|f| matches!(f, Effect::Send { agent, message: ToAgent::Schedule { .. } } if agent == "rover2"))
+            .count();
+    }
+    let after = e.snapshot();
+    let (d1, d2) = (after.agents[1].delay_s, after.agents[2].delay_s);
+    assert!(
+        (5.0..20.0).contains(&d1) && (5.0..20.0).contains(&d2) && d1 > d2,
+        "{d1} {d2}"
+    );
+    // The shared task waits for the later of the two, not for the sum of the delays.
+    assert!((start_of_t1(&after, 1) - planned - d1).abs() < 1e-6);
+    assert!((start_of_t1(&after, 2) - planned - d1).abs() < 1e-6);
+    assert!(
+        schedules_to_rover2 > 0,
+        "the partner is sent its moved schedule"
+    );
+}
