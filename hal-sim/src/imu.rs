@@ -116,7 +116,8 @@ impl ImuModel {
         ];
         let psi_m = k.heading + self.mag_error_rad(k.x, k.y);
         let bh = self.cfg.field_horizontal_gauss;
-        // The field points along world +x; in rover axes it turns by -heading.
+        // The field points along world +x (magnetic north by definition of the
+        // world frame); in rover axes it turns by -heading.
         let stab_mag = [
             bh * psi_m.cos(),
             -s * bh * psi_m.sin(),
@@ -183,6 +184,22 @@ mod tests {
     fn stabilised_yaw_is_minus_the_heading_outdoors() {
         let r = ImuModel::new(ImuConfig::default(), 1).reading(&turning(1.0));
         assert!((r.stab_euler_deg[2] + 1.0f64.to_degrees()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn facing_world_x_is_magnetic_north_and_facing_minus_y_reads_east_on_the_compass() {
+        let cfg = ImuConfig {
+            mag_noise_gauss: 0.0,
+            ..ImuConfig::default()
+        };
+        let north = ImuModel::new(cfg, 1).reading(&turning(0.0));
+        // The horizontal field lies along the rover's nose: yaw 0 is north.
+        assert!((north.stab_mag_gauss[0] - cfg.field_horizontal_gauss).abs() < 1e-12);
+        assert!(north.stab_mag_gauss[1].abs() < 1e-12);
+        assert!(north.stab_euler_deg[2].abs() < 1e-9);
+        // Turned clockwise a quarter turn (heading -pi/2, world -y): east, bearing +90.
+        let east = ImuModel::new(cfg, 1).reading(&turning(-std::f64::consts::FRAC_PI_2));
+        assert!((east.stab_euler_deg[2] - 90.0).abs() < 1e-9);
     }
 
     #[test]

@@ -12,8 +12,9 @@
 //!   serves them on raw pseudo-terminals (SV203, 3DM-GX1) and Unix sockets (counter
 //!   board port bus, control socket), paced at the real baud rates.
 //!
-//! Conventions: world frame x east / y north, heading counter-clockwise positive in
-//! radians, 0 along +x; rover frame x forward, y left. The IMU is mounted with its
+//! Conventions: world frame x magnetic north / y west / z up (the earth field points
+//! along +x, so IMU yaw 0 faces +x), heading counter-clockwise positive in radians,
+//! 0 along +x; rover frame x forward, y left. The IMU is mounted with its
 //! yaw axis reversed (`yaw_sign = -1`): the gyro z rate it reports is minus the
 //! rover's yaw rate and its yaw angle is minus the rover's heading.
 

@@ -66,9 +66,9 @@ impl Default for SerialConfig {
 #[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct StartPose {
-    /// East, metres.
+    /// Towards magnetic north (world +x), metres.
     pub x: f64,
-    /// North, metres.
+    /// Towards west (world +y), metres.
     pub y: f64,
     /// Heading, radians, counter-clockwise from +x.
     pub heading: f64,
@@ -195,7 +195,8 @@ pub struct ImuConfig {
     pub accel_noise_g: f64,
     /// Magnetometer noise, gauss standard deviation.
     pub mag_noise_gauss: f64,
-    /// Horizontal component of the earth field, gauss (points along world +x).
+    /// Horizontal component of the earth field, gauss. It points along world +x,
+    /// which makes +x magnetic north: IMU yaw 0 means the rover faces +x.
     pub field_horizontal_gauss: f64,
     /// Vertical (downward) component of the earth field, gauss.
     pub field_down_gauss: f64,
