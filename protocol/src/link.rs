@@ -41,11 +41,20 @@ pub struct Received<M> {
 
 /// Why a link operation failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum LinkError<E> {
     /// The transport failed.
     Transport(E),
     /// The message could not be encoded.
     Encode(EncodeError),
+    /// The transport's `recv` reported more bytes than the buffer it was handed: a bug
+    /// in the transport, whose bytes cannot be trusted.
+    RecvOverrun {
+        /// Bytes the transport said it wrote.
+        reported: usize,
+        /// Size of the buffer it was given.
+        capacity: usize,
+    },
 }
 
 impl<E: core::fmt::Display> core::fmt::Display for LinkError<E> {
@@ -53,6 +62,11 @@ impl<E: core::fmt::Display> core::fmt::Display for LinkError<E> {
         match self {
             Self::Transport(e) => write!(f, "link transport failed: {e}"),
             Self::Encode(e) => write!(f, "cannot encode message: {e}"),
+            Self::RecvOverrun { reported, capacity } => write!(
+                f,
+                "link transport reported {reported} bytes received into a {capacity}-byte \
+                 buffer - its recv implementation is broken"
+            ),
         }
     }
 }
@@ -147,34 +161,53 @@ where
 
     /// Returns the next message that has arrived whole, or `None` when there is none
     /// yet. Bad frames are dropped and counted in [`Link::stats`].
+    ///
+    /// A transport that reports more bytes than the buffer it was given is broken;
+    /// that is [`LinkError::RecvOverrun`], and those bytes are discarded.
     pub fn poll(&mut self) -> Result<Option<Received<In>>, LinkError<T::Error>> {
         loop {
             while self.inbox_pos < self.inbox_len {
                 let byte = self.inbox[self.inbox_pos];
                 self.inbox_pos += 1;
-                let received = match &mut self.decoder {
-                    Decoder::Binary(d) => d.push(byte).map(|e| Received {
-                        origin: Some((e.sender, e.seq)),
-                        message: e.message,
-                    }),
-                    Decoder::Text(d) => d.push(byte).map(|message| Received {
-                        origin: None,
-                        message,
-                    }),
-                };
-                if received.is_some() {
-                    return Ok(received);
+                if let Some(received) = self.decode(byte) {
+                    return Ok(Some(received));
                 }
             }
-            let n = self
-                .transport
-                .recv(&mut self.inbox)
-                .map_err(LinkError::Transport)?;
-            self.inbox_pos = 0;
-            self.inbox_len = n;
-            if n == 0 {
+            if !self.refill()? {
                 return Ok(None);
             }
+        }
+    }
+
+    /// Reads the next bytes from the transport into the inbox; false when none came.
+    fn refill(&mut self) -> Result<bool, LinkError<T::Error>> {
+        self.inbox_pos = 0;
+        self.inbox_len = 0;
+        let n = self
+            .transport
+            .recv(&mut self.inbox)
+            .map_err(LinkError::Transport)?;
+        if n > self.inbox.len() {
+            return Err(LinkError::RecvOverrun {
+                reported: n,
+                capacity: self.inbox.len(),
+            });
+        }
+        self.inbox_len = n;
+        Ok(n > 0)
+    }
+
+    /// Feeds one received byte to the framing's decoder.
+    fn decode(&mut self, byte: u8) -> Option<Received<In>> {
+        match &mut self.decoder {
+            Decoder::Binary(d) => d.push(byte).map(|e| Received {
+                origin: Some((e.sender, e.seq)),
+                message: e.message,
+            }),
+            Decoder::Text(d) => d.push(byte).map(|message| Received {
+                origin: None,
+                message,
+            }),
         }
     }
 

@@ -154,3 +154,32 @@ fn a_dropped_peer_is_reported_not_hung_on() {
         Err(LinkError::Transport(_))
     ));
 }
+
+/// A broken transport: fills the buffer and claims one byte more.
+struct Overreporting;
+
+impl Transport for Overreporting {
+    type Error = core::convert::Infallible;
+
+    fn send_frame(&mut self, _: &[u8]) -> Result<(), Self::Error> {
+        Ok(())
+    }
+
+    fn recv(&mut self, buf: &mut [u8]) -> Result<usize, Self::Error> {
+        buf.fill(0x55);
+        Ok(buf.len() + 1)
+    }
+}
+
+#[test]
+fn a_transport_that_reports_more_bytes_than_its_buffer_is_an_error_not_a_panic() {
+    let mut exec: ExecutiveLink<_> = Link::binary(Overreporting, n("basestation"), None, None);
+    let err = exec.poll().unwrap_err();
+    assert!(
+        matches!(err, LinkError::RecvOverrun { reported, capacity } if reported == capacity + 1),
+        "{err:?}"
+    );
+    // The bytes it claimed were never decoded, and the link can be polled again.
+    assert!(matches!(exec.poll(), Err(LinkError::RecvOverrun { .. })));
+    assert_eq!(exec.stats().total(), 0);
+}
