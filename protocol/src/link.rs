@@ -20,6 +20,11 @@ const OUT_BUF: usize = if MAX_FRAME > MAX_TEXT_FRAME {
 } else {
     MAX_TEXT_FRAME
 };
+/// Most received bytes one [`Link::poll`] call decodes: the longest frame of either
+/// framing twice over, so a whole frame behind a frame's worth of garbage still comes
+/// out of one call, while a 57600-baud radio (about 6 kB/s) needs only a few calls a
+/// second to keep up.
+pub const POLL_BUDGET: usize = 2 * OUT_BUF;
 
 /// Which framing a link speaks (chosen per agent in the mission configuration).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -162,21 +167,28 @@ where
     /// Returns the next message that has arrived whole, or `None` when there is none
     /// yet. Bad frames are dropped and counted in [`Link::stats`].
     ///
-    /// A transport that reports more bytes than the buffer it was given is broken;
-    /// that is [`LinkError::RecvOverrun`], and those bytes are discarded.
+    /// One call decodes at most [`POLL_BUDGET`] received bytes, so a peer that streams
+    /// without pause (or sends nothing but garbage) cannot keep the caller inside
+    /// `poll`: `None` then means "nothing whole yet", and the rest is decoded by the
+    /// next calls. A transport that reports more bytes than the buffer it was given is
+    /// broken; that is [`LinkError::RecvOverrun`], and those bytes are discarded.
     pub fn poll(&mut self) -> Result<Option<Received<In>>, LinkError<T::Error>> {
-        loop {
-            while self.inbox_pos < self.inbox_len {
+        let mut budget = POLL_BUDGET;
+        while budget > 0 {
+            if self.inbox_pos == self.inbox_len && !self.refill()? {
+                return Ok(None);
+            }
+            let end = self.inbox_len.min(self.inbox_pos + budget);
+            while self.inbox_pos < end {
                 let byte = self.inbox[self.inbox_pos];
                 self.inbox_pos += 1;
+                budget -= 1;
                 if let Some(received) = self.decode(byte) {
                     return Ok(Some(received));
                 }
             }
-            if !self.refill()? {
-                return Ok(None);
-            }
         }
+        Ok(None)
     }
 
     /// Reads the next bytes from the transport into the inbox; false when none came.

@@ -1,7 +1,7 @@
 //! Whole exchanges between an executive and an agent over the in-memory transport.
 
 use protocol::image::{Reassembler, split};
-use protocol::link::LinkError;
+use protocol::link::{LinkError, POLL_BUDGET};
 use protocol::transport::{Transport, memory_pair};
 use protocol::*;
 
@@ -182,4 +182,83 @@ fn a_transport_that_reports_more_bytes_than_its_buffer_is_an_error_not_a_panic()
     // The bytes it claimed were never decoded, and the link can be polled again.
     assert!(matches!(exec.poll(), Err(LinkError::RecvOverrun { .. })));
     assert_eq!(exec.stats().total(), 0);
+}
+
+/// A peer that never pauses: `garbage` bytes without a delimiter, then whatever was
+/// queued behind them; counts what it handed out.
+struct Firehose {
+    garbage: usize,
+    then: Vec<u8>,
+    handed_out: usize,
+}
+
+impl Transport for Firehose {
+    type Error = core::convert::Infallible;
+
+    fn send_frame(&mut self, _: &[u8]) -> Result<(), Self::Error> {
+        Ok(())
+    }
+
+    fn recv(&mut self, buf: &mut [u8]) -> Result<usize, Self::Error> {
+        let mut n = 0;
+        for slot in buf.iter_mut() {
+            let at = self.handed_out + n;
+            let Some(byte) = (if at < self.garbage {
+                Some(0x55)
+            } else {
+                self.then.get(at - self.garbage).copied()
+            }) else {
+                break;
+            };
+            *slot = byte;
+            n += 1;
+        }
+        self.handed_out += n;
+        Ok(n)
+    }
+}
+
+impl Firehose {
+    /// `garbage` bytes, a delimiter that ends them, then a Hello from rover1.
+    fn before_a_hello(garbage: usize) -> Self {
+        let mut then = vec![protocol::frame::DELIMITER];
+        let mut out = [0u8; protocol::frame::MAX_FRAME];
+        let envelope = Envelope::new(n("rover1"), 0, hello());
+        let len = protocol::frame::encode(&envelope, None, &mut out).unwrap();
+        then.extend_from_slice(&out[..len]);
+        Self {
+            garbage,
+            then,
+            handed_out: 0,
+        }
+    }
+}
+
+#[test]
+fn one_poll_decodes_a_bounded_number_of_bytes_from_a_peer_that_never_pauses() {
+    let garbage = 100 * POLL_BUDGET;
+    let firehose = Firehose::before_a_hello(garbage);
+    let mut exec: ExecutiveLink<_> = Link::binary(firehose, n("basestation"), None, None);
+    assert_eq!(exec.poll().unwrap(), None);
+    // The link may hold bytes read but not yet decoded: less than one read's worth.
+    let read = exec.release().handed_out;
+    assert!(
+        (POLL_BUDGET..POLL_BUDGET + 64).contains(&read),
+        "read {read} bytes"
+    );
+
+    // Nothing is lost to the budget: polling on reaches the frame behind the garbage.
+    let firehose = Firehose::before_a_hello(garbage);
+    let mut exec: ExecutiveLink<_> = Link::binary(firehose, n("basestation"), None, None);
+    let mut polls = 0;
+    let got = loop {
+        polls += 1;
+        if let Some(r) = exec.poll().unwrap() {
+            break r;
+        }
+        assert!(polls < 1000, "the frame never came out");
+    };
+    assert_eq!(got.message, hello());
+    assert_eq!(polls, 101);
+    assert_eq!(exec.stats().count(DropReason::TooLong), 1);
 }
