@@ -35,6 +35,30 @@ fn run(pair: &mut Sv203Pair, lines: &[&str]) -> Sv203Output {
     pair.poll(end + Duration::from_secs(1))
 }
 
+/// devices.md §1: a command line is at most 20 characters before the CR.
+const SPEC_LINE_LIMIT: usize = 20;
+
+/// Known conflict between the shared vectors and devices.md: this vector line is 22
+/// characters (the spec's own multi-servo example behind a `BD1`), over the spec's
+/// 20, yet the vector expects all three servos to move. It alone is run with a limit
+/// that fits it; `multi_servo_vector_line_is_22_characters_and_the_spec_discards_it`
+/// checks what the spec says. Pinned by its exact text so that no other over-long
+/// vector line gets the same allowance.
+const SPEC_CONFLICT_LINE: &str = "BD1SV1M30SV2M104SV3M25\r";
+
+/// The boards to run a vector case on: the spec's line limit, except for a case that
+/// sends the pinned conflict line.
+fn config_for(lines: &[&str]) -> Sv203Config {
+    if lines.contains(&SPEC_CONFLICT_LINE) {
+        Sv203Config {
+            max_line_chars: SPEC_CONFLICT_LINE.trim_end_matches('\r').len(),
+            ..Sv203Config::default()
+        }
+    } else {
+        Sv203Config::default()
+    }
+}
+
 #[test]
 fn every_vector_case_gives_its_replies_and_positions() {
     let text =
@@ -43,6 +67,7 @@ fn every_vector_case_gives_its_replies_and_positions() {
     let cases = json["cases"].as_array().expect("cases array");
     assert!(cases.len() >= 10);
     let mut checked = 0;
+    let mut conflicts_seen = 0;
     for case in cases {
         let lines: Vec<&str> = case["send"]
             .as_array()
@@ -50,20 +75,21 @@ fn every_vector_case_gives_its_replies_and_positions() {
             .iter()
             .map(|l| l.as_str().expect("line"))
             .collect();
-        let over_long_but_expected = lines.iter().any(|l| l.trim_end_matches('\r').len() > 20)
-            && case
-                .get("why")
-                .is_none_or(|w| !w.as_str().unwrap_or("").contains("discarded"));
-        let cfg = if over_long_but_expected {
-            // This case contradicts the spec's 20-character limit: checked separately in
-            // `multi_servo_vector_line_is_22_characters_and_the_spec_discards_it`.
-            Sv203Config {
-                max_line_chars: 24,
-                ..Sv203Config::default()
-            }
-        } else {
-            Sv203Config::default()
-        };
+        let over_long: Vec<&str> = lines
+            .iter()
+            .copied()
+            .filter(|l| {
+                l.trim_end_matches('\r').len() > SPEC_LINE_LIMIT && *l != SPEC_CONFLICT_LINE
+            })
+            .collect();
+        let why = case.get("why").and_then(|w| w.as_str()).unwrap_or("");
+        assert!(
+            over_long.is_empty() || why.contains("discarded"),
+            "{over_long:?} is over the spec's {SPEC_LINE_LIMIT}-character limit, yet the case \
+             does not expect it discarded; only {SPEC_CONFLICT_LINE:?} is a known conflict"
+        );
+        conflicts_seen += lines.iter().filter(|l| **l == SPEC_CONFLICT_LINE).count();
+        let cfg = config_for(&lines);
         let mut p = Sv203Pair::new(cfg);
         let out = run(&mut p, &lines);
         let expected: String = case["replies"]
@@ -93,6 +119,28 @@ fn every_vector_case_gives_its_replies_and_positions() {
         checked += 1;
     }
     assert_eq!(checked, cases.len());
+    assert_eq!(
+        conflicts_seen, 1,
+        "the pinned conflict {SPEC_CONFLICT_LINE:?} should be in the vectors once: \
+         if they were fixed, remove the pin"
+    );
+}
+
+#[test]
+fn only_the_pinned_conflict_line_runs_past_the_20_character_limit() {
+    assert_eq!(
+        config_for(&["BD1\r", SPEC_CONFLICT_LINE]).max_line_chars,
+        22
+    );
+    // Any other line over the limit runs at the spec's limit, whatever the case says.
+    for other in ["BD1SV1M30SV2M104SV3M26\r", "BD1SV1M10SV2M20SV3M30SV4M40\r"] {
+        assert_eq!(
+            config_for(&[other]).max_line_chars,
+            SPEC_LINE_LIMIT,
+            "{other:?}"
+        );
+    }
+    assert_eq!(config_for(&["BD1SV3M85\r"]), Sv203Config::default());
 }
 
 #[test]
