@@ -8,7 +8,9 @@ use super::ackermann::Wheel;
 use super::clock::{Clock, ManualClock};
 use super::config::{LevelQuantiser, NavConfig};
 use super::dead_reckoning::all_wheels;
+use super::drive::{RunMode, drive_path};
 use super::goal::{GoalMode, Plan};
+use super::hardware::DriveCommand;
 use super::hardware::{HardwareError, ImuSource, WheelOdometry};
 use super::heading::{ImuSample, wrap_angle};
 use super::pose::{Point, Pose};
@@ -373,4 +375,41 @@ fn dithering_tracks_a_speed_between_levels_better_than_nearest_level_control() {
     let dither = speed_rms(LevelQuantiser::Dither, 0.05);
     assert!(dither < nearest, "dither {dither} vs nearest {nearest}");
     assert!(dither < 0.004, "dither {dither}");
+}
+
+#[test]
+fn the_final_pose_is_taken_after_the_stopped_wheels_have_run_down() {
+    let clock = Arc::new(ManualClock::new());
+    // The stop reaches the wheels a quarter of a second after it is sent: at
+    // 0.08 m/s the rover rolls on for 2 cm.
+    let plant_config = PlantConfig {
+        command_latency: Duration::from_millis(250),
+        ..PlantConfig::default()
+    };
+    let plant = Plant::new(plant_config, Arc::clone(&clock));
+    let outcome = drive_path(
+        &NavConfig::default(),
+        PlantImu(Arc::clone(&plant)),
+        PlantOdometry(Arc::clone(&plant)),
+        PlantActuator(Arc::clone(&plant)),
+        &[Point::new(1.0, 0.0)],
+        Arc::clone(&clock) as Arc<dyn Clock>,
+        RunMode::Lockstep,
+    )
+    .expect("drive runs");
+    assert!(outcome.reached, "{:?}", outcome.failure);
+    clock.advance(Duration::from_secs(2));
+    let mut plant = plant.lock().unwrap_or_else(|p| p.into_inner());
+    let truth = plant.truth_now();
+    assert_eq!(
+        plant.commands.last().map(|(_, c)| *c),
+        Some(DriveCommand::STOP)
+    );
+    // Within a few encoder counts (1.9 mm each) of where the rover came to rest.
+    let error = outcome.believed.position().distance_to(truth.position());
+    assert!(
+        error < 0.006,
+        "believed {:?} true {truth:?}: {error:.4} m",
+        outcome.believed
+    );
 }

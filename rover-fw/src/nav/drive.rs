@@ -48,6 +48,12 @@ pub enum DriveError {
     Calibration(HardwareError),
 }
 
+/// How long localisation keeps running after the wheels were stopped at the
+/// end of a drive, before the final pose is taken: the stop needs the servo line
+/// (about 60 ms for ten servos at 9600 baud) and the servos' slew (about 70 ms
+/// from cruise), and the counters see the wheels run down only after that.
+pub const STOP_SETTLE: Duration = Duration::from_millis(400);
+
 /// Farthest a waypoint may be from the start, metres: far beyond what dead
 /// reckoning can reach with useful accuracy, and it keeps time limits finite.
 pub const MAX_WAYPOINT_DISTANCE_M: f64 = 1000.0;
@@ -187,26 +193,40 @@ where
     let done = |shared: &Shared, now: Duration| {
         now > limit || shared.state().mode == GoalMode::Arrived || shared.failsafe().is_triggered()
     };
+    // The end of the path, a timeout or a failure: in every case the wheels stop
+    // first, and the loops run on for STOP_SETTLE so that localisation counts
+    // what the wheels still roll; only then are the poses taken.
+    let mut halted_at = None;
+    let finished = move |shared: &Shared, now: Duration| match halted_at {
+        None => {
+            if done(shared, now) {
+                shared.failsafe().halt();
+                halted_at = Some(now);
+            }
+            false
+        }
+        Some(at) => now >= at + STOP_SETTLE,
+    };
     match mode {
         RunMode::Threads => {
+            let mut finished = finished;
             let stop_clock = Arc::clone(&clock);
             stack.loops.run_threaded(
                 clock,
                 Arc::clone(&shared),
                 Duration::from_millis(20),
-                move |s| done(s, stop_clock.now()),
+                move |s| finished(s, stop_clock.now()),
             );
         }
         RunMode::Lockstep => {
             let mut loops = stack.loops;
-            loops.run_lockstep(clock.as_ref(), &shared, done);
+            loops.run_lockstep(clock.as_ref(), &shared, finished);
         }
     }
-    // The end of the path, a timeout or a failure: in every case the wheels stop.
+    shared.failsafe().stop_now();
     let status = shared.status();
     let reached = status.mode == GoalMode::Arrived && status.failsafe.is_none();
     let failure = (!reached).then(|| failure_reason(&status, &shared));
-    shared.failsafe().stop_now();
     Ok(DriveOutcome {
         reached,
         failure,

@@ -219,6 +219,7 @@ pub struct Failsafe {
     actuator: Arc<Mutex<dyn StopWheels>>,
     reason: Mutex<Option<String>>,
     triggered: AtomicBool,
+    halted: AtomicBool,
 }
 
 impl Failsafe {
@@ -228,6 +229,7 @@ impl Failsafe {
             actuator,
             reason: Mutex::new(None),
             triggered: AtomicBool::new(false),
+            halted: AtomicBool::new(false),
         }
     }
 
@@ -252,6 +254,25 @@ impl Failsafe {
         if let Err(err) = actuator.stop_wheels() {
             tracing::error!(%err, "failsafe: the stop command itself failed");
         }
+    }
+
+    /// Stops every wheel and keeps them stopped without marking a failure: the
+    /// end of a drive, while localisation still counts the wheels running down.
+    /// Latched before the stop, like [`Failsafe::trigger`], so a control cycle
+    /// under way cannot restart the wheels after it.
+    pub fn halt(&self) {
+        self.halted.store(true, Ordering::Release);
+        self.stop_now();
+    }
+
+    /// True once halted.
+    pub fn is_halted(&self) -> bool {
+        self.halted.load(Ordering::Acquire)
+    }
+
+    /// True once triggered or halted: no command but stop may reach the wheels.
+    pub fn holds_wheels(&self) -> bool {
+        self.is_triggered() || self.is_halted()
     }
 
     /// True once triggered.

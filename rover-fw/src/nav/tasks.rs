@@ -217,7 +217,7 @@ impl<A: DriveActuator> ControlLoop<A> {
             .actuator
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner());
-        if failsafe.is_triggered() && *command != DriveCommand::STOP {
+        if failsafe.holds_wheels() && *command != DriveCommand::STOP {
             tracing::debug!("control: failsafe latched, command dropped");
             return Ok(());
         }
@@ -286,7 +286,10 @@ impl<A: DriveActuator> NavLoop for ControlLoop<A> {
     }
 
     fn cycle(&mut self, dt_s: f64, shared: &Shared) -> Result<(), HardwareError> {
-        if shared.failsafe().is_triggered() {
+        if shared.failsafe().holds_wheels() {
+            // The wheels were stopped: dead reckoning counts what they still
+            // roll in the last commanded direction, and no stall is looked for.
+            shared.state().direction = 0.0;
             return Ok(());
         }
         let command = self.next_command(dt_s, shared);

@@ -23,6 +23,9 @@ pub struct PlantConfig {
     pub step_s: f64,
     /// Wheel whose encoder never counts, if any.
     pub stuck_encoder: Option<Wheel>,
+    /// Time from a command to the wheels following it (the servo line and the
+    /// servos' slew).
+    pub command_latency: Duration,
 }
 
 impl Default for PlantConfig {
@@ -32,6 +35,7 @@ impl Default for PlantConfig {
             gyro_noise_rps: 0.0,
             step_s: 0.005,
             stuck_encoder: None,
+            command_latency: Duration::ZERO,
         }
     }
 }
@@ -45,6 +49,8 @@ pub struct Plant {
     /// True pose.
     pub truth: Pose,
     command: DriveCommand,
+    /// Commands on their way to the wheels, with the time they take effect.
+    in_flight: std::collections::VecDeque<(Duration, DriveCommand)>,
     counts: [f64; WHEEL_COUNT],
     read_counts: [u64; WHEEL_COUNT],
     yaw_rate: f64,
@@ -63,6 +69,7 @@ impl Plant {
             t: Duration::ZERO,
             truth: Pose::default(),
             command: DriveCommand::STOP,
+            in_flight: std::collections::VecDeque::new(),
             counts: [0.0; WHEEL_COUNT],
             read_counts: [0; WHEEL_COUNT],
             yaw_rate: 0.0,
@@ -78,11 +85,24 @@ impl Plant {
         Curvature(t / (x + y * t))
     }
 
+    /// The true pose now.
+    pub fn truth_now(&mut self) -> Pose {
+        self.advance();
+        self.truth
+    }
+
     fn advance(&mut self) {
         let now = self.clock.now();
-        let curvature = self.curvature();
-        let ratios = self.ackermann.travel_ratios(curvature);
         while self.t < now {
+            while let Some(&(due, command)) = self.in_flight.front() {
+                if due > self.t {
+                    break;
+                }
+                self.command = command;
+                self.in_flight.pop_front();
+            }
+            let curvature = self.curvature();
+            let ratios = self.ackermann.travel_ratios(curvature);
             let dt = self.config.step_s.min((now - self.t).as_secs_f64());
             let rims: [f64; WHEEL_COUNT] =
                 std::array::from_fn(|i| f64::from(self.command.wheel_levels[i]) * 0.02);
@@ -157,8 +177,13 @@ impl DriveActuator for PlantActuator {
     fn apply(&mut self, command: &DriveCommand) -> Result<(), HardwareError> {
         let mut plant = lock(&self.0);
         plant.advance();
-        plant.command = *command;
         let t = plant.t;
+        if plant.config.command_latency.is_zero() {
+            plant.command = *command;
+        } else {
+            let due = t + plant.config.command_latency;
+            plant.in_flight.push_back((due, *command));
+        }
         plant.commands.push((t, *command));
         Ok(())
     }
