@@ -275,7 +275,8 @@ pub struct DriveReport {
     pub reached: bool,
     /// Where the rover believes it is.
     pub believed: ReportPose,
-    /// Where the simulator says it is (`null` without a simulator).
+    /// Where the simulator says it is (`null` without a simulator), in the same
+    /// frame as `believed`: from where the rover started, x along its start heading.
     pub truth: Option<ReportPose>,
     /// Wheels dead reckoning was leaving out at the end (their encoders
     /// disagreed with the others), order FL ML RL FR MR RR.

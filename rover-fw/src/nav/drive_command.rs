@@ -60,7 +60,8 @@ pub struct DriveSummary {
 }
 
 /// Opens the devices of `config`, drives through `goals` and reads the truth from
-/// `device_dir/control.sock` when a simulator serves one.
+/// `device_dir/control.sock` when a simulator serves one, at the start and the
+/// end, reporting the end relative to the start (the believed pose's frame).
 pub fn run_drive(
     config: &Config,
     device_dir: Option<&Path>,
@@ -71,6 +72,17 @@ pub fn run_drive(
     nav.heading.imu_yaw_sign = config.imu.yaw_sign;
     let actuator = open_servos(config)?;
     let imu = open_imu(config)?;
+    let control = device_dir
+        .map(|dir| dir.join("control.sock"))
+        .filter(|path| path.exists());
+    let read_truth = |path: &Path| {
+        query_truth(path, Duration::from_secs(2))
+            .map_err(|err| tracing::warn!(%err, "no ground truth"))
+            .ok()
+    };
+    // The simulator's truth is in its world frame; the believed pose is in the
+    // frame the rover starts in. Where it started converts one into the other.
+    let start_truth = control.as_deref().and_then(read_truth);
     let clock = Arc::new(SystemClock::new());
     let outcome = match config.counter.backend {
         CounterBackend::DevPort => {
@@ -103,14 +115,10 @@ pub fn run_drive(
             )?
         }
     };
-    let truth = device_dir
-        .map(|dir| dir.join("control.sock"))
-        .filter(|path| path.exists())
-        .and_then(|path| {
-            query_truth(&path, Duration::from_secs(2))
-                .map_err(|err| tracing::warn!(%err, "no ground truth"))
-                .ok()
-        });
+    let truth = start_truth.and_then(|start| {
+        let now = read_truth(control.as_deref()?)?;
+        Some(now.relative_to(start))
+    });
     let report = DriveReport::new(&outcome, truth);
     Ok(DriveSummary { report, outcome })
 }

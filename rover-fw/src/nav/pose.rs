@@ -47,6 +47,18 @@ impl Pose {
         let (sin, cos) = self.heading.sin_cos();
         (cos * dx + sin * dy, -sin * dx + cos * dy)
     }
+
+    /// This pose seen from `origin`: in the frame whose origin is `origin`'s
+    /// position and whose x axis is its heading (a world-frame pose from the
+    /// simulator, taken relative to where the rover started).
+    pub fn relative_to(self, origin: Pose) -> Pose {
+        let (x, y) = origin.to_local(self.position());
+        Pose {
+            x,
+            y,
+            heading: self.heading - origin.heading,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -63,5 +75,27 @@ mod tests {
         let (ahead, left) = pose.to_local(Point::new(0.0, 3.0));
         assert!((ahead - 2.0).abs() < 1e-12);
         assert!((left - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_world_pose_relative_to_the_start_is_in_the_start_frame() {
+        let start = Pose {
+            x: 5.0,
+            y: -2.0,
+            heading: std::f64::consts::FRAC_PI_2,
+        };
+        // One metre north of a start facing north, turned a quarter to the left.
+        let now = Pose {
+            x: 5.0,
+            y: -1.0,
+            heading: std::f64::consts::PI,
+        };
+        let seen = now.relative_to(start);
+        assert!(
+            (seen.x - 1.0).abs() < 1e-12 && seen.y.abs() < 1e-12,
+            "{seen:?}"
+        );
+        assert!((seen.heading - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+        assert_eq!(start.relative_to(start), Pose::default());
     }
 }

@@ -10,10 +10,10 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
-use hal_sim::{Device, Simulator, StartOptions, World};
+use hal_sim::{Device, Simulator, StartOptions, StartPose, World};
 use rover_fw::config::Config;
-use rover_fw::nav::Point;
 use rover_fw::nav::drive_command::run_drive;
+use rover_fw::nav::{Point, Pose};
 
 /// The example config for hal-sim, with the device paths relative to its directory.
 const SIM_CONFIG: &str = include_str!(concat!(
@@ -33,13 +33,17 @@ impl Drop for Rig {
 }
 
 fn start(name: &str) -> Rig {
+    start_in(name, World::default())
+}
+
+fn start_in(name: &str, world: World) -> Rig {
     static NEXT: AtomicU32 = AtomicU32::new(0);
     let n = NEXT.fetch_add(1, Ordering::Relaxed);
     let dir = std::env::temp_dir().join(format!("nav-drive-{}-{n}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("test directory can be created");
     let sim = Simulator::start(StartOptions {
         dir: dir.clone(),
-        world: World::default(),
+        world,
         seed: 5,
     })
     .expect("simulator starts");
@@ -128,4 +132,55 @@ fn an_imu_unplugged_mid_path_stops_the_rover_and_the_drive_fails_saying_why() {
     }
     let truth = rig.sim.truth();
     assert!(truth.x < 2.0, "the rover stopped early: {truth:?}");
+}
+
+#[test]
+fn the_truth_is_reported_in_the_start_frame_when_the_world_starts_elsewhere() {
+    let start = StartPose {
+        x: 3.0,
+        y: -2.0,
+        heading: 2.0,
+    };
+    let rig = start_in(
+        "offset-start",
+        World {
+            start,
+            ..World::default()
+        },
+    );
+    let summary =
+        run_drive(&config(&rig), Some(&rig.dir), &[Point::new(0.6, 0.2)]).expect("drive runs");
+    let report = summary.report;
+    assert!(report.reached, "{:?}", summary.outcome.failure);
+    let truth = report.truth.expect("the simulator serves the truth");
+    // The simulator's world-frame pose, seen from where the rover started.
+    let world = rig.sim.truth();
+    let origin = Pose {
+        x: start.x,
+        y: start.y,
+        heading: start.heading,
+    };
+    let expected = Pose {
+        x: world.x,
+        y: world.y,
+        heading: world.heading,
+    }
+    .relative_to(origin);
+    assert!(
+        (truth.x - expected.x).abs() < 0.02 && (truth.y - expected.y).abs() < 0.02,
+        "{truth:?} vs {expected:?}"
+    );
+    // Believed and true now compare like for like.
+    let error = (report.believed.x - truth.x).hypot(report.believed.y - truth.y);
+    assert!(
+        error < 0.05,
+        "believed {:?} true {truth:?}",
+        report.believed
+    );
+    let heading_error = (report.believed.heading - truth.heading).sin().abs();
+    assert!(
+        heading_error < 0.1,
+        "believed {:?} true {truth:?}",
+        report.believed
+    );
 }
