@@ -218,6 +218,13 @@ impl<M: TextMessage> TextDecoder<M> {
         self.hunting
     }
 
+    /// True while a header has been accepted and its data is still arriving: the next
+    /// bytes are taken as that frame's data, whatever they are (the framing has no
+    /// checksum to tell). An overlong frame being skipped does not count.
+    pub fn is_reading_data(&self) -> bool {
+        matches!(self.state, State::Data { .. })
+    }
+
     fn push_header(&mut self, byte: u8) -> Option<M> {
         // Capacity is HEADER_LEN and the header is parsed as soon as it is full.
         let _ = self.header.push(byte);

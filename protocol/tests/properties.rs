@@ -26,6 +26,26 @@ fn text_frame<M: text::TextMessage>(m: &M) -> Vec<u8> {
     out[..n].to_vec()
 }
 
+/// Garbage that looks like text framing: random bytes, digit runs, newlines and
+/// headers (some overlong) followed by a little data.
+fn text_garbage() -> impl Strategy<Value = Vec<u8>> {
+    let piece = prop_oneof![
+        proptest::collection::vec(any::<u8>(), 0..40),
+        "[0-9 \\n]{0,12}".prop_map(String::into_bytes),
+        (
+            0usize..1500,
+            0u8..8,
+            proptest::collection::vec(any::<u8>(), 0..24)
+        )
+            .prop_map(|(len, type_id, data)| {
+                let mut bytes = format!("{len:06} {type_id:02}\n").into_bytes();
+                bytes.extend(data);
+                bytes
+            }),
+    ];
+    proptest::collection::vec(piece, 0..6).prop_map(|pieces| pieces.concat())
+}
+
 /// Feeds `bytes` in pieces of the given sizes (cycled).
 fn feed_chunked<F: FnMut(&[u8])>(bytes: &[u8], sizes: &[usize], mut feed: F) {
     let mut at = 0;
@@ -128,24 +148,44 @@ proptest! {
         let mut d = FrameDecoder::<ToAgent>::new(Some(Verifier::new(key(), false)));
         let mut got = vec![];
         d.feed(&junk, |e| got.push(e.message));
+        // A frame does not start with a delimiter, so garbage not ended by one joins the
+        // good frame into one bad run: the stream resynchronises at the next 0x00 (spec,
+        // "Framing"). This delimiter stands for the end of the frame the garbage broke.
         d.feed(&[frame::DELIMITER], |e| got.push(e.message));
+        // Every run a delimiter ends is a frame or one counted drop; back-to-back
+        // delimiters end no run.
+        let runs = junk.split(|b| *b == frame::DELIMITER).filter(|r| !r.is_empty()).count();
         let garbage_frames = got.len();
+        let drops = d.stats().total();
+        prop_assert_eq!(garbage_frames as u64 + drops, runs as u64);
         d.feed(&binary_frame(m.clone(), None, 0), |e| got.push(e.message));
         prop_assert_eq!(got.last(), Some(&m));
         prop_assert_eq!(got.len(), garbage_frames + 1);
+        prop_assert_eq!(d.stats().total(), drops);
     }
 
     #[test]
-    fn text_decoder_drops_garbage_and_decodes_the_next_frame(junk in garbage(), m in to_executive()) {
+    fn text_decoder_drops_garbage_and_decodes_the_next_frame(junk in text_garbage(), m in to_executive()) {
         let mut d = TextDecoder::<ToExecutive>::new();
         let mut got = vec![];
         d.feed(&junk, |m| got.push(m));
-        // Garbage can only mislead the decoder until the next newline.
-        d.feed(b"\n", |m| got.push(m));
-        let before = got.len();
+        let garbage_messages = got.len();
+        // Garbage that ends inside a frame's data (its header promised more bytes than
+        // came) takes the good frame's first bytes as the rest of that data, and with
+        // no checksum they can parse as a message of their own. The decoder still
+        // resynchronises at the good header's newline, but it cannot know those bytes
+        // were not data, so only there does this test end the garbage with a newline.
+        if d.is_reading_data() {
+            d.feed(b"\n", |m| got.push(m));
+        }
         d.feed(&text_frame(&m), |m| got.push(m));
         prop_assert_eq!(got.last(), Some(&m));
-        prop_assert_eq!(got.len(), before + 1);
+        prop_assert_eq!(got.len(), garbage_messages + 1);
+        // Garbage that held no frame of its own is counted, by the time the good
+        // frame has pushed it out if not before.
+        if garbage_messages == 0 && !junk.is_empty() {
+            prop_assert!(d.stats().total() > 0, "garbage {:?} left no drop", junk);
+        }
     }
 
     #[test]
