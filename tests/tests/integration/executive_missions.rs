@@ -104,6 +104,25 @@ fn an_astronaut_leaving_the_plan_gets_no_more_work_and_the_others_finish() {
         .filter(|e| e.t_s > left_at)
         .any(|e| matches!(&e.event, ExecEvent::Dispatched { agent, .. } if agent == "astronaut0"));
     assert!(!later, "nothing is dispatched to an astronaut who left");
+    // The remaining agents finish what the last plan gave them, the astronaut's old
+    // tasks included.
+    let (applied_at, planned) = events
+        .iter()
+        .filter(|e| e.t_s >= left_at)
+        .filter_map(|e| match &e.event {
+            ExecEvent::PlanApplied { tasks, .. } => Some((e.t_s, *tasks)),
+            _ => None,
+        })
+        .last()
+        .unwrap_or_else(|| panic!("no plan after the departure: {events:#?}"));
+    let done_after = events
+        .iter()
+        .filter(|e| e.t_s >= applied_at && matches!(e.event, ExecEvent::TaskDone { .. }))
+        .count();
+    assert!(
+        done_after >= planned,
+        "{done_after} tasks done after the last plan of {planned}"
+    );
     assert!(summary.tasks_done > 0);
 }
 
