@@ -108,12 +108,12 @@ fn an_astronaut_leaving_the_plan_gets_no_more_work_and_the_others_finish() {
     // tasks included.
     let (applied_at, planned) = events
         .iter()
+        .rev()
         .filter(|e| e.t_s >= left_at)
-        .filter_map(|e| match &e.event {
+        .find_map(|e| match &e.event {
             ExecEvent::PlanApplied { tasks, .. } => Some((e.t_s, *tasks)),
             _ => None,
         })
-        .last()
         .unwrap_or_else(|| panic!("no plan after the departure: {events:#?}"));
     let done_after = events
         .iter()
