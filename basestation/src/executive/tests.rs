@@ -701,26 +701,7 @@ fn a_kept_goto_is_judged_late_from_the_replan_not_from_its_first_dispatch() {
     msg(&mut e, t, "astronaut0", update([0.0, 0.0], None));
     msg(&mut e, t, "rover2", update([30.0, 0.0], None));
     // An astronaut's tool request re-plans; the new plan keeps rover1's traverse.
-    let asked = msg(
-        &mut e,
-        t,
-        "astronaut0",
-        update(
-            [0.0, 0.0],
-            help(
-                Some(HelpType::Competence(protocol::name("C").unwrap())),
-                false,
-            ),
-        ),
-    );
-    let request = plan_request(&asked).expect("a re-plan");
-    e.handle(
-        t + 0.1,
-        Input::Planned {
-            generation: request.generation,
-            result: Ok(plan(vec![goto("rover1", [10.0, 50.0], 0.0, 30.0)])),
-        },
-    );
+    replan_after_tool_request(&mut e, t, vec![goto("rover1", [10.0, 50.0], 0.0, 30.0)]);
     let snap = e.snapshot();
     let (step, started) = snap.agents[1].current.clone().expect("still travelling");
     assert!(matches!(step.kind, super::state::StepKind::Goto { .. }));
@@ -860,26 +841,7 @@ fn planned_energy_after_a_replan_counts_from_where_the_replan_found_the_agent() 
     let (mut e, _) = running(vec![goto("rover1", [10.0, 50.0], 0.0, 50.0)]);
     msg(&mut e, 5.0, "rover1", update([10.0, 20.0], None));
     msg(&mut e, 5.0, "rover2", update([30.0, 0.0], None));
-    let asked = msg(
-        &mut e,
-        5.0,
-        "astronaut0",
-        update(
-            [0.0, 0.0],
-            help(
-                Some(HelpType::Competence(protocol::name("C").unwrap())),
-                false,
-            ),
-        ),
-    );
-    let request = plan_request(&asked).expect("a re-plan");
-    e.handle(
-        5.1,
-        Input::Planned {
-            generation: request.generation,
-            result: Ok(plan(vec![goto("rover1", [10.0, 30.0], 0.0, 10.0)])),
-        },
-    );
+    replan_after_tool_request(&mut e, 5.0, vec![goto("rover1", [10.0, 30.0], 0.0, 10.0)]);
     // Reported 90 at (10, 20); 10 m more at 1 per metre leaves 80.
     let end = e.snapshot().agents[1].energy_planned_end;
     assert!(end.is_some_and(|v| (v - 80.0).abs() < 1e-9), "{end:?}");
@@ -890,26 +852,8 @@ fn an_arrival_report_for_a_goto_taken_back_does_not_end_the_new_one() {
     let (mut e, _) = running(vec![goto("rover1", [10.0, 50.0], 0.0, 50.0)]);
     msg(&mut e, 5.0, "rover1", update([10.0, 45.0], None));
     msg(&mut e, 5.0, "rover2", update([30.0, 0.0], None));
-    let asked = msg(
-        &mut e,
-        5.0,
-        "astronaut0",
-        update(
-            [0.0, 0.0],
-            help(
-                Some(HelpType::Competence(protocol::name("C").unwrap())),
-                false,
-            ),
-        ),
-    );
-    let request = plan_request(&asked).expect("a re-plan");
-    let replanned = e.handle(
-        5.1,
-        Input::Planned {
-            generation: request.generation,
-            result: Ok(plan(vec![goto("rover1", [40.0, 0.0], 0.0, 60.0)])),
-        },
-    );
+    let replanned =
+        replan_after_tool_request(&mut e, 5.0, vec![goto("rover1", [40.0, 0.0], 0.0, 60.0)]);
     assert!(
         sends(&replanned)
             .iter()
@@ -991,4 +935,19 @@ fn a_small_delay_moves_the_partners_schedule_instead_of_replanning() {
         schedules_to_rover2 > 0,
         "the partner is sent its moved schedule"
     );
+}
+
+/// At `t`, the astronaut asks for a tool; the re-plan that follows gives `actions`.
+/// Returns what applying it produced.
+fn replan_after_tool_request(e: &mut Executive, t: f64, actions: Vec<Action>) -> Vec<Effect> {
+    let tool = Some(HelpType::Competence(protocol::name("C").unwrap()));
+    let asked = msg(e, t, "astronaut0", update([0.0, 0.0], help(tool, false)));
+    let request = plan_request(&asked).expect("a re-plan");
+    e.handle(
+        t + 0.1,
+        Input::Planned {
+            generation: request.generation,
+            result: Ok(plan(actions)),
+        },
+    )
 }

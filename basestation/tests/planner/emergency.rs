@@ -2,6 +2,7 @@
 
 use std::time::Duration;
 
+use super::doers;
 use basestation::builtin;
 use basestation::mission_state::expected_state;
 use basestation::model::Model;
@@ -351,16 +352,6 @@ fn with_one_rescuer_for_two_emergencies_the_first_listed_is_served_and_the_other
     assert_eq!(outcome.plan.tasks_done, 1);
     // The one rescuer is taken: the validator does not ask for a second rescue.
     check_plan(&Model::new(&s).unwrap(), &outcome.plan).unwrap();
-}
-
-/// The agents the plan gives `task` to.
-fn doers(plan: &Plan, task: &str) -> Vec<String> {
-    plan.actions
-        .iter()
-        .find(|a| a.task() == Some(task))
-        .unwrap_or_else(|| panic!("{task} is not planned: {:?}", plan.unassigned))
-        .agents()
-        .to_vec()
 }
 
 #[test]

@@ -5,9 +5,9 @@
 use std::time::{Duration, Instant};
 
 use basestation::scenario::{AgentKind, AgentSpec, TaskSpec};
-use basestation::{Branching, Budget, CancelToken, Plan, Planner, Scenario};
+use basestation::{Branching, Budget, CancelToken, Planner, Scenario};
 
-use super::plan_exhaustively;
+use super::{doers, plan_exhaustively};
 
 fn rover(i: usize, competences: &[&str]) -> AgentSpec {
     AgentSpec {
@@ -49,16 +49,6 @@ fn team(n: usize, special: &[(usize, &str)]) -> Scenario {
         tasks: Vec::new(),
         state: Default::default(),
     }
-}
-
-/// The agents the plan gives `task` to.
-fn doers(plan: &Plan, task: &str) -> Vec<String> {
-    plan.actions
-        .iter()
-        .find(|a| a.task() == Some(task))
-        .unwrap_or_else(|| panic!("{task} is not planned: {:?}", plan.unassigned))
-        .agents()
-        .to_vec()
 }
 
 #[test]

@@ -27,3 +27,13 @@ pub fn plan_exhaustively(s: &Scenario, branching: Branching, secs: u64) -> Plan 
         .expect("test scenarios are valid")
         .plan
 }
+
+/// The agents `plan` gives `task` to.
+pub fn doers(plan: &Plan, task: &str) -> Vec<String> {
+    plan.actions
+        .iter()
+        .find(|a| a.task() == Some(task))
+        .unwrap_or_else(|| panic!("{task} is not planned: {:?}", plan.unassigned))
+        .agents()
+        .to_vec()
+}
