@@ -7,5 +7,7 @@ mod handshake;
 mod server;
 
 pub use connection::{Connection, Inbound, LinkError, SharedVerifier, signing_clock_us};
-pub use handshake::{Greeting, MAX_HANDSHAKE_BYTES, parse_greeting, read_greeting};
+pub use handshake::{
+    Greeting, MAX_HANDSHAKE_BYTES, Resume, parse_greeting, read_greeting, read_greeting_or_resume,
+};
 pub use server::{EXECUTIVE_ID, LinkEvent, LinkServer, OUTBOX_LEN};

@@ -20,7 +20,7 @@ use tokio::net::TcpListener;
 use tokio::sync::{mpsc, watch};
 
 use super::connection::{Connection, SharedVerifier};
-use super::handshake::{Greeting, read_greeting, verify_hello};
+use super::handshake::{Greeting, Resume, read_greeting_or_resume, verify_hello};
 use crate::mission::{Mission, TransportKind};
 use crate::mission_log::MissionLog;
 use crate::scenario;
@@ -189,13 +189,18 @@ impl LinkServer {
             };
             let server = Arc::clone(self);
             let mut stop = self.stop.subscribe();
+            let resume = resume_for(mission, &link.id, link.framing.into());
             tokio::spawn(async move {
                 let shown = device.display().to_string();
                 while !*stop.borrow_and_update() {
                     let port =
                         tokio_serial::SerialStream::open(&tokio_serial::new(shown.clone(), baud));
                     match port {
-                        Ok(port) => server.handle(port, format!("serial {shown}")).await,
+                        Ok(port) => {
+                            server
+                                .handle_resumable(port, format!("serial {shown}"), resume.as_ref())
+                                .await
+                        }
                         Err(e) => tracing::warn!(
                             "cannot open serial radio {shown}: {e} - check the device path and that the user is in the dialout group"
                         ),
@@ -210,8 +215,20 @@ impl LinkServer {
     }
 
     /// Runs one link from its first byte to its end.
-    pub async fn handle<S: AsyncRead + AsyncWrite + Unpin>(&self, mut stream: S, peer: String) {
-        let greeting = match read_greeting(&mut stream, self.hello_timeout).await {
+    pub async fn handle<S: AsyncRead + AsyncWrite + Unpin>(&self, stream: S, peer: String) {
+        self.handle_resumable(stream, peer, None).await
+    }
+
+    /// As [`LinkServer::handle`]; with `resume` (a serial radio, which belongs to one
+    /// agent), a link that starts mid-stream is taken up without a new Hello.
+    pub async fn handle_resumable<S: AsyncRead + AsyncWrite + Unpin>(
+        &self,
+        mut stream: S,
+        peer: String,
+        resume: Option<&Resume>,
+    ) {
+        let greeting = match read_greeting_or_resume(&mut stream, self.hello_timeout, resume).await
+        {
             Ok(g) => g,
             Err(reason) => return self.refuse(&peer, &reason).await,
         };
@@ -394,6 +411,30 @@ impl LinkServer {
     }
 }
 
+/// The Hello a serial radio's agent said when the mission began, from the mission
+/// file: what a radio re-opened mid-stream is taken up with.
+fn resume_for(mission: &Mission, id: &str, framing: Framing) -> Option<Resume> {
+    let spec = mission.scenario.agents.iter().find(|a| a.id == id)?;
+    let mut competences = heapless::Vec::new();
+    for c in &spec.competences {
+        if let Some(n) = protocol::name(c) {
+            let _ = competences.push(n);
+        }
+    }
+    Some(Resume {
+        hello: protocol::Hello {
+            name: protocol::name(id)?,
+            kind: match spec.kind {
+                scenario::AgentKind::Rover => protocol::AgentKind::Rover,
+                scenario::AgentKind::Astronaut => protocol::AgentKind::Astronaut,
+            },
+            competences,
+            protocol_version: protocol::PROTOCOL_VERSION,
+        },
+        framing,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -466,5 +507,49 @@ mod tests {
                 other => panic!("{id} should be refused, got {other:?}"),
             }
         }
+    }
+
+    #[tokio::test]
+    async fn a_serial_radio_reopened_under_a_talking_agent_is_taken_up_without_a_hello() {
+        let mission = Mission::loopback(crate::builtin::scenario("thesis-base").unwrap(), 1.0);
+        let (tx, mut rx) = mpsc::channel(16);
+        let server = LinkServer::new(&mission, tx, MissionLog::disabled());
+        let resume = resume_for(&mission, "rover1", Framing::Binary).expect("rover1 is in it");
+        let (agent, base) = tokio::io::duplex(4096);
+        let s = Arc::clone(&server);
+        tokio::spawn(async move {
+            s.handle_resumable(base, "serial radio".into(), Some(&resume))
+                .await
+        });
+        let mut c: Connection<_, ToExecutive, ToAgent> = Connection::new(
+            agent,
+            protocol::name("rover1").unwrap(),
+            Framing::Binary,
+            None,
+            None,
+        );
+        // The agent goes on with what it was doing: updates, no Hello.
+        let arrived = |x| ToExecutive::Arrived { x, y: 0.0 };
+        c.write_message(&arrived(1.0)).await.unwrap();
+        c.write_message(&arrived(2.0)).await.unwrap();
+        let mut next = async || {
+            tokio::time::timeout(Duration::from_secs(5), rx.recv())
+                .await
+                .unwrap()
+                .unwrap()
+        };
+        let LinkEvent::Connected { agent, outbox, .. } = next().await else {
+            panic!("rover1 not taken up")
+        };
+        assert_eq!(agent, "rover1");
+        let LinkEvent::Message { message, .. } = next().await else {
+            panic!("no message after the take-up")
+        };
+        assert_eq!(message, arrived(2.0));
+        outbox.send(ToAgent::Stop).await.unwrap();
+        assert_eq!(
+            c.read_message().await.unwrap().unwrap().message,
+            ToAgent::Stop
+        );
     }
 }
