@@ -164,29 +164,46 @@ fn help(h: Option<HelpType>, disabled: bool) -> Option<AstronautStatus> {
     })
 }
 
-/// An executive with the whole team connected and `actions` applied as its plan.
-fn running(actions: Vec<Action>) -> (Executive, Vec<Effect>) {
-    let mut e = Executive::new(scenario(), config());
+/// Connects `ids` at time 0, numbering their links in order; returns what the last
+/// connection produced.
+fn connect_all(e: &mut Executive, ids: &[&str]) -> Vec<Effect> {
     let mut effects = Vec::new();
-    for (i, id) in ["astronaut0", "rover1", "rover2"].into_iter().enumerate() {
+    for (i, id) in ids.iter().enumerate() {
         effects = e.handle(
             0.0,
             Input::Connected {
-                agent: id.into(),
+                agent: (*id).into(),
                 conn: i as u64,
                 peer: "test".into(),
             },
         );
     }
-    let request = plan_request(&effects).expect("the complete team is planned");
+    effects
+}
+
+/// Answers the initial plan request in `effects` at `t` with `actions`.
+fn apply_first_plan(
+    e: &mut Executive,
+    effects: &[Effect],
+    t: f64,
+    actions: Vec<Action>,
+) -> Vec<Effect> {
+    let request = plan_request(effects).expect("the complete team is planned");
     assert_eq!(request.reason, ReplanReason::Initial);
-    let effects = e.handle(
-        0.1,
+    e.handle(
+        t,
         Input::Planned {
             generation: request.generation,
             result: Ok(plan(actions)),
         },
-    );
+    )
+}
+
+/// An executive with the whole team connected and `actions` applied as its plan.
+fn running(actions: Vec<Action>) -> (Executive, Vec<Effect>) {
+    let mut e = Executive::new(scenario(), config());
+    let connected = connect_all(&mut e, &["astronaut0", "rover1", "rover2"]);
+    let effects = apply_first_plan(&mut e, &connected, 0.1, actions);
     (e, effects)
 }
 
@@ -715,16 +732,7 @@ fn a_kept_goto_is_judged_late_from_the_replan_not_from_its_first_dispatch() {
 #[test]
 fn an_agent_connecting_during_the_first_planning_is_planned_in_afterwards() {
     let mut e = Executive::new(scenario(), config());
-    for (i, id) in ["astronaut0", "rover1"].into_iter().enumerate() {
-        e.handle(
-            0.0,
-            Input::Connected {
-                agent: id.into(),
-                conn: i as u64,
-                peer: "p".into(),
-            },
-        );
-    }
+    connect_all(&mut e, &["astronaut0", "rover1"]);
     // The team timeout passes: planning starts without rover2.
     let started = e.handle(31.0, Input::Tick);
     let first = plan_request(&started).expect("planned without the missing agent");
@@ -752,25 +760,13 @@ fn an_agent_connecting_during_the_first_planning_is_planned_in_afterwards() {
 #[test]
 fn the_first_plan_is_timed_from_when_it_is_applied() {
     let mut e = Executive::new(scenario(), config());
-    let mut effects = Vec::new();
-    for (i, id) in ["astronaut0", "rover1", "rover2"].into_iter().enumerate() {
-        effects = e.handle(
-            0.0,
-            Input::Connected {
-                agent: id.into(),
-                conn: i as u64,
-                peer: "p".into(),
-            },
-        );
-    }
-    let request = plan_request(&effects).expect("initial plan");
+    let connected = connect_all(&mut e, &["astronaut0", "rover1", "rover2"]);
     // The search takes its whole 2 s budget.
-    e.handle(
+    apply_first_plan(
+        &mut e,
+        &connected,
         2.0,
-        Input::Planned {
-            generation: request.generation,
-            result: Ok(plan(vec![work(&["rover1"], "t0", 0.0, 2.0)])),
-        },
+        vec![work(&["rover1"], "t0", 0.0, 2.0)],
     );
     assert_eq!(e.snapshot().tasks[0].planned_end_s, Some(4.0));
 }
@@ -785,26 +781,8 @@ fn a_second_emergency_does_not_take_the_first_ones_rescuer() {
         &["A"],
     ));
     let mut e = Executive::new(s, config());
-    let ids = ["astronaut0", "rover1", "rover2", "astronaut3"];
-    let mut effects = Vec::new();
-    for (i, id) in ids.into_iter().enumerate() {
-        effects = e.handle(
-            0.0,
-            Input::Connected {
-                agent: id.into(),
-                conn: i as u64,
-                peer: "p".into(),
-            },
-        );
-    }
-    let request = plan_request(&effects).expect("initial plan");
-    e.handle(
-        0.1,
-        Input::Planned {
-            generation: request.generation,
-            result: Ok(plan(vec![])),
-        },
-    );
+    let connected = connect_all(&mut e, &["astronaut0", "rover1", "rover2", "astronaut3"]);
+    apply_first_plan(&mut e, &connected, 0.1, vec![]);
     msg(&mut e, 0.5, "rover1", update([1.0, 0.0], None));
     msg(&mut e, 0.5, "rover2", update([29.0, 0.0], None));
     let rescuer_of = |effects: &[Effect]| {
