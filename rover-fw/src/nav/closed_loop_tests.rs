@@ -211,16 +211,11 @@ fn repeated_hardware_errors_trigger_the_failsafe_and_stop_every_wheel() {
     assert_eq!(last, Some([0; 6]));
 }
 
-struct NoEncoders;
-
-impl WheelOdometry for NoEncoders {
-    fn read_travel(&mut self) -> Result<[Option<f64>; 6], HardwareError> {
-        Ok([None; 6])
-    }
-}
-
-#[test]
-fn driving_with_no_working_encoder_triggers_the_failsafe() {
+/// Drives the plant 1 m ahead with `odometry` until the failsafe fires (or 10 s);
+/// returns the clock, the plant, the failsafe's reason and the believed pose.
+fn drive_1m_until_failsafe<O: WheelOdometry + 'static>(
+    odometry: O,
+) -> (Arc<ManualClock>, Arc<Mutex<Plant>>, String, Pose) {
     let clock = Arc::new(ManualClock::new());
     let plant = Plant::new(PlantConfig::default(), Arc::clone(&clock));
     let config = NavConfig::default();
@@ -228,7 +223,7 @@ fn driving_with_no_working_encoder_triggers_the_failsafe() {
         &config,
         Pose::default(),
         PlantImu(Arc::clone(&plant)),
-        NoEncoders,
+        odometry,
         PlantActuator(Arc::clone(&plant)),
     );
     let plan = Plan::through(Point::default(), &[Point::new(1.0, 0.0)], 0.15, 0.08);
@@ -239,6 +234,20 @@ fn driving_with_no_working_encoder_triggers_the_failsafe() {
             now > Duration::from_secs(10) || shared.failsafe().is_triggered()
         });
     let reason = stack.shared.failsafe().reason().unwrap_or_default();
+    (clock, plant, reason, stack.shared.status().pose)
+}
+
+struct NoEncoders;
+
+impl WheelOdometry for NoEncoders {
+    fn read_travel(&mut self) -> Result<[Option<f64>; 6], HardwareError> {
+        Ok([None; 6])
+    }
+}
+
+#[test]
+fn driving_with_no_working_encoder_triggers_the_failsafe() {
+    let (clock, plant, reason, _) = drive_1m_until_failsafe(NoEncoders);
     assert!(reason.contains("no wheel encoder"), "{reason}");
     assert!(
         clock.now() < Duration::from_secs(2),
@@ -263,24 +272,7 @@ impl WheelOdometry for FrozenCounters {
 
 #[test]
 fn encoders_that_stop_counting_while_the_wheels_are_driven_trigger_the_failsafe() {
-    let clock = Arc::new(ManualClock::new());
-    let plant = Plant::new(PlantConfig::default(), Arc::clone(&clock));
-    let config = NavConfig::default();
-    let mut stack = NavStack::new(
-        &config,
-        Pose::default(),
-        PlantImu(Arc::clone(&plant)),
-        FrozenCounters,
-        PlantActuator(Arc::clone(&plant)),
-    );
-    let plan = Plan::through(Point::default(), &[Point::new(1.0, 0.0)], 0.15, 0.08);
-    stack.shared.publish_plan(plan);
-    stack
-        .loops
-        .run_lockstep(clock.as_ref(), &stack.shared, |shared, now| {
-            now > Duration::from_secs(10) || shared.failsafe().is_triggered()
-        });
-    let reason = stack.shared.failsafe().reason().unwrap_or_default();
+    let (clock, plant, reason, believed) = drive_1m_until_failsafe(FrozenCounters);
     assert!(
         reason.contains("encoders measured 0.000 m") && reason.contains("counter board"),
         "{reason}"
@@ -298,7 +290,7 @@ fn encoders_that_stop_counting_while_the_wheels_are_driven_trigger_the_failsafe(
     assert_eq!(commands.last().map(|(_, c)| c.wheel_levels), Some([0; 6]));
     // The rover really drove while it believed it stood still.
     assert!(truth.x > 0.05, "{truth:?}");
-    assert_eq!(stack.shared.status().pose.x, 0.0);
+    assert_eq!(believed.x, 0.0);
 }
 
 struct SlowLoop(Arc<ManualClock>);

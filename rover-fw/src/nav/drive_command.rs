@@ -16,6 +16,7 @@ use crate::drivers::sv203::{DriveCalibration, OutputScheduler, SpeedLevel, Sv203
 use super::adapters::{CounterOdometry, Gx1Imu, ServoActuator};
 use super::clock::SystemClock;
 use super::drive::{DriveError, DriveOutcome, DriveReport, RunMode, drive_path};
+use super::hardware::WheelOdometry;
 use super::pose::Point;
 use super::truth::query_truth;
 
@@ -84,37 +85,29 @@ pub fn run_drive(
     // frame the rover starts in. Where it started converts one into the other.
     let start_truth = control.as_deref().and_then(read_truth);
     let clock = Arc::new(SystemClock::new());
-    let outcome = match config.counter.backend {
+    // The two buses are different types; the loops take either behind one box.
+    let odometry: Box<dyn WheelOdometry> = match config.counter.backend {
         CounterBackend::DevPort => {
             let bus = DevPort::open(&config.counter.path)
                 .map_err(|e| device_error("counter board", &config.counter.path, e))?;
-            let odometry = open_counters(config, bus)?;
-            drive_path(
-                &nav,
-                imu,
-                odometry,
-                actuator,
-                goals,
-                clock,
-                RunMode::Threads,
-            )?
+            Box::new(open_counters(config, bus)?)
         }
         CounterBackend::Socket => {
             let timeout = Duration::from_millis(u64::from(config.counter.timeout_ms));
             let bus = PortBusSocket::connect(&config.counter.path, timeout)
                 .map_err(|e| device_error("counter board", &config.counter.path, e))?;
-            let odometry = open_counters(config, bus)?;
-            drive_path(
-                &nav,
-                imu,
-                odometry,
-                actuator,
-                goals,
-                clock,
-                RunMode::Threads,
-            )?
+            Box::new(open_counters(config, bus)?)
         }
     };
+    let outcome = drive_path(
+        &nav,
+        imu,
+        odometry,
+        actuator,
+        goals,
+        clock,
+        RunMode::Threads,
+    )?;
     let truth = start_truth.and_then(|start| {
         let now = read_truth(control.as_deref()?)?;
         Some(now.relative_to(start))

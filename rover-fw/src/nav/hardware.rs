@@ -41,6 +41,14 @@ pub trait WheelOdometry: Send {
     fn read_travel(&mut self) -> Result<[Option<f64>; WHEEL_COUNT], HardwareError>;
 }
 
+/// A boxed odometry source is one too, so a caller can pick the counter board's bus
+/// at run time.
+impl<T: WheelOdometry + ?Sized> WheelOdometry for Box<T> {
+    fn read_travel(&mut self) -> Result<[Option<f64>; WHEEL_COUNT], HardwareError> {
+        (**self).read_travel()
+    }
+}
+
 /// The IMU (the 3DM-GX1 on the rover).
 pub trait ImuSource: Send {
     /// The latest yaw rate and, when available, stabilised yaw, in the IMU's axes.
