@@ -1,7 +1,7 @@
 //! The control socket: ground truth, statistics, faults, plug state and camera
 //! frames, one text line per request and one JSON line per response (`CONTROL.md`).
 
-use std::io::{BufRead, BufReader, ErrorKind, Read, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -12,7 +12,7 @@ use serde_json::{Value, json};
 
 use crate::camera::{CameraSide, render_camera};
 use crate::faults::{Device, Faults};
-use crate::simulator::{Shared, spawn_guarded};
+use crate::simulator::{Shared, is_retry, spawn_guarded};
 
 /// Longest request line accepted, bytes with its newline; a longer one gets an
 /// error and the connection is closed.
@@ -150,12 +150,7 @@ fn serve_client(shared: Arc<Shared>, stream: UnixStream) {
                     return;
                 }
             }
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
-                ) =>
-            {
+            Err(e) if is_retry(&e) => {
                 continue;
             }
             Err(_) => return,

@@ -5,7 +5,7 @@
 //! (value 0xFF, like a floating ISA bus). Requests may be pipelined; several clients
 //! may connect; each request is applied atomically against the shared board.
 
-use std::io::{ErrorKind, Read, Write};
+use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -17,7 +17,7 @@ use serde::Serialize;
 
 use crate::counter_board::{PortBus, PortError};
 use crate::faults::Device;
-use crate::simulator::{Core, Shared, remove_stale_socket, spawn_guarded};
+use crate::simulator::{Core, Shared, is_retry, remove_stale_socket, spawn_guarded};
 
 /// Read request.
 pub const OP_READ: u8 = b'R';
@@ -119,12 +119,7 @@ fn serve_client(shared: Arc<Shared>, mut stream: UnixStream) {
         let n = match stream.read(&mut buf[have..]) {
             Ok(0) => return,
             Ok(n) => n,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
-                ) =>
-            {
+            Err(e) if is_retry(&e) => {
                 continue;
             }
             Err(_) => return,
@@ -157,11 +152,7 @@ fn send(shared: &Shared, stream: &mut UnixStream, mut bytes: &[u8]) -> bool {
         match stream.write(bytes) {
             Ok(0) => return false,
             Ok(n) => bytes = &bytes[n..],
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
-                ) => {}
+            Err(e) if is_retry(&e) => {}
             Err(_) => return false,
         }
     }

@@ -326,6 +326,16 @@ fn bind(path: &Path) -> Result<UnixListener, SimError> {
     Ok(l)
 }
 
+/// An I/O error a socket loop waits out (a timeout or an interrupted call) rather
+/// than one that ends the connection.
+pub(crate) fn is_retry(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind;
+    matches!(
+        e.kind(),
+        ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+    )
+}
+
 /// A socket file left by a simulator that was killed is in the way of bind.
 pub(crate) fn remove_stale_socket(path: &Path) {
     use std::os::unix::fs::FileTypeExt;

@@ -347,40 +347,36 @@ fn the_binary_prints_one_json_line_and_removes_the_links_on_sigterm() {
     );
 }
 
+/// Runs the binary on `world` into `dir`; it must fail with exactly one stderr line,
+/// which is returned.
+fn one_line_failure(world: &std::path::Path, dir: &std::path::Path) -> String {
+    let out = binary()
+        .args([
+            "--world",
+            &world.to_string_lossy(),
+            "--dir",
+            &dir.to_string_lossy(),
+        ])
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(err.lines().count(), 1, "{err}");
+    err
+}
+
 #[test]
 fn the_binary_fails_with_one_clear_line_for_a_bad_world_or_a_missing_dir() {
     let dir = temp_dir("bin-bad");
     let world = dir.join("bad.toml");
     std::fs::write(&world, "[physics]\nstep_hz = 1\n").expect("write");
-    let out = binary()
-        .args([
-            "--world",
-            &world.to_string_lossy(),
-            "--dir",
-            &dir.to_string_lossy(),
-        ])
-        .output()
-        .expect("run");
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.lines().count(), 1, "{err}");
+    let err = one_line_failure(&world, &dir);
     assert!(
         err.contains("physics.step_hz") && err.contains("bad.toml"),
         "{err}"
     );
     std::fs::write(&world, "[rover]\nwheels = 8\n").expect("write");
-    let out = binary()
-        .args([
-            "--world",
-            &world.to_string_lossy(),
-            "--dir",
-            &dir.to_string_lossy(),
-        ])
-        .output()
-        .expect("run");
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(err.lines().count(), 1, "{err}");
+    let err = one_line_failure(&world, &dir);
     assert!(
         err.contains("`wheels`") && err.contains("line 2, column 1"),
         "{err}"
