@@ -146,7 +146,7 @@ mod tests {
 
     const VECTORS: &str = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../shared/vectors/am9513.json"
+        "/../spec/vectors/am9513.json"
     );
 
     #[test]

@@ -1,7 +1,7 @@
 use super::*;
 use crate::gx1_frame::{TICK_S, checksum};
 
-const VECTORS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/vectors/gx1.json");
+const VECTORS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../spec/vectors/gx1.json");
 
 /// An instant whose tick word is 0x1234 (the vectors' ticks).
 fn at_ticks_1234() -> Duration {

@@ -2,7 +2,7 @@ use super::*;
 
 const VECTORS: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/vectors/sv203.json"
+    "/../spec/vectors/sv203.json"
 );
 
 /// Feeds `lines` from `start`, byte after byte at the line rate, `gap` idle between

@@ -1,4 +1,4 @@
-//! The 3DM-GX1 driver against `shared/vectors/gx1.json` on an in-memory line.
+//! The 3DM-GX1 driver against `spec/vectors/gx1.json` on an in-memory line.
 
 use super::*;
 use crate::drivers::mock::{MockDelay, MockSerial};

@@ -1,4 +1,4 @@
-//! Wire-level tests of the SV203 driver against `shared/vectors/sv203.json`.
+//! Wire-level tests of the SV203 driver against `spec/vectors/sv203.json`.
 
 use super::*;
 use crate::drivers::mock::{MockDelay, MockSerial};

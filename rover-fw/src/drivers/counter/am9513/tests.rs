@@ -1,4 +1,4 @@
-//! Port sequences of the AM9513 driver against `shared/vectors/am9513.json`.
+//! Port sequences of the AM9513 driver against `spec/vectors/am9513.json`.
 
 use super::*;
 use crate::drivers::mock::{MockPorts, PortAccess};
