@@ -10,9 +10,9 @@ use std::time::Duration;
 
 use serde_json::{Value, json};
 
-use crate::camera::{CameraSide, render_camera};
-use crate::faults::{Device, Faults};
-use crate::simulator::{Shared, is_retry, spawn_guarded};
+use crate::serve::simulator::{Shared, is_retry, spawn_guarded};
+use crate::world::camera::{CameraSide, render_camera};
+use crate::world::faults::{Device, Faults};
 
 /// Longest request line accepted, bytes with its newline; a longer one gets an
 /// error and the connection is closed.

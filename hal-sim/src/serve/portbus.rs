@@ -15,9 +15,9 @@ use std::time::Duration;
 use rand::Rng;
 use serde::Serialize;
 
-use crate::counter_board::{PortBus, PortError};
-use crate::faults::Device;
-use crate::simulator::{Core, Shared, is_retry, remove_stale_socket, spawn_guarded};
+use crate::devices::counter::{PortBus, PortError};
+use crate::serve::simulator::{Core, Shared, is_retry, remove_stale_socket, spawn_guarded};
+use crate::world::faults::Device;
 
 /// Read request.
 pub const OP_READ: u8 = b'R';
@@ -168,7 +168,7 @@ pub(crate) fn serve_port_bus(shared: Arc<Shared>, listener: UnixListener, path: 
         match (&listener, plugged(&shared)) {
             (Some(_), false) => {
                 listener = None;
-                crate::pty::remove_if_present(&path);
+                crate::serve::pty::remove_if_present(&path);
             }
             (None, true) => {
                 remove_stale_socket(&path);

@@ -16,9 +16,9 @@ use std::time::Duration;
 
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 
-use crate::faults::Faults;
-use crate::pty::{Pty, remove_if_present, replace_symlink};
-use crate::simulator::Shared;
+use crate::serve::pty::{Pty, remove_if_present, replace_symlink};
+use crate::serve::simulator::Shared;
+use crate::world::faults::Faults;
 
 /// Bytes the emulator buffers from the host before it stops reading, like a UART
 /// driver's transmit buffer filling up.

@@ -4,7 +4,7 @@
 
 use std::collections::VecDeque;
 
-use crate::sv203::ServoChange;
+use crate::devices::sv203::ServoChange;
 
 /// Servo changes the simulator keeps; older ones are dropped (and counted). At the
 /// SV203 line's limit, ~75 lines per second of up to six changes, this is over three

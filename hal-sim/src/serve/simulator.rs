@@ -11,19 +11,19 @@ use std::time::{Duration, Instant};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::counter_board::CounterBoard;
+use crate::devices::counter::CounterBoard;
+use crate::devices::gx1::{Gx1, Gx1Stats};
+use crate::devices::sv203::{ServoChange, Sv203Pair, Sv203Stats};
 use crate::error::SimError;
-use crate::faults::{ByteFate, Device, Faults};
-use crate::gx1::{Gx1, Gx1Stats};
-use crate::imu::ImuModel;
-use crate::portbus::{CounterStats, serve_port_bus};
-use crate::pty::{Pty, remove_if_present, replace_symlink};
-use crate::rover::{RoverWorld, ServoTargets};
-use crate::serial_server::{LineDevice, SerialServer, TxChunk};
-use crate::servo_log::{SERVO_EVENT_CAPACITY, ServoLog};
-use crate::sv203::{ServoChange, Sv203Pair, Sv203Stats};
-use crate::truth::GroundTruth;
-use crate::world::World;
+use crate::serve::portbus::{CounterStats, serve_port_bus};
+use crate::serve::pty::{Pty, remove_if_present, replace_symlink};
+use crate::serve::serial_server::{LineDevice, SerialServer, TxChunk};
+use crate::serve::servo_log::{SERVO_EVENT_CAPACITY, ServoLog};
+use crate::world::config::World;
+use crate::world::faults::{ByteFate, Device, Faults};
+use crate::world::imu::ImuModel;
+use crate::world::rover::{RoverWorld, ServoTargets};
+use crate::world::truth::GroundTruth;
 
 /// How to start a simulator.
 #[derive(Debug, Clone)]
@@ -163,7 +163,7 @@ struct Gx1Line(Arc<Shared>);
 
 fn record(
     core: &mut Core,
-    out: crate::sv203::Sv203Output,
+    out: crate::devices::sv203::Sv203Output,
     chunks: &mut Vec<TxChunk>,
     at: Duration,
 ) {
@@ -182,7 +182,7 @@ impl LineDevice for Sv203Line {
         "SV203"
     }
     fn baud(&self) -> u32 {
-        crate::sv203::SV203_BAUD
+        crate::devices::sv203::SV203_BAUD
     }
     fn receive(&mut self, byte: u8, at: Duration, out: &mut Vec<TxChunk>) {
         let mut core = self.0.lock();
@@ -219,7 +219,7 @@ impl LineDevice for Sv203Line {
     }
 }
 
-fn gx1_chunk(core: &mut Core, reply: crate::gx1::Gx1Reply) -> TxChunk {
+fn gx1_chunk(core: &mut Core, reply: crate::devices::gx1::Gx1Reply) -> TxChunk {
     if reply.bias_captured {
         core.imu.capture_bias();
     }
@@ -433,7 +433,7 @@ impl Simulator {
         })?);
         let (s, p) = (shared.clone(), paths.control.clone());
         sim.threads.push(spawn(&shared, "control", move || {
-            crate::control::serve_control(s, control_listener, p)
+            crate::serve::control::serve_control(s, control_listener, p)
         })?);
         Ok(sim)
     }

@@ -10,8 +10,8 @@
 use std::io::Write;
 use std::path::Path;
 
-use crate::truth::GroundTruth;
-use crate::world::{ObjectKind, ObstacleObject, World};
+use crate::world::config::{ObjectKind, ObstacleObject, World};
+use crate::world::truth::GroundTruth;
 
 /// Which camera of the pair.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -228,8 +228,8 @@ fn shade_background(origin: V3, d: V3, bright: f64) -> [f64; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rover::RoverWorld;
-    use crate::world::LightingConfig;
+    use crate::world::config::LightingConfig;
+    use crate::world::rover::RoverWorld;
 
     /// Orange: red well above green, green well above blue (not the sand, not a red cup).
     fn orange([r, g, b]: [u8; 3]) -> bool {

@@ -9,7 +9,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::error::WorldError;
-use crate::faults::Faults;
+use crate::world::faults::Faults;
 
 /// A whole simulated world, deserialised from TOML. [`World::default`] is the
 /// built-in world (with its objects); a file that lists no `[[objects]]` has none.

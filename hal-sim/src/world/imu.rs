@@ -10,8 +10,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use crate::rover::Kinematics;
-use crate::world::ImuConfig;
+use crate::world::config::ImuConfig;
+use crate::world::rover::Kinematics;
 
 /// Standard gravity, m/s^2.
 const G: f64 = 9.80665;

@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use crate::world::{ObjectKind, ObstacleObject};
+use crate::world::config::{ObjectKind, ObstacleObject};
 
 /// One wheel's true state.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]

@@ -8,7 +8,7 @@
 use std::f64::consts::TAU;
 
 use crate::error::WorldError;
-use crate::world::{ObjectKind, World};
+use crate::world::config::{ObjectKind, World};
 
 /// Farthest a position in the world may be from the origin, metres.
 const MAX_DISTANCE_M: f64 = 10_000.0;

@@ -1,10 +1,12 @@
 //! The Quartz-MM counter board: two AM9513A chips and a digital I/O port on the ISA
 //! bus (devices.md §3), fed by the wheel encoders.
 
+pub(crate) mod am9513;
+
 use serde::Serialize;
 
-use crate::am9513::Am9513;
-use crate::world::CounterConfig;
+use crate::world::config::CounterConfig;
+use am9513::Am9513;
 
 /// Chip 1 data port, offset from the base.
 pub const CHIP1_DATA: u16 = 0;
@@ -144,10 +146,7 @@ impl PortBus for CounterBoard {
 mod tests {
     use super::*;
 
-    const VECTORS: &str = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../spec/vectors/am9513.json"
-    );
+    const VECTORS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../spec/vectors/am9513.json");
 
     #[test]
     fn every_vector_port_sequence_reads_the_expected_bytes() {

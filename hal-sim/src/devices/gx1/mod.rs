@@ -6,14 +6,16 @@
 //! capture). Sensor values come from a closure so the IMU model is only sampled when
 //! a reply needs it. Replies carry the baud rate to use after them (EEPROM word 44).
 
+pub(crate) mod frame;
+
 use std::collections::BTreeMap;
 use std::time::Duration;
 
 use serde::Serialize;
 
-use crate::gx1_frame::{euler_word, frame, temperature_word, ticks_word, unit_word, vector_word};
-use crate::imu::ImuReading;
-use crate::world::Gx1Config;
+use crate::world::config::Gx1Config;
+use crate::world::imu::ImuReading;
+use frame::{euler_word, frame, temperature_word, ticks_word, unit_word, vector_word};
 
 /// Default line rate.
 pub const GX1_BAUD_DEFAULT: u32 = 38400;
@@ -428,5 +430,4 @@ fn matrix_columns(e: &[f64; 3]) -> [f64; 9] {
 }
 
 #[cfg(test)]
-#[path = "gx1_tests.rs"]
 mod tests;

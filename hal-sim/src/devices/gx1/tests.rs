@@ -1,5 +1,5 @@
+use super::frame::{TICK_S, checksum};
 use super::*;
-use crate::gx1_frame::{TICK_S, checksum};
 
 const VECTORS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../spec/vectors/gx1.json");
 

@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use serde::Serialize;
 
-use crate::world::Sv203Config;
+use crate::world::config::Sv203Config;
 
 /// Line rate of the SV203 (devices.md §1: 9600 baud 8N1).
 pub const SV203_BAUD: u32 = 9600;
@@ -480,5 +480,4 @@ impl Sv203Pair {
 }
 
 #[cfg(test)]
-#[path = "sv203_tests.rs"]
 mod tests;

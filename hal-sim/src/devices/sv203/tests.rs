@@ -1,9 +1,6 @@
 use super::*;
 
-const VECTORS: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../spec/vectors/sv203.json"
-);
+const VECTORS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../spec/vectors/sv203.json");
 
 /// Feeds `lines` from `start`, byte after byte at the line rate, `gap` idle between
 /// lines; returns the time the last CR arrived.

@@ -12,8 +12,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::truth::{GroundTruth, ObjectTruth, WheelTruth};
-use crate::world::{EncoderConfig, ObstacleObject, RoverGeometry, SlipConfig, World};
+use crate::world::config::{EncoderConfig, ObstacleObject, RoverGeometry, SlipConfig, World};
+use crate::world::truth::{GroundTruth, ObjectTruth, WheelTruth};
 
 /// Neutral servo position.
 const NEUTRAL: f64 = 128.0;
@@ -368,5 +368,4 @@ fn solve3(m: [[f64; 3]; 3], b: [f64; 3]) -> Option<[f64; 3]> {
 }
 
 #[cfg(test)]
-#[path = "rover_tests.rs"]
 mod tests;

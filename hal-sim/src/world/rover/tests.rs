@@ -1,6 +1,6 @@
 use super::*;
-use crate::imu::ImuModel;
-use crate::world::ImuConfig;
+use crate::world::config::ImuConfig;
+use crate::world::imu::ImuModel;
 
 const DT: f64 = 1.0 / 200.0;
 
@@ -309,8 +309,8 @@ fn dead_reckoning_from_encoders_and_gyro_drifts_after_u_turns() {
 #[test]
 fn driving_through_a_cup_counts_one_collision_and_driving_past_counts_none() {
     let world = |y: f64| World {
-        objects: vec![crate::world::ObstacleObject {
-            kind: crate::world::ObjectKind::Cup,
+        objects: vec![crate::world::config::ObstacleObject {
+            kind: crate::world::config::ObjectKind::Cup,
             x: 1.0,
             y,
             radius_m: 0.045,
