@@ -13,7 +13,7 @@ use basestation::executive::{ExecEvent, ReplanReason, run_mission};
 use basestation::link::Connection;
 use basestation::mission::Mission;
 use basestation::mission_log::MissionLog;
-use basestation::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
+use basestation::planner::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
 use protocol::{AstronautStatus, HelpType, ToAgent, ToExecutive, Update};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::mpsc;

@@ -6,9 +6,9 @@
 
 use std::time::{Duration, Instant};
 
-use basestation::builtin;
-use basestation::mission_state::expected_state;
-use basestation::scenario::{HelpRequest, Scenario};
+use basestation::planner::builtin;
+use basestation::planner::expected_state::expected_state;
+use basestation::planner::scenario::{HelpRequest, Scenario};
 use basestation::{Branching, Budget, CancelToken, Plan, Planner};
 
 fn run(s: &Scenario, ms: u64, branching: Branching, seed: u64, threads: usize) -> Plan {

@@ -9,11 +9,11 @@ use std::time::Duration;
 use tokio::net::TcpListener;
 use tokio::sync::broadcast;
 
-use crate::builtin;
 use crate::executive::{ExecEvent, MissionSummary, TimedEvent, run_mission};
 use crate::mission::{Mission, SimEvent, SimEventKind};
 use crate::mission_log::MissionLog;
-use crate::scenario::{AgentKind, Scenario};
+use crate::planner::builtin;
+use crate::planner::scenario::{AgentKind, Scenario};
 use crate::sim_agent;
 
 /// What `demo` runs.
@@ -58,7 +58,7 @@ pub enum DemoError {
     UnknownScenario(String),
     /// The scenario file is bad.
     #[error(transparent)]
-    Scenario(#[from] crate::scenario::ScenarioError),
+    Scenario(#[from] crate::planner::scenario::ScenarioError),
     /// Loopback sockets are unavailable.
     #[error("cannot listen on loopback: {0}")]
     Listen(std::io::Error),

@@ -1,34 +1,33 @@
-//! Base station of a mixed astronaut-rover exploration team: the world model, scenario
-//! files and the design-to-time team planner of Ransan (2006), chapter 3.
+//! Base station of a mixed astronaut-rover exploration team (Ransan 2006): it plans the
+//! team's work, dispatches it over the agents' links, watches the mission and re-plans
+//! when something goes wrong.
 //!
-//! - [`scenario`]: the scenario file format (TOML or JSON) and its validation.
-//! - [`builtin`]: the thesis's scenarios and a generator for more of the same kind.
-//! - [`model`]: the compiled model the search works on.
-//! - [`planner`]: the library API, [`Planner::plan`] with a [`Budget`].
-//! - [`plan`]: the plan output format and its score; [`validate`] checks any plan.
-//! - [`mission_state`]: the state part-way through a plan, to re-plan from.
-//! - [`plot`]: the map and Gantt chart of a plan as SVG.
-
-mod anytime_search;
-pub mod builtin;
-mod emergency;
-pub mod mission_state;
-pub mod model;
-pub mod plan;
-pub mod planner;
-pub mod plot;
-pub mod rng;
-pub mod scenario;
-mod search_state;
-pub mod validate;
+//! - [`planner`]: the design-to-time team planner (chapter 3) as pure, synchronous
+//!   algorithms: scenario files and built-ins, the compiled model, the anytime search,
+//!   emergency mode, the plan format and its validator, the expected state part-way
+//!   through a plan, and the plot. Nothing in it knows about sockets or tokio.
+//! - [`executive`]: the coordination executive (thesis 3.3) that dispatches a plan,
+//!   monitors the team and re-plans; a state machine plus the tokio tasks around it.
+//! - [`link`]: the agent link (`spec/protocol.md`): connections over TCP and serial
+//!   radios, the handshake, and the server that registers agents.
+//! - [`mission`]: the running mission's configuration file (`basestation run`).
+//! - [`mission_log`]: the running mission's MCAP log and its read-back summary.
+//! - [`sim_agent`]: simulated rovers and astronauts that speak the real protocol.
+//! - [`demo`]: a whole mission with simulated agents on this machine.
+//! - `cli` (in the `basestation` binary, not this library): the command line, one file
+//!   per command group, turning arguments into calls of the modules above.
+//!
+//! The planner's main types are re-exported here: [`Planner`], [`Budget`],
+//! [`Scenario`], [`Plan`] and their companions.
 
 pub mod demo;
 pub mod executive;
 pub mod link;
 pub mod mission;
 pub mod mission_log;
+pub mod planner;
 pub mod sim_agent;
 
-pub use plan::{Action, Plan, Score, Unassigned};
+pub use planner::plan::{Action, Plan, Score, Unassigned};
+pub use planner::scenario::{Scenario, ScenarioError};
 pub use planner::{Branching, Budget, CancelToken, PlanError, PlanOutcome, Planner};
-pub use scenario::{Scenario, ScenarioError};

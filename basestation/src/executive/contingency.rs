@@ -7,7 +7,7 @@ use super::core::Executive;
 use super::event::{ExecEvent, ReplanReason};
 use super::lateness::{Lateness, judge};
 use super::state::{LinkState, Step, StepKind, TaskStatus};
-use crate::scenario::{HelpRequest, Scenario};
+use crate::planner::scenario::{HelpRequest, Scenario};
 
 impl Executive {
     /// A new help request. An emergency redirects the nearest life-support agent at

@@ -12,9 +12,9 @@ use super::approval::{Approval, StoredImage};
 use super::event::{ExecEvent, MissionSummary, ReplanReason, TimedEvent};
 use super::state::{AgentState, LinkState, TaskState, TaskStatus};
 use crate::mission::{MonitorConfig, PlannerConfig};
-use crate::plan::Plan;
+use crate::planner::plan::Plan;
+use crate::planner::scenario::{AgentSpec, Scenario};
 use crate::planner::{Branching, Budget, PlanOutcome};
-use crate::scenario::{AgentSpec, Scenario};
 
 /// Events kept for the snapshot.
 const RECENT_EVENTS: usize = 64;

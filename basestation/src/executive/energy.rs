@@ -1,8 +1,8 @@
 //! Energy a plan expects an agent to spend (`spec/planning.md`, "Semantics": a
 //! traverse costs distance times energy per metre, each member pays a task's energy).
 
-use crate::plan::{Action, Plan};
-use crate::scenario::{AgentSpec, Scenario};
+use crate::planner::plan::{Action, Plan};
+use crate::planner::scenario::{AgentSpec, Scenario};
 
 /// Energy `agent` spends over the whole of `plan`, starting from `spec` (where and
 /// with what the plan found it).

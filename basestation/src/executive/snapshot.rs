@@ -7,7 +7,7 @@ use super::approval::Approval;
 use super::core::Executive;
 use super::event::TimedEvent;
 use super::state::{LinkState, Step, TaskState};
-use crate::plan::Plan;
+use crate::planner::plan::Plan;
 
 /// One agent as the UI shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]

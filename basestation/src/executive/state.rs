@@ -5,8 +5,8 @@ use std::collections::{BTreeSet, VecDeque};
 use protocol::HelpType;
 use serde::Serialize;
 
-use crate::plan::{Action, Plan};
-use crate::scenario::{AgentKind, AgentSpec};
+use crate::planner::plan::{Action, Plan};
+use crate::planner::scenario::{AgentKind, AgentSpec};
 
 /// One planned step of one agent, times in mission seconds.
 #[derive(Debug, Clone, PartialEq, Serialize)]

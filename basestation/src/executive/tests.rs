@@ -5,9 +5,9 @@ use protocol::{AstronautStatus, HelpType, Outcome, ToAgent, ToExecutive, Update}
 use super::state::TaskStatus;
 use super::*;
 use crate::mission::{MonitorConfig, PlannerConfig};
-use crate::plan::{Action, Plan};
 use crate::planner::PlanOutcome;
-use crate::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
+use crate::planner::plan::{Action, Plan};
+use crate::planner::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
 
 fn agent(id: &str, kind: AgentKind, at: [f64; 2], comps: &[&str]) -> AgentSpec {
     AgentSpec {

@@ -23,7 +23,7 @@ use super::connection::{Connection, SharedVerifier};
 use super::handshake::{Greeting, Resume, read_greeting_or_resume, verify_hello};
 use crate::mission::{Mission, TransportKind};
 use crate::mission_log::MissionLog;
-use crate::scenario;
+use crate::planner::scenario;
 
 /// Messages queued per connection before further ones are dropped and counted (a slow
 /// radio must never block the executive).
@@ -473,7 +473,10 @@ mod tests {
 
     #[tokio::test]
     async fn registers_a_hello_and_refuses_unknown_wrong_kind_and_duplicate_agents() {
-        let mission = Mission::loopback(crate::builtin::scenario("thesis-base").unwrap(), 1.0);
+        let mission = Mission::loopback(
+            crate::planner::builtin::scenario("thesis-base").unwrap(),
+            1.0,
+        );
         let (tx, mut rx) = mpsc::channel(16);
         let server = LinkServer::new(&mission, tx, MissionLog::disabled());
         let mut next = async || {
@@ -511,7 +514,10 @@ mod tests {
 
     #[tokio::test]
     async fn a_serial_radio_reopened_under_a_talking_agent_is_taken_up_without_a_hello() {
-        let mission = Mission::loopback(crate::builtin::scenario("thesis-base").unwrap(), 1.0);
+        let mission = Mission::loopback(
+            crate::planner::builtin::scenario("thesis-base").unwrap(),
+            1.0,
+        );
         let (tx, mut rx) = mpsc::channel(16);
         let server = LinkServer::new(&mission, tx, MissionLog::disabled());
         let resume = resume_for(&mission, "rover1", Framing::Binary).expect("rover1 is in it");

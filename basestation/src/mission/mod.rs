@@ -17,8 +17,8 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
-use crate::builtin;
-use crate::scenario::Scenario;
+use crate::planner::builtin;
+use crate::planner::scenario::Scenario;
 
 pub use keys::load_key;
 pub use sim::{SimConfig, SimEvent, SimEventKind};
@@ -59,7 +59,7 @@ pub enum MissionError {
         /// The mission file.
         path: String,
         /// Why the scenario failed.
-        source: crate::scenario::ScenarioError,
+        source: crate::planner::scenario::ScenarioError,
     },
     /// A key file is missing, malformed, or readable by others.
     #[error("{path}: {key}: {message}")]

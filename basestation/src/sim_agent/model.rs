@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::mission::{SimConfig, SimEvent, SimEventKind};
-use crate::scenario::{AgentKind, AgentSpec, TaskSpec};
+use crate::planner::scenario::{AgentKind, AgentSpec, TaskSpec};
 
 /// Image bytes a simulated rover sends for an approval task.
 const IMAGE_BYTES: usize = 700;
@@ -413,7 +413,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::AgentSpec;
+    use crate::planner::scenario::AgentSpec;
 
     fn walker(kind: AgentKind, cfg: SimConfig) -> SimAgent {
         let spec = AgentSpec {

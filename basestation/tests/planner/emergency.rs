@@ -3,11 +3,11 @@
 use std::time::Duration;
 
 use super::doers;
-use basestation::builtin;
-use basestation::mission_state::expected_state;
-use basestation::model::Model;
-use basestation::scenario::{AgentKind, AgentSpec, HelpRequest, MissionState, Scenario};
-use basestation::validate::check_plan;
+use basestation::planner::builtin;
+use basestation::planner::expected_state::expected_state;
+use basestation::planner::model::Model;
+use basestation::planner::scenario::{AgentKind, AgentSpec, HelpRequest, MissionState, Scenario};
+use basestation::planner::validate::check_plan;
 use basestation::{Action, Branching, Budget, CancelToken, Plan, Planner};
 
 fn budget(ms: u64) -> Budget {
@@ -288,7 +288,7 @@ fn two_emergencies(rescuers: &[(&str, [f64; 2])]) -> Scenario {
         name: "two-emergencies".into(),
         seed: None,
         agents,
-        tasks: vec![basestation::scenario::TaskSpec {
+        tasks: vec![basestation::planner::scenario::TaskSpec {
             id: "photo".into(),
             kind: "TAKE_PICTURE".into(),
             position: [0.0, 12.0],

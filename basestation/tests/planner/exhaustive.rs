@@ -7,7 +7,7 @@
 
 use std::collections::HashSet;
 
-use basestation::model::{Model, Point};
+use basestation::planner::model::{Model, Point};
 
 #[derive(Clone, Copy)]
 struct Agent {

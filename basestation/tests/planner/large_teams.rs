@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use basestation::scenario::{AgentKind, AgentSpec, TaskSpec};
+use basestation::planner::scenario::{AgentKind, AgentSpec, TaskSpec};
 use basestation::{Branching, Budget, CancelToken, Planner, Scenario};
 
 use super::{doers, plan_exhaustively};
@@ -79,7 +79,7 @@ fn the_nearest_of_a_hundred_agents_is_sent() {
 
 #[test]
 fn a_team_over_the_limit_is_refused_with_the_limit_named() {
-    let mut s = team(basestation::model::MAX_AGENTS + 1, &[]);
+    let mut s = team(basestation::planner::model::MAX_AGENTS + 1, &[]);
     s.tasks.push(task("look", [1.0, 1.0], &["CAMERA"]));
     let err = s
         .validate("team")

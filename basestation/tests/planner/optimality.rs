@@ -1,10 +1,10 @@
 //! The planner with enough time finds the exhaustive optimum; the thesis's two-rover
 //! case shows what the branching factor does.
 
-use basestation::builtin;
-use basestation::model::Model;
-use basestation::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
-use basestation::validate::check_plan;
+use basestation::planner::builtin;
+use basestation::planner::model::Model;
+use basestation::planner::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
+use basestation::planner::validate::check_plan;
 use basestation::{Branching, Plan};
 use proptest::prelude::*;
 

@@ -4,9 +4,11 @@
 
 use std::time::Duration;
 
-use basestation::model::Model;
-use basestation::scenario::{AgentKind, AgentSpec, HelpRequest, MissionState, Scenario, TaskSpec};
-use basestation::validate::check_plan;
+use basestation::planner::model::Model;
+use basestation::planner::scenario::{
+    AgentKind, AgentSpec, HelpRequest, MissionState, Scenario, TaskSpec,
+};
+use basestation::planner::validate::check_plan;
 use basestation::{Action, Branching, Budget, CancelToken, Planner};
 use proptest::prelude::*;
 

@@ -1,7 +1,7 @@
 //! Every task left undone gets a reason a user can act on.
 
-use basestation::builtin;
-use basestation::scenario::TaskSpec;
+use basestation::planner::builtin;
+use basestation::planner::scenario::TaskSpec;
 use basestation::{Branching, Plan};
 
 use super::plan_exhaustively;

@@ -2,8 +2,8 @@
 
 use std::path::PathBuf;
 
-use basestation::builtin;
-use basestation::scenario::{Scenario, ScenarioError};
+use basestation::planner::builtin;
+use basestation::planner::scenario::{Scenario, ScenarioError};
 
 fn temp_file(name: &str, text: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("basestation-tests-{}", std::process::id()));

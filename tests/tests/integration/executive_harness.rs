@@ -12,7 +12,7 @@ pub const WALL_LIMIT: Duration = Duration::from_secs(25);
 
 /// A loopback mission of a built-in scenario with short planner budgets.
 pub fn mission(scenario: &str, speedup: f64) -> Mission {
-    let s = basestation::builtin::scenario(scenario)
+    let s = basestation::planner::builtin::scenario(scenario)
         .unwrap_or_else(|| panic!("no built-in scenario {scenario}"));
     let mut m = Mission::loopback(s, speedup);
     m.planner.initial_s = 0.5;

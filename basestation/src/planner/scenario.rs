@@ -269,7 +269,7 @@ impl Scenario {
                 "has no [[agent]]: add at least one agent",
             );
         }
-        if self.agents.len() > crate::model::MAX_AGENTS {
+        if self.agents.len() > super::model::MAX_AGENTS {
             bad(
                 "scenario".into(),
                 "has more than 128 agents, the planner's limit",

@@ -7,7 +7,7 @@
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
 
-use crate::scenario::{AgentKind, Scenario};
+use super::scenario::{AgentKind, Scenario};
 
 /// Most agents a scenario may hold: coalitions and agent sets are `u128` masks.
 pub const MAX_AGENTS: usize = 128;

@@ -9,8 +9,8 @@
 //! rescuer never gets other work, and the astronaut in need is never scheduled
 //! (thesis 3.3.1, safety preconditions).
 
-use crate::model::{AgentSet, Model, Need, members};
-use crate::search_state::{HelpService, Root, TIME_EPS, Timeline};
+use super::model::{AgentSet, Model, Need, members};
+use super::search_state::{HelpService, Root, TIME_EPS, Timeline};
 
 /// The roots to search from, and a note for every request nobody can serve.
 pub(crate) fn roots(model: &Model) -> (Vec<Root>, Vec<String>) {

@@ -1,18 +1,44 @@
-//! The planner's library API: plan a scenario (with its mission state) within a budget.
+//! The design-to-time team planner of Ransan (2006), chapter 3: pure, synchronous
+//! algorithms with no async runtime, so every part runs in a unit test.
 //!
-//! Synchronous on purpose: the executive runs it on a blocking task. The calling thread
-//! only waits and reports improvements; the search runs on `threads` worker threads.
+//! - [`scenario`]: the scenario file format (TOML or JSON) and its validation.
+//! - [`builtin`]: the thesis's scenarios and a generator for more of the same kind.
+//! - [`model`]: the compiled model the search works on.
+//! - `anytime_search` and `search_state`: the anytime search (thesis 3.3.2) and the
+//!   partial plan it grows and shrinks.
+//! - `emergency`: emergency mode, the rescuer fixed at the root (thesis 4.2.4).
+//! - [`plan`]: the plan output format and its score; [`validate`] checks any plan.
+//! - [`expected_state`]: the scenario as it stands part-way through a plan, to
+//!   re-plan from.
+//! - [`plot`]: the map and Gantt chart of a plan as SVG.
+//! - [`rng`]: the seeded generator behind the dives and the scenario generator.
+//!
+//! This file holds the library API: [`Planner::plan`] plans a scenario (from its
+//! `[state]`) within a [`Budget`]. It is synchronous on purpose: the executive runs it
+//! on a blocking task. The calling thread only waits and reports improvements; the
+//! search runs on `threads` worker threads.
+
+mod anytime_search;
+pub mod builtin;
+mod emergency;
+pub mod expected_state;
+pub mod model;
+pub mod plan;
+pub mod plot;
+pub mod rng;
+pub mod scenario;
+mod search_state;
+pub mod validate;
 
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use crate::anytime_search::{Incumbent, Shared, Worker};
-use crate::emergency;
-use crate::model::{Model, ModelError};
-use crate::plan::{Plan, SearchStats, build_plan};
-use crate::scenario::{Scenario, ScenarioError};
-use crate::search_state::Root;
+use self::anytime_search::{Incumbent, Shared, Worker};
+use self::model::{Model, ModelError};
+use self::plan::{Plan, SearchStats, build_plan};
+use self::scenario::{Scenario, ScenarioError};
+use self::search_state::Root;
 
 /// How wide the search may branch (thesis 3.3.2, branching factor control).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -5,8 +5,8 @@
 
 use std::collections::HashMap;
 
-use crate::model::{Model, Need, Point};
-use crate::plan::{Action, Plan, Score};
+use super::model::{Model, Need, Point};
+use super::plan::{Action, Plan, Score};
 
 /// Slack for times in the output, which are rounded to microseconds.
 const TIME_TOL: f64 = 1e-5;

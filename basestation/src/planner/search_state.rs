@@ -11,7 +11,7 @@
 //! branching over every agent while visiting each plan once instead of once per
 //! interleaving of the agents' timelines.
 
-use crate::model::{AgentSet, Model, Point, members};
+use super::model::{AgentSet, Model, Point, members};
 
 /// Energy slack for floating point sums, energy units.
 pub(crate) const ENERGY_EPS: f64 = 1e-9;

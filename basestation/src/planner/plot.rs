@@ -5,8 +5,8 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use crate::model::{Model, Point};
-use crate::plan::{Action, Plan, energy_profile};
+use super::model::{Model, Point};
+use super::plan::{Action, Plan, energy_profile};
 
 /// A plan that could not be drawn.
 #[derive(Debug, thiserror::Error)]

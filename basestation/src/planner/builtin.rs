@@ -6,8 +6,8 @@
 //! which it drew at random; the maps here come from the in-crate generator with fixed
 //! seeds, so every build prints the same files.
 
-use crate::rng::SplitMix64;
-use crate::scenario::{AgentKind, AgentSpec, MissionState, Scenario, TaskSpec};
+use super::rng::SplitMix64;
+use super::scenario::{AgentKind, AgentSpec, MissionState, Scenario, TaskSpec};
 
 /// Names of the built-in scenarios, as `basestation scenario list` prints them.
 pub const NAMES: [&str; 5] = [
@@ -372,7 +372,7 @@ mod tests {
 
     #[test]
     fn the_field_rock_sample_needs_the_astronaut_and_the_lab_rover_together() {
-        let model = crate::model::Model::new(&scenario("field-7").unwrap()).unwrap();
+        let model = crate::planner::model::Model::new(&scenario("field-7").unwrap()).unwrap();
         let t = model.task_index("rock_sample").unwrap();
         assert_eq!(model.tasks[t].coalitions, vec![0b11]);
     }

@@ -13,10 +13,10 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Condvar, Mutex};
 use std::time::Instant;
 
-use crate::model::{AgentSet, Model};
-use crate::planner::CancelToken;
-use crate::rng::SplitMix64;
-use crate::search_state::{Child, Root, SearchState, TIME_EPS, VALUE_EPS};
+use super::CancelToken;
+use super::model::{AgentSet, Model};
+use super::rng::SplitMix64;
+use super::search_state::{Child, Root, SearchState, TIME_EPS, VALUE_EPS};
 
 /// Expansions between clock and cancel checks: keeps the time limit within well
 /// under a millisecond even on the 100-task case.

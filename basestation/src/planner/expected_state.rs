@@ -1,4 +1,4 @@
-//! The mission as it stands part-way through a plan, as a scenario to re-plan from.
+//! The expected state part-way through a plan, as a scenario to re-plan from.
 //!
 //! The spec expresses a re-plan through the scenario itself: tasks finished go to
 //! `state.done`, and every agent's `position` and `energy` become its current values
@@ -6,9 +6,9 @@
 //! something goes wrong; here it is computed from the plan's expectations, which is
 //! also how a re-plan is rehearsed before a mission.
 
-use crate::model::Point;
-use crate::plan::{Action, Plan};
-use crate::scenario::Scenario;
+use super::model::Point;
+use super::plan::{Action, Plan};
+use super::scenario::Scenario;
 
 /// `scenario` as it is expected to stand `at_s` seconds into `plan`.
 ///

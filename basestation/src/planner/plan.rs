@@ -2,8 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{AgentSet, Model, Point, members};
-use crate::search_state::{ENERGY_EPS, Root, TIME_EPS, Timeline, VALUE_EPS};
+use super::model::{AgentSet, Model, Point, members};
+use super::search_state::{ENERGY_EPS, Root, TIME_EPS, Timeline, VALUE_EPS};
 
 /// One action of a plan, as the spec's JSON lists it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

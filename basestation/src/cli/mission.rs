@@ -1,0 +1,145 @@
+//! `basestation run`, `sim-agent` and `demo`: the commands that fly a mission, each on
+//! its own async runtime.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use basestation::mission::Mission;
+use basestation::mission_log::MissionLog;
+use basestation::{demo, executive, sim_agent};
+use tokio::sync::broadcast::error::RecvError;
+
+/// The arguments of `demo`.
+#[derive(clap::Args)]
+pub(super) struct DemoArgs {
+    /// Built-in scenario name or scenario file.
+    #[arg(long, default_value = "thesis-base")]
+    scenario: String,
+    /// Seed of the simulated agents and the planner.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Mission clock speed-up of every simulated agent.
+    #[arg(long, default_value_t = 10.0)]
+    speedup: f64,
+    /// Mission time of the astronaut's emergency, s (negative: none).
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
+    emergency_at: f64,
+    /// Write the mission log (MCAP) here.
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Print only the summary, its last line one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+/// A multi-threaded runtime with timers and I/O.
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")
+}
+
+/// Logs to stderr, filtered by `RUST_LOG` (default `info`).
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// `run --mission FILE`: serves the mission until it ends or Ctrl-C.
+pub(super) fn run_mission(path: &Path) -> anyhow::Result<()> {
+    init_tracing();
+    let mission = Mission::load(path)?;
+    runtime()?.block_on(async {
+        let listener = tokio::net::TcpListener::bind(mission.listen)
+            .await
+            .with_context(|| format!("cannot listen for agents on {}", mission.listen))?;
+        let (log, writer) = match &mission.log {
+            Some(p) => {
+                let (l, w) = MissionLog::create(p)?;
+                (l, Some(w))
+            }
+            None => (MissionLog::disabled(), None),
+        };
+        tracing::info!("listening for agents on {}", mission.listen);
+        let shutdown = async {
+            let _ = tokio::signal::ctrl_c().await;
+        };
+        let summary = executive::run_mission(&mission, listener, log, shutdown, |obs| {
+            let mut rx = obs.events.subscribe();
+            tokio::spawn(async move {
+                loop {
+                    match rx.recv().await {
+                        Ok(e) => println!("{}", demo::render(&e)),
+                        // A slow terminal misses some lines, never the rest of them.
+                        Err(RecvError::Lagged(n)) => {
+                            tracing::warn!("{n} events not shown (the terminal fell behind)")
+                        }
+                        Err(RecvError::Closed) => break,
+                    }
+                }
+            });
+        })
+        .await?;
+        for line in demo::summary_lines(&summary) {
+            println!("{line}");
+        }
+        if let Some(w) = writer {
+            w.finish()?;
+        }
+        Ok(())
+    })
+}
+
+/// `sim-agent --mission FILE --agent ID`: one simulated agent until Ctrl-C.
+pub(super) fn sim_agent(
+    path: &Path,
+    agent: &str,
+    connect: Option<std::net::SocketAddr>,
+) -> anyhow::Result<()> {
+    init_tracing();
+    let mission = Mission::load(path)?;
+    let addr = connect.unwrap_or(mission.listen);
+    runtime()?.block_on(async {
+        let stop = async {
+            let _ = tokio::signal::ctrl_c().await;
+        };
+        let exit = sim_agent::run(&mission, agent, addr, stop).await?;
+        tracing::info!("{agent}: {exit:?}");
+        Ok(())
+    })
+}
+
+/// `demo`: a whole mission with simulated agents, then its summary.
+pub(super) fn demo(args: &DemoArgs) -> anyhow::Result<()> {
+    let opts = demo::DemoOptions {
+        scenario: args.scenario.clone(),
+        seed: args.seed,
+        speedup: args.speedup,
+        emergency_at_s: (args.emergency_at >= 0.0).then_some(args.emergency_at),
+        log: args.log.clone(),
+        verbose: !args.json,
+        wall_limit: Duration::from_secs(300),
+    };
+    if !(opts.speedup.is_finite() && opts.speedup >= 0.1 && opts.speedup <= 1000.0) {
+        bail!("--speedup must be between 0.1 and 1000");
+    }
+    let json = args.json;
+    let summary = runtime()?.block_on(demo::run_demo(&opts, |line| {
+        if !json {
+            println!("{line}");
+        }
+    }))?;
+    for line in demo::summary_lines(&summary) {
+        println!("{line}");
+    }
+    if json {
+        println!("{}", demo::summary_json(&summary));
+    }
+    Ok(())
+}
