@@ -1,5 +1,16 @@
 //! Rover firmware: device drivers, navigation and the agent side of the link.
+//!
+//! - [`drivers`]: the SV203 servo boards, the 3DM-GX1 IMU and the AM9513A counter
+//!   board, each generic over its bus.
+//! - [`nav`]: the navigation algorithms of thesis chapter 6, one per file, with no
+//!   threads, ports or clock.
+//! - [`runtime`]: what runs them on a rover: the clock, the hardware traits and
+//!   their adapters to the drivers, the shared state, the loops and the failsafe.
+//! - [`config`]: the rover's config file, checked at load.
+//! - [`app`]: the `rover-fw` commands.
 
+pub mod app;
 pub mod config;
 pub mod drivers;
 pub mod nav;
+pub mod runtime;

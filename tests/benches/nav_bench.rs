@@ -9,8 +9,9 @@
 #[path = "../tests/integration/nav_world_harness.rs"]
 mod nav_world_harness;
 
-use rover_fw::nav::config::LevelQuantiser;
-use rover_fw::nav::{NavConfig, Point};
+use rover_fw::config::NavConfig;
+use rover_fw::config::nav::LevelQuantiser;
+use rover_fw::nav::Point;
 
 use nav_world_harness::{WorldRun, drive_in_world, out_and_back, square};
 
@@ -143,7 +144,8 @@ fn control_algorithms_cpu() {
                 curvature: turn.curvature,
             },
         );
-        sink += ackermann.steering_angles_rad(turn.curvature)[0] + f64::from(output.levels[0]);
+        sink +=
+            ackermann.steering_angles_rad(turn.curvature)[0] + f64::from(output.levels[0].get());
     }
     let per_cycle = start.elapsed().as_secs_f64() / f64::from(n) * 1e9;
     println!(

@@ -8,11 +8,13 @@ use std::fmt;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use super::counter::{Am9513, CounterError, CounterId, DevPort, PortBusSocket, PortIo, Wheel};
-use super::gx1::{Gx1, Gx1Error};
-use super::serial::{SerialError, SerialPort, StdDelay};
-use super::sv203::{BoardId, SERVO_POSITION_RAM_BASE, ServoId, Sv203};
 use crate::config::{Config, CounterBackend, CounterConfig, ImuConfig, ServoLineConfig};
+use crate::drivers::counter::{
+    Am9513, CounterError, CounterId, DevPort, PortBusSocket, PortIo, Wheel,
+};
+use crate::drivers::gx1::{Gx1, Gx1Error};
+use crate::drivers::serial::{SerialError, SerialPort, StdDelay};
+use crate::drivers::sv203::{BoardId, SERVO_POSITION_RAM_BASE, ServoId, Sv203};
 
 /// What one device did when checked.
 #[derive(Debug, Clone, PartialEq, Eq)]

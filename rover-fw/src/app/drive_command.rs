@@ -13,12 +13,13 @@ use crate::drivers::gx1::Gx1;
 use crate::drivers::serial::{SerialError, SerialPort, StdDelay};
 use crate::drivers::sv203::{DriveCalibration, OutputScheduler, SpeedLevel, Sv203};
 
-use super::adapters::{CounterOdometry, Gx1Imu, ServoActuator};
-use super::clock::SystemClock;
-use super::drive::{DriveError, DriveOutcome, DriveReport, RunMode, drive_path};
-use super::hardware::WheelOdometry;
-use super::pose::Point;
+use super::drive::DriveReport;
 use super::truth::query_truth;
+use crate::nav::pose::Point;
+use crate::runtime::adapters::{CounterOdometry, Gx1Imu, ServoActuator};
+use crate::runtime::clock::SystemClock;
+use crate::runtime::drive_path::{DriveError, DriveOutcome, RunMode, drive_path};
+use crate::runtime::hardware::WheelOdometry;
 
 /// Why `drive` could not run.
 #[derive(Debug, thiserror::Error)]

@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
-use super::pose::Pose;
+use crate::nav::pose::Pose;
 
 /// Why the truth could not be read.
 #[derive(Debug, thiserror::Error)]

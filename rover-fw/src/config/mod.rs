@@ -18,7 +18,10 @@ use crate::drivers::sv203::{
     BoardId, DriveCalibration, SchedulerConfig, ServoAddress, ServoId, SteeringCalibration,
     Sv203Config,
 };
-use crate::nav::NavConfig;
+
+pub mod nav;
+
+pub use nav::{NavConfig, NavConfigError};
 
 /// A config that could not be loaded.
 #[derive(Debug, thiserror::Error)]
@@ -67,7 +70,7 @@ pub struct Config {
     pub imu: ImuConfig,
     /// The AM9513A counter board.
     pub counter: CounterConfig,
-    /// Navigation loops and controllers (documented by `nav::NavConfig`).
+    /// Navigation loops and controllers (documented by [`NavConfig`]).
     #[serde(default)]
     pub nav: NavConfig,
 }
@@ -687,8 +690,8 @@ impl CounterConfig {
 mod tests {
     use super::*;
 
-    const ROVER_TOML: &str = include_str!("../rover.toml");
-    const SIM_TOML: &str = include_str!("../examples/sim.toml");
+    const ROVER_TOML: &str = include_str!("../../rover.toml");
+    const SIM_TOML: &str = include_str!("../../examples/sim.toml");
 
     #[test]
     fn the_example_rover_config_is_exactly_the_defaults() {

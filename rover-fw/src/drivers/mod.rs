@@ -5,7 +5,6 @@
 //! embedded-hal's `DelayNs`; the counter board through [`counter::PortIo`].
 //! [`serial`] provides those traits for Linux serial ports and [`mock`] in memory.
 
-pub mod check;
 pub mod counter;
 pub mod gx1;
 pub mod mock;

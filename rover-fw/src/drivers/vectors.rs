@@ -4,8 +4,7 @@ use std::path::PathBuf;
 
 /// Reads and parses one vector file; a missing or broken file fails the test loudly.
 pub fn load(name: &str) -> serde_json::Value {
-    let path =
-        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../spec/vectors")).join(name);
+    let path = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../spec/vectors")).join(name);
     let text = std::fs::read_to_string(&path)
         .unwrap_or_else(|e| panic!("cannot read test vectors {}: {e}", path.display()));
     serde_json::from_str(&text)

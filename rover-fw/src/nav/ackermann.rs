@@ -1,7 +1,9 @@
-//! Ackermann steering for the six-wheel rocker-bogie: front and rear wheels steer,
-//! the turning centre lies on the middle axle's line (spec/devices.md, geometry).
+//! Ackermann steering (thesis section 6.5.1: the radius of turn "translated into
+//! steering commands"): for the six-wheel rocker-bogie the front and rear wheels
+//! steer, the turning centre lies on the middle axle's line, and each wheel's
+//! travel ratio follows its distance from that centre (spec/devices.md, geometry).
 
-use super::config::GeometryConfig;
+use crate::config::nav::GeometryConfig;
 
 pub use crate::drivers::counter::{WHEELS as WHEEL_COUNT, Wheel};
 

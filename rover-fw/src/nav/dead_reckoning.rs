@@ -3,8 +3,8 @@
 use std::collections::VecDeque;
 
 use super::ackermann::{Ackermann, Curvature, WHEEL_COUNT};
-use super::config::OdometryConfig;
 use super::pose::Pose;
+use crate::config::nav::OdometryConfig;
 
 /// What the localisation loop feeds dead reckoning each step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -159,8 +159,8 @@ pub fn all_wheels(travel_m: f64) -> [Option<f64>; WHEEL_COUNT] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::nav::GeometryConfig;
     use crate::nav::ackermann::Wheel;
-    use crate::nav::config::GeometryConfig;
 
     fn reckoning() -> DeadReckoning {
         let ackermann = Ackermann::new(&GeometryConfig::default());

@@ -1,11 +1,12 @@
 //! Encoders that stopped counting altogether (a dead counter board, lost encoder
-//! power): every wheel then reads zero travel, which dead reckoning cannot tell
+//! power), a guard the thesis's dead reckoning (section 6.4.2, eq. 6.25) does not
+//! have: every wheel then reads zero travel, which dead reckoning cannot tell
 //! from a rover standing still, so the believed pose freezes while the rover
 //! drives on. What gives it away is time: wheels driven for a while must move.
 
 use std::collections::VecDeque;
 
-use super::config::OdometryConfig;
+use crate::config::nav::OdometryConfig;
 
 /// A stall found by [`EncoderStall::step`].
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,5 +1,5 @@
-//! Goal management (thesis section 6.6.2): which waypoint the control loop drives
-//! to next, and when the path is done.
+//! Goal management (thesis section 6.6.2, fig. 6.24): which waypoint the control
+//! loop drives to next, and when the path is done.
 
 use super::pose::{Point, Pose};
 use super::position_control::PositionController;
@@ -215,7 +215,7 @@ impl GoalManager {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nav::config::{GeometryConfig, PositionConfig};
+    use crate::config::nav::{GeometryConfig, PositionConfig};
 
     fn manager() -> GoalManager {
         let rules = GoalRules {

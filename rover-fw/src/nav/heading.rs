@@ -1,8 +1,9 @@
-//! Heading estimation (thesis section 6.4.1): the filtered gyro yaw rate integrated
-//! by the three-sample rule indoors, the IMU's stabilised yaw outdoors.
+//! Heading estimation (thesis section 6.4.1, fig. 6.18): the gyro yaw rate filtered
+//! by eq. 6.22 and integrated by the three-sample rule of eqs. 6.23-6.24 indoors,
+//! the IMU's stabilised yaw outdoors.
 
-use super::config::{HeadingConfig, HeadingSource};
 use super::filter::FirstOrderFilter;
+use crate::config::nav::{HeadingConfig, HeadingSource};
 
 /// One IMU reading as the localisation loop sees it, in the IMU's own axes.
 #[derive(Debug, Clone, Copy, PartialEq)]

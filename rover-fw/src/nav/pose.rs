@@ -1,5 +1,6 @@
-//! The rover's pose and the points it drives to, in the start frame: origin where
-//! the rover started, x along its initial heading, heading CCW positive.
+//! The rover's pose (x, y, heading) of thesis eq. 6.25 and table 6.1, and the
+//! points it drives to, in the start frame: origin where the rover started, x
+//! along its initial heading, heading CCW positive.
 
 use serde::Serialize;
 

@@ -1,9 +1,10 @@
-//! Position control (thesis section 6.5.1): the circle through the rover and the
-//! next waypoint, tangent to the current heading, its radius found by bisection.
+//! Position control (thesis section 6.5.1, fig. 6.19): the circle through the rover
+//! and the next waypoint, tangent to the current heading, its radius found by
+//! bisection.
 
 use super::ackermann::Curvature;
-use super::config::{GeometryConfig, PositionConfig};
 use super::pose::{Point, Pose};
+use crate::config::nav::{GeometryConfig, PositionConfig};
 
 /// What the position controller decided for one waypoint.
 #[derive(Debug, Clone, Copy, PartialEq)]

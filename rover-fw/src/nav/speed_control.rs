@@ -1,17 +1,16 @@
-//! Speed control (thesis section 6.5.2): encoder speed through the eq. 6.27 filter,
-//! the incremental proportional law of eq. 6.28, onto the servo's discrete levels.
+//! Speed control (thesis section 6.5.2, fig. 6.21): encoder speed through the
+//! eq. 6.27 filter, the incremental proportional law of eq. 6.28, onto the servo's
+//! discrete levels, optionally dithered between two levels (the remedy section
+//! 6.5.3 and fig. 6.22 call for).
 
 use super::ackermann::{Ackermann, Curvature, WHEEL_COUNT};
-use super::config::{LevelQuantiser, SpeedConfig};
 use super::filter::FirstOrderFilter;
+use crate::config::nav::{LevelQuantiser, SpeedConfig};
+use crate::drivers::sv203::SpeedLevel;
 
 /// Share of the desired speed the filtered speed must reach after a start before
 /// eq. 6.28 starts trimming the command.
 const START_FRACTION: f64 = 0.9;
-
-/// A drive-servo speed level: -max..=max, sign is direction (spec/devices.md: rim
-/// speed = level * 0.02 m/s).
-pub type SpeedLevel = i8;
 
 /// Inputs of one speed-control step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -113,7 +112,7 @@ impl SpeedController {
         }
         let levels = std::array::from_fn(|i| {
             let wheel = (self.command * ratios[i]).min(max);
-            self.direction as SpeedLevel * self.quantise(i, wheel)
+            SpeedLevel::clamped(self.direction as i8 * self.quantise(i, wheel))
         });
         SpeedOutput {
             levels,
@@ -138,7 +137,7 @@ impl SpeedController {
     /// the loop hunt between them (thesis section 6.5.3). Dithering carries the
     /// rounding residue to the next cycle (first-order sigma-delta): the wheel
     /// alternates the two neighbouring levels and their average equals the command.
-    fn quantise(&mut self, wheel: usize, level: f64) -> SpeedLevel {
+    fn quantise(&mut self, wheel: usize, level: f64) -> i8 {
         let out = match self.config.quantiser {
             LevelQuantiser::Nearest => level.round(),
             LevelQuantiser::Dither => {
@@ -148,14 +147,14 @@ impl SpeedController {
                 out
             }
         };
-        out as SpeedLevel
+        out as i8
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nav::config::GeometryConfig;
+    use crate::config::nav::GeometryConfig;
 
     fn controller(quantiser: LevelQuantiser) -> SpeedController {
         let config = SpeedConfig {
@@ -176,7 +175,7 @@ mod tests {
     #[test]
     fn cruise_speed_starts_at_level_four() {
         let output = controller(LevelQuantiser::Nearest).step(0.1, input(0.08, 0.0));
-        assert_eq!(output.levels, [4; WHEEL_COUNT]);
+        assert_eq!(output.levels.map(SpeedLevel::get), [4; WHEEL_COUNT]);
     }
 
     #[test]
@@ -208,13 +207,16 @@ mod tests {
     fn a_stop_is_obeyed_immediately() {
         let mut c = controller(LevelQuantiser::Dither);
         c.step(0.1, input(0.08, 0.0));
-        assert_eq!(c.step(0.1, input(0.0, 0.08)).levels, [0; WHEEL_COUNT]);
+        assert_eq!(
+            c.step(0.1, input(0.0, 0.08)).levels,
+            [SpeedLevel::STOP; WHEEL_COUNT]
+        );
     }
 
     #[test]
     fn reverse_gives_negative_levels() {
         let output = controller(LevelQuantiser::Nearest).step(0.1, input(-0.06, 0.0));
-        assert_eq!(output.levels, [-3; WHEEL_COUNT]);
+        assert_eq!(output.levels.map(SpeedLevel::get), [-3; WHEEL_COUNT]);
     }
 
     #[test]
@@ -222,7 +224,7 @@ mod tests {
         let mut c = controller(LevelQuantiser::Nearest);
         for _ in 0..50 {
             let output = c.step(0.1, input(0.12, 0.0));
-            assert!(output.levels.iter().all(|&l| l <= 6));
+            assert!(output.levels.iter().all(|l| l.get() <= 6));
         }
     }
 
@@ -231,8 +233,8 @@ mod tests {
         let mut c = controller(LevelQuantiser::Dither);
         // 0.05 m/s is level 2.5: with the measurement on target, the command stays
         // at 2.5 and the wheels alternate levels 2 and 3.
-        let levels: Vec<SpeedLevel> = (0..20)
-            .map(|_| c.step(0.1, input(0.05, 0.05)).levels[0])
+        let levels: Vec<i8> = (0..20)
+            .map(|_| c.step(0.1, input(0.05, 0.05)).levels[0].get())
             .collect();
         assert!(levels.iter().all(|&l| l == 2 || l == 3), "{levels:?}");
         let mean = levels.iter().map(|&l| f64::from(l)).sum::<f64>() / levels.len() as f64;
@@ -246,7 +248,7 @@ mod tests {
             curvature: Curvature::from_radius_m(0.6),
             ..input(0.08, 0.0)
         };
-        let levels = c.step(0.1, turn).levels;
+        let levels = c.step(0.1, turn).levels.map(SpeedLevel::get);
         // Left turn at 0.6 m: middle-left runs at 0.45/0.6 of the centre, middle-right at 0.75/0.6.
         assert_eq!(levels[1], 3);
         assert_eq!(levels[4], 5);
@@ -266,10 +268,11 @@ mod tests {
             let output = c.step(0.1, turn);
             // The outer wheels run at the top level, every other wheel at its
             // Ackermann share of it: middle-left at 0.45/0.75 of middle-right.
-            let expected: [SpeedLevel; WHEEL_COUNT] =
-                std::array::from_fn(|i| (6.0 * ratios[i] / fastest).round() as SpeedLevel);
-            assert_eq!(output.levels, expected);
-            assert_eq!((output.levels[1], output.levels[4]), (4, 6));
+            let expected: [i8; WHEEL_COUNT] =
+                std::array::from_fn(|i| (6.0 * ratios[i] / fastest).round() as i8);
+            let levels = output.levels.map(SpeedLevel::get);
+            assert_eq!(levels, expected);
+            assert_eq!((levels[1], levels[4]), (4, 6));
             assert!((output.command_levels - 6.0 / fastest).abs() < 1e-12);
         }
     }

@@ -13,9 +13,9 @@ use crate::drivers::sv203::{
     SteeringCalibration, Sv203,
 };
 
-use super::ackermann::WHEEL_COUNT;
 use super::hardware::{DriveActuator, DriveCommand, HardwareError, ImuSource, WheelOdometry};
-use super::heading::ImuSample;
+use crate::nav::ackermann::WHEEL_COUNT;
+use crate::nav::heading::ImuSample;
 
 fn hardware(device: &str, error: impl Display) -> HardwareError {
     format!("{device}: {error}").into()
@@ -60,8 +60,6 @@ impl ServoActuator {
 impl DriveActuator for ServoActuator {
     fn apply(&mut self, command: &DriveCommand) -> Result<(), HardwareError> {
         for (&address, &level) in self.drive_servos.iter().zip(&command.wheel_levels) {
-            let level = SpeedLevel::new(level)
-                .ok_or_else(|| hardware("sv203", format!("speed level {level} out of range")))?;
             let level = self
                 .boards
                 .config()

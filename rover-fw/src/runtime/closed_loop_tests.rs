@@ -4,20 +4,22 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use super::ackermann::Wheel;
+use crate::drivers::sv203::SpeedLevel;
+
 use super::clock::{Clock, ManualClock};
-use super::config::{LevelQuantiser, NavConfig};
-use super::dead_reckoning::all_wheels;
-use super::drive::{RunMode, drive_path};
-use super::goal::{GoalMode, Plan};
 use super::hardware::DriveCommand;
 use super::hardware::{HardwareError, ImuSource, WheelOdometry};
-use super::heading::{ImuSample, wrap_angle};
-use super::pose::{Point, Pose};
 use super::shared::{LoopStats, NavStatus, Shared};
 use super::stack::NavStack;
 use super::tasks::NavLoop;
 use super::test_plant::{Plant, PlantActuator, PlantConfig, PlantImu, PlantOdometry};
+use crate::config::nav::{LevelQuantiser, NavConfig};
+use crate::nav::ackermann::Wheel;
+use crate::nav::dead_reckoning::all_wheels;
+use crate::nav::goal::{GoalMode, Plan};
+use crate::nav::heading::{ImuSample, wrap_angle};
+use crate::nav::pose::{Point, Pose};
+use crate::runtime::drive_path::{RunMode, drive_path};
 
 struct Run {
     status: NavStatus,
@@ -208,7 +210,7 @@ fn repeated_hardware_errors_trigger_the_failsafe_and_stop_every_wheel() {
     assert_eq!(stats[0].hardware_errors, stats[0].cycles);
     let commands = plant.lock().map(|p| p.commands.clone()).unwrap_or_default();
     let last = commands.last().map(|(_, c)| c.wheel_levels);
-    assert_eq!(last, Some([0; 6]));
+    assert_eq!(last, Some([SpeedLevel::STOP; 6]));
 }
 
 /// Drives the plant 1 m ahead with `odometry` until the failsafe fires (or 10 s);
@@ -258,7 +260,7 @@ fn driving_with_no_working_encoder_triggers_the_failsafe() {
         .lock()
         .ok()
         .and_then(|p| p.commands.last().map(|(_, c)| c.wheel_levels));
-    assert_eq!(last, Some([0; 6]));
+    assert_eq!(last, Some([SpeedLevel::STOP; 6]));
 }
 
 /// A counter board that lost power: every wheel reads zero travel, as if stopped.
@@ -286,8 +288,15 @@ fn encoders_that_stop_counting_while_the_wheels_are_driven_trigger_the_failsafe(
         .lock()
         .map(|p| (p.commands.clone(), p.truth))
         .unwrap_or_default();
-    assert!(commands.iter().any(|(_, c)| c.wheel_levels != [0; 6]));
-    assert_eq!(commands.last().map(|(_, c)| c.wheel_levels), Some([0; 6]));
+    assert!(
+        commands
+            .iter()
+            .any(|(_, c)| c.wheel_levels != [SpeedLevel::STOP; 6])
+    );
+    assert_eq!(
+        commands.last().map(|(_, c)| c.wheel_levels),
+        Some([SpeedLevel::STOP; 6])
+    );
     // The rover really drove while it believed it stood still.
     assert!(truth.x > 0.05, "{truth:?}");
     assert_eq!(believed.x, 0.0);
@@ -347,7 +356,7 @@ fn speed_rms(quantiser: LevelQuantiser, target: f64) -> f64 {
         .map(|(_, c)| {
             c.wheel_levels
                 .iter()
-                .map(|&l| f64::from(l) * 0.02)
+                .map(|l| f64::from(l.get()) * 0.02)
                 .sum::<f64>()
                 / 6.0
         })

@@ -1,9 +1,9 @@
 //! What the navigation loops need from the hardware, as traits: the real drivers sit
 //! behind thin adapters, host tests use fakes.
 
-use super::ackermann::WHEEL_COUNT;
-use super::heading::ImuSample;
-use super::speed_control::SpeedLevel;
+use crate::drivers::sv203::SpeedLevel;
+use crate::nav::ackermann::WHEEL_COUNT;
+use crate::nav::heading::ImuSample;
 
 /// A complete command to the drive and steering servos.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -17,7 +17,7 @@ pub struct DriveCommand {
 impl DriveCommand {
     /// Every wheel stopped, steering straight.
     pub const STOP: DriveCommand = DriveCommand {
-        wheel_levels: [0; WHEEL_COUNT],
+        wheel_levels: [SpeedLevel::STOP; WHEEL_COUNT],
         steering_rad: [0.0; 4],
     };
 }

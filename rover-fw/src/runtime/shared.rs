@@ -6,10 +6,10 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use serde::Serialize;
 
-use super::ackermann::{Curvature, WHEEL_COUNT};
-use super::goal::{GoalMode, Plan, Waypoint};
 use super::hardware::{DriveActuator, HardwareError};
-use super::pose::Pose;
+use crate::nav::ackermann::{Curvature, WHEEL_COUNT};
+use crate::nav::goal::{GoalMode, Plan, Waypoint};
+use crate::nav::pose::Pose;
 
 /// Timing of one loop, as measured by the loop itself.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]

@@ -3,12 +3,12 @@
 
 use std::sync::{Arc, Mutex};
 
-use super::config::NavConfig;
 use super::hardware::{DriveActuator, ImuSource, WheelOdometry};
-use super::pose::Pose;
 use super::runner::NavLoops;
 use super::shared::{Failsafe, Shared};
 use super::tasks::{ControlLoop, GoalLoop, LocalisationLoop};
+use crate::config::nav::NavConfig;
+use crate::nav::pose::Pose;
 
 /// The loops and the state they share, ready to run.
 pub struct NavStack {

@@ -3,17 +3,17 @@
 
 use std::sync::{Arc, Mutex};
 
-use super::ackermann::{Ackermann, Curvature, WHEEL_COUNT, Wheel};
-use super::config::NavConfig;
-use super::dead_reckoning::{DeadReckoning, OdometryInput};
-use super::encoder_stall::EncoderStall;
-use super::goal::{GoalManager, GoalMode, GoalRules};
 use super::hardware::{DriveActuator, DriveCommand, HardwareError, ImuSource, WheelOdometry};
-use super::heading::HeadingEstimator;
-use super::pose::Pose;
-use super::position_control::PositionController;
 use super::shared::{Failsafe, Shared};
-use super::speed_control::{SpeedController, SpeedInput};
+use crate::config::nav::NavConfig;
+use crate::nav::ackermann::{Ackermann, Curvature, WHEEL_COUNT, Wheel};
+use crate::nav::dead_reckoning::{DeadReckoning, OdometryInput};
+use crate::nav::encoder_stall::EncoderStall;
+use crate::nav::goal::{GoalManager, GoalMode, GoalRules};
+use crate::nav::heading::HeadingEstimator;
+use crate::nav::pose::Pose;
+use crate::nav::position_control::PositionController;
+use crate::nav::speed_control::{SpeedController, SpeedInput};
 
 /// One loop's work, run once per period by a runner.
 pub trait NavLoop: Send {
@@ -300,7 +300,7 @@ impl<A: DriveActuator> NavLoop for ControlLoop<A> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nav::config::HeadingSource;
+    use crate::config::nav::HeadingSource;
     use crate::nav::dead_reckoning::all_wheels;
     use crate::nav::goal::Waypoint;
     use crate::nav::heading::ImuSample;
@@ -426,7 +426,7 @@ mod tests {
         // The cycle has passed its failsafe check and computed a driving command
         // when another loop triggers the failsafe, which stops every wheel ...
         let command = control.next_command(0.1, &shared);
-        assert_ne!(command.wheel_levels, [0; WHEEL_COUNT]);
+        assert_ne!(command.wheel_levels, DriveCommand::STOP.wheel_levels);
         shared
             .failsafe()
             .trigger("localisation loop: imu timed out");

@@ -5,12 +5,12 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use super::ackermann::{Ackermann, Curvature, WHEEL_COUNT, Wheel};
 use super::clock::{Clock, ManualClock};
-use super::config::GeometryConfig;
 use super::hardware::{DriveActuator, DriveCommand, HardwareError, ImuSource, WheelOdometry};
-use super::heading::ImuSample;
-use super::pose::Pose;
+use crate::config::nav::GeometryConfig;
+use crate::nav::ackermann::{Ackermann, Curvature, WHEEL_COUNT, Wheel};
+use crate::nav::heading::ImuSample;
+use crate::nav::pose::Pose;
 
 /// Plant parameters.
 #[derive(Debug, Clone)]
@@ -105,7 +105,7 @@ impl Plant {
             let ratios = self.ackermann.travel_ratios(curvature);
             let dt = self.config.step_s.min((now - self.t).as_secs_f64());
             let rims: [f64; WHEEL_COUNT] =
-                std::array::from_fn(|i| f64::from(self.command.wheel_levels[i]) * 0.02);
+                std::array::from_fn(|i| f64::from(self.command.wheel_levels[i].get()) * 0.02);
             let centre =
                 (0..WHEEL_COUNT).map(|i| rims[i] / ratios[i]).sum::<f64>() / WHEEL_COUNT as f64;
             let v = centre * self.config.ground_over_rim;

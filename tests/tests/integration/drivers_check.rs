@@ -2,8 +2,8 @@
 
 use std::path::Path;
 
+use rover_fw::app::check;
 use rover_fw::config::Config;
-use rover_fw::drivers::check;
 
 use super::drivers_harness::{quiet_world, start};
 

@@ -12,8 +12,8 @@ use rover_fw::drivers::sv203::{
     BoardId, DriveCalibration, OutputScheduler, SchedulerConfig, ServoPosition, SpeedLevel,
     SteeringAngle, SteeringCalibration, Sv203Error,
 };
-use rover_fw::nav::adapters::ServoActuator;
-use rover_fw::nav::hardware::{DriveActuator, DriveCommand};
+use rover_fw::runtime::adapters::ServoActuator;
+use rover_fw::runtime::hardware::{DriveActuator, DriveCommand};
 
 use super::drivers_harness::{Rig, eventually, quiet_world, servo, start};
 
@@ -128,7 +128,7 @@ fn an_unplugged_servo_line_gives_a_clear_error_then_works_again_after_replug() {
 
 /// Drive levels and steering angles of the `n`-th command, all different.
 fn nth_command(n: u8) -> DriveCommand {
-    let level = 1 + (n % 5) as i8;
+    let level = SpeedLevel::new(1 + (n % 5) as i8).expect("levels 1-5 exist");
     DriveCommand {
         wheel_levels: [level; 6],
         steering_rad: [0.05 * f64::from(n % 7); 4],
@@ -178,8 +178,7 @@ fn targets_lost_to_a_failed_servo_write_go_out_again_on_the_next_cycle() {
         let _ = actuator.apply(&lost);
         std::thread::sleep(Duration::from_millis(100));
     }
-    let drive_at =
-        DriveCalibration::default().position(SpeedLevel::new(lost.wheel_levels[0]).expect("level"));
+    let drive_at = DriveCalibration::default().position(lost.wheel_levels[0]);
     for address in &drive {
         assert_eq!(
             rig.sim.servo_position(1, address.servo.get()),

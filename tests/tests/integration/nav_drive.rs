@@ -11,8 +11,8 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
 
 use hal_sim::{Device, Simulator, StartOptions, StartPose, World};
+use rover_fw::app::drive_command::run_drive;
 use rover_fw::config::Config;
-use rover_fw::nav::drive_command::run_drive;
 use rover_fw::nav::{Point, Pose};
 
 /// The example config for hal-sim, with the device paths relative to its directory.

@@ -13,10 +13,11 @@
 //! value: room for the random walk, while a regression in localisation (a lost
 //! wheel, a wrong sign, a broken integration rule) fails them.
 
-use rover_fw::nav::config::LevelQuantiser;
-use rover_fw::nav::drive::DriveReport;
+use rover_fw::app::drive::DriveReport;
+use rover_fw::config::NavConfig;
+use rover_fw::config::nav::LevelQuantiser;
+use rover_fw::nav::Point;
 use rover_fw::nav::goal::GoalMode;
-use rover_fw::nav::{NavConfig, Point};
 
 use crate::nav_world_harness::{drive_in, drive_in_world, out_and_back, square};
 

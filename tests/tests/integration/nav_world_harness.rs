@@ -11,14 +11,15 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
 use hal_sim::{ImuModel, RoverWorld, ServoTargets, World};
+use rover_fw::config::NavConfig;
 use rover_fw::drivers::sv203::{DriveCalibration, SpeedLevel, SteeringAngle, SteeringCalibration};
-use rover_fw::nav::clock::{Clock, ManualClock};
-use rover_fw::nav::drive::{DriveOutcome, RunMode, drive_path};
-use rover_fw::nav::hardware::{
+use rover_fw::nav::heading::ImuSample;
+use rover_fw::nav::{Point, Pose};
+use rover_fw::runtime::clock::{Clock, ManualClock};
+use rover_fw::runtime::drive_path::{DriveOutcome, RunMode, drive_path};
+use rover_fw::runtime::hardware::{
     DriveActuator, DriveCommand, HardwareError, ImuSource, WheelOdometry,
 };
-use rover_fw::nav::heading::ImuSample;
-use rover_fw::nav::{NavConfig, Point, Pose};
 
 /// World integration step, seconds (hal-sim integrates at 200 Hz).
 const WORLD_STEP_S: f64 = 0.005;
@@ -148,7 +149,6 @@ impl DriveActuator for WorldActuator {
     fn apply(&mut self, command: &DriveCommand) -> Result<(), HardwareError> {
         let mut targets = ServoTargets::default();
         for (slot, &level) in targets.positions[0].iter_mut().zip(&command.wheel_levels) {
-            let level = SpeedLevel::new(level).ok_or("speed level out of range")?;
             *slot = self.drive.position(level).0;
         }
         for (slot, &angle) in targets.positions[1].iter_mut().zip(&command.steering_rad) {
@@ -158,7 +158,9 @@ impl DriveActuator for WorldActuator {
         rover.advance();
         let due = rover.t_s + COMMAND_LATENCY.as_secs_f64();
         let t = rover.t_s;
-        rover.level_log.push((t, command.wheel_levels));
+        rover
+            .level_log
+            .push((t, command.wheel_levels.map(SpeedLevel::get)));
         rover.pending.push_back((due, targets));
         Ok(())
     }

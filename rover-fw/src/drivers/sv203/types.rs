@@ -97,6 +97,17 @@ impl SpeedLevel {
         }
     }
 
+    /// The level `n` clamped to -10..=10.
+    pub const fn clamped(n: i8) -> Self {
+        if n > Self::MAX {
+            Self(Self::MAX)
+        } else if n < -Self::MAX {
+            Self(-Self::MAX)
+        } else {
+            Self(n)
+        }
+    }
+
     /// The signed level.
     pub const fn get(self) -> i8 {
         self.0

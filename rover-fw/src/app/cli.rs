@@ -1,0 +1,132 @@
+//! The `rover-fw` command line: the flags, and the words of errors that name them
+//! (the library's errors do not know how their values were given).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use clap::{Parser, Subcommand};
+
+use super::check;
+use super::drive::{WaypointError, failure_line, parse_waypoints};
+use super::drive_command::{self, DriveSummary};
+use crate::config::Config;
+
+/// Onboard firmware for the rover's PC/104 computer.
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Open every configured device and report what answers; exit status 0 only
+    /// when every device answered.
+    Check {
+        /// The rover's config file (see rover-fw/rover.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Take relative device paths of the config relative to this directory
+        /// (for hal-sim: the directory given to `hal-sim --dir`).
+        #[arg(long)]
+        device_dir: Option<PathBuf>,
+    },
+    /// Drive a path with the onboard stack (no obstacle avoidance); the last line
+    /// on stdout is a JSON report, the exit status non-zero when the path was not
+    /// completed.
+    Drive {
+        /// The rover's config file (see rover-fw/rover.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Take relative device paths of the config relative to this directory;
+        /// its `control.sock`, when present, gives the simulator's ground truth.
+        #[arg(long)]
+        device_dir: Option<PathBuf>,
+        /// Waypoints "x1,y1 x2,y2 ..." in metres, from a start at (0,0) facing +x.
+        #[arg(long, allow_hyphen_values = true)]
+        waypoints: String,
+    },
+}
+
+/// Parses the command line and runs the command; the exit status says whether it
+/// succeeded.
+pub fn main() -> anyhow::Result<ExitCode> {
+    match Cli::parse().command {
+        Command::Check { config, device_dir } => run_check(&config, device_dir.as_deref()),
+        Command::Drive {
+            config,
+            device_dir,
+            waypoints,
+        } => run_drive(&config, device_dir.as_deref(), &waypoints),
+    }
+}
+
+fn run_check(config: &Path, device_dir: Option<&Path>) -> anyhow::Result<ExitCode> {
+    let config = Config::load(config, device_dir).context("cannot start the device check")?;
+    let reports = check::check_all(&config);
+    for report in &reports {
+        print!("{report}");
+    }
+    let answered = reports.iter().filter(|r| r.answered).count();
+    println!("{answered} of {} devices answered", reports.len());
+    Ok(if answered == reports.len() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn run_drive(
+    config: &Path,
+    device_dir: Option<&Path>,
+    waypoints: &str,
+) -> anyhow::Result<ExitCode> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let summary = match drive_summary(config, device_dir, waypoints) {
+        Ok(summary) => summary,
+        Err(err) => {
+            // The last stdout line is the JSON result whatever happens; the error
+            // itself still goes to stderr with a non-zero exit.
+            println!("{}", failure_line(&format!("{err:#}")));
+            return Err(err);
+        }
+    };
+    eprintln!("{}", serde_json::to_string(&summary.outcome.status)?);
+    println!("{}", serde_json::to_string(&summary.report)?);
+    match summary.outcome.failure {
+        None => Ok(ExitCode::SUCCESS),
+        Some(reason) => {
+            eprintln!("rover-fw drive: path not completed: {reason}");
+            Ok(ExitCode::FAILURE)
+        }
+    }
+}
+
+/// Everything of a drive up to its end: the arguments, the config, the devices
+/// and the drive itself.
+fn drive_summary(
+    config: &Path,
+    device_dir: Option<&Path>,
+    waypoints: &str,
+) -> anyhow::Result<DriveSummary> {
+    let goals = parse_waypoints(waypoints).map_err(with_flag)?;
+    let config = Config::load(config, device_dir).context("cannot start the drive")?;
+    Ok(drive_command::run_drive(&config, device_dir, &goals)?)
+}
+
+/// A waypoint error with what to pass instead.
+fn with_flag(err: WaypointError) -> anyhow::Error {
+    match err {
+        WaypointError::Empty => anyhow::anyhow!(r#"{err}: pass --waypoints "x1,y1 x2,y2 ...""#),
+        WaypointError::Malformed { .. } => anyhow::anyhow!(r#"{err}, e.g. --waypoints "2,0 2,2""#),
+        other => other.into(),
+    }
+}

@@ -1,0 +1,16 @@
+//! The `rover-fw` commands: what the binary does, on top of the drivers, the
+//! navigation algorithms and the runtime.
+//!
+//! - `rover-fw check` ([`check`]): open every configured device and report what
+//!   answers.
+//! - `rover-fw drive` ([`drive`], [`drive_command`]): drive a waypoint list with the
+//!   onboard stack on the real devices, reading the simulator's ground truth
+//!   ([`truth`]) when it runs on hal-sim.
+//!
+//! [`cli`] is the command line itself: the only place that knows the flags.
+
+pub mod check;
+pub mod cli;
+pub mod drive;
+pub mod drive_command;
+pub mod truth;

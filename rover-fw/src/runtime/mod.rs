@@ -1,0 +1,25 @@
+//! What runs the navigation algorithms on a rover (thesis section 6.7, the
+//! threads and their shared variables of table 6.1).
+//!
+//! - [`clock`]: the robot clock, injectable so a run replays exactly.
+//! - [`hardware`]: what the loops need from the devices, as traits;
+//!   [`adapters`] puts the real drivers behind them.
+//! - [`shared`]: the shared state (table 6.1), loop statistics and the failsafe.
+//! - [`tasks`]: the loops' bodies around the [`crate::nav`] algorithms;
+//!   [`runner`] runs them at their rates, threaded or in lockstep; [`stack`]
+//!   builds the three of them over one shared state.
+//! - [`drive_path`]: drives a path with the stack until it is done.
+
+pub mod adapters;
+pub mod clock;
+pub mod drive_path;
+pub mod hardware;
+pub mod runner;
+pub mod shared;
+pub mod stack;
+pub mod tasks;
+
+#[cfg(test)]
+mod closed_loop_tests;
+#[cfg(test)]
+mod test_plant;
