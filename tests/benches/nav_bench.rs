@@ -5,15 +5,10 @@
 //!
 //! Run with `cargo bench -p tests --bench nav_bench` (release build).
 
-#[allow(dead_code)]
-#[path = "../tests/integration/nav_world_harness.rs"]
-mod nav_world_harness;
-
 use rover_fw::config::NavConfig;
 use rover_fw::config::nav::LevelQuantiser;
 use rover_fw::nav::Point;
-
-use nav_world_harness::{WorldRun, drive_in_world, out_and_back, square};
+use tests::nav_world::{WorldRun, drive_in_world, out_and_back, square};
 
 const SEEDS: std::ops::RangeInclusive<u64> = 1..=8;
 

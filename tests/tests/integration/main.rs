@@ -13,4 +13,3 @@ mod executive_tool_help;
 mod hal_sim_serialport;
 mod nav_drive;
 mod nav_world;
-mod nav_world_harness;

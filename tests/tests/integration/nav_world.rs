@@ -18,8 +18,7 @@ use rover_fw::config::NavConfig;
 use rover_fw::config::nav::LevelQuantiser;
 use rover_fw::nav::Point;
 use rover_fw::nav::goal::GoalMode;
-
-use crate::nav_world_harness::{drive_in, drive_in_world, out_and_back, square};
+use tests::nav_world::{drive_in, drive_in_world, out_and_back, square};
 
 /// Largest believed-vs-true final position error accepted, per metre travelled.
 const POSITION_ERROR_PER_METRE: f64 = 0.08;

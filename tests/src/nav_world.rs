@@ -4,7 +4,7 @@
 //! (a fixed command latency stands in for the SV203 line). Faster than real time,
 //! so whole paths and many seeds fit in a test or a benchmark.
 //!
-//! Shared by the `nav_world` tests and the `nav_bench` benchmark.
+//! Shared by the `nav_world` integration tests and the `nav_bench` benchmark.
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, MutexGuard};
