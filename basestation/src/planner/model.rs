@@ -280,15 +280,19 @@ impl Model {
         self.help.iter().any(|h| h.need == Need::Emergency)
     }
 
-    /// The names in a competence mask, comma separated.
-    pub fn competence_list(&self, mask: Competences) -> String {
+    /// The names in a competence mask, in bit order.
+    pub fn competence_names_in(&self, mask: Competences) -> Vec<&str> {
         self.competence_names
             .iter()
             .enumerate()
             .filter(|(i, _)| mask & (1 << i) != 0)
             .map(|(_, n)| n.as_str())
-            .collect::<Vec<_>>()
-            .join(", ")
+            .collect()
+    }
+
+    /// The names in a competence mask, comma separated.
+    pub fn competence_list(&self, mask: Competences) -> String {
+        self.competence_names_in(mask).join(", ")
     }
 
     /// Agent index by id.

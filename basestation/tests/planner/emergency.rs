@@ -7,7 +7,7 @@ use basestation::planner::builtin;
 use basestation::planner::expected_state::expected_state;
 use basestation::planner::model::Model;
 use basestation::planner::scenario::{AgentKind, AgentSpec, HelpRequest, MissionState, Scenario};
-use basestation::planner::validate::check_plan;
+use basestation::planner::validate::{Violation, check_plan};
 use basestation::{Action, Branching, Budget, CancelToken, Plan, Planner};
 
 fn budget(ms: u64) -> Budget {
@@ -129,9 +129,9 @@ fn an_emergency_nobody_can_reach_is_reported_not_hidden() {
     s.agents[1].life_support = true;
     let errors = check_plan(&Model::new(&s).unwrap(), &outcome.plan).unwrap_err();
     assert!(
-        errors
-            .iter()
-            .any(|e| e.contains("not served by any rescue action, though \"rover1\"")),
+        errors.iter().any(
+            |e| matches!(e, Violation::EmergencyNotServed { rescuer, .. } if rescuer == "rover1")
+        ),
         "{errors:?}"
     );
 }

@@ -147,7 +147,9 @@ proptest! {
         let outcome = Planner::plan(&s, &budget, &CancelToken::new(), |_| {}).unwrap();
         let plan = outcome.plan;
         let model = Model::new(&s).unwrap();
-        let score = check_plan(&model, &plan).map_err(|e| TestCaseError::fail(e.join("\n")))?;
+        let score = check_plan(&model, &plan).map_err(|e| TestCaseError::fail(
+            e.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n"),
+        ))?;
         prop_assert!((score.value - plan.value).abs() < 1e-9);
         // No disabled agent and no astronaut in an emergency acts, except as noted.
         for a in &plan.actions {
