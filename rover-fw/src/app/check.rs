@@ -8,13 +8,41 @@ use std::fmt;
 use std::path::PathBuf;
 use std::time::Duration;
 
+use super::device_error::DeviceError;
 use crate::config::{Config, CounterBackend, CounterConfig, ImuConfig, ServoLineConfig};
 use crate::drivers::counter::{
-    Am9513, CounterError, CounterId, DevPort, PortBusSocket, PortIo, Wheel,
+    Am9513, CounterId, DevPort, PortBusSocket, PortError, PortIo, Wheel,
 };
 use crate::drivers::gx1::{Gx1, Gx1Error};
 use crate::drivers::serial::{SerialError, SerialPort, StdDelay};
 use crate::drivers::sv203::{BoardId, SERVO_POSITION_RAM_BASE, ServoId, Sv203};
+
+/// Why a device did not answer the check.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CheckError {
+    /// Its serial port would not open.
+    #[error("{} ({device}): {error}", path.display())]
+    Open {
+        /// The device's name.
+        device: &'static str,
+        /// The port.
+        path: PathBuf,
+        /// Why.
+        error: SerialError,
+    },
+    /// The simulator's port-bus socket would not connect.
+    #[error("{}: {error}", path.display())]
+    Connect {
+        /// The socket.
+        path: PathBuf,
+        /// Why.
+        error: PortError,
+    },
+    /// The device was opened but failed to answer.
+    #[error(transparent)]
+    Device(#[from] DeviceError),
+}
 
 /// What one device did when checked.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -28,7 +56,7 @@ pub struct DeviceReport {
     /// What it said, one fact per entry.
     pub said: Vec<String>,
     /// The first error, with its hint.
-    pub error: Option<String>,
+    pub error: Option<CheckError>,
 }
 
 impl DeviceReport {
@@ -42,8 +70,8 @@ impl DeviceReport {
         }
     }
 
-    fn fail(mut self, error: impl fmt::Display) -> Self {
-        self.error.get_or_insert_with(|| error.to_string());
+    fn fail(mut self, error: impl Into<CheckError>) -> Self {
+        self.error.get_or_insert_with(|| error.into());
         self.answered = false;
         self
     }
@@ -87,12 +115,12 @@ pub fn check_servo_line(config: &ServoLineConfig) -> DeviceReport {
     let report = DeviceReport::new("sv203", &config.path);
     let port = match SerialPort::open(&config.path, config.baud) {
         Ok(port) => port,
-        Err(e) => {
-            return report.fail(format!(
-                "{} ({}): {e}",
-                config.path.display(),
-                "sv203 servo line"
-            ));
+        Err(error) => {
+            return report.fail(CheckError::Open {
+                device: "sv203 servo line",
+                path: config.path.clone(),
+                error,
+            });
         }
     };
     let mut boards = Sv203::new(port, StdDelay, config.driver_config());
@@ -105,7 +133,7 @@ pub fn check_servo_line(config: &ServoLineConfig) -> DeviceReport {
             match boards.read_ram(board, SERVO_POSITION_RAM_BASE + servo) {
                 Ok(p) => positions.push(p.to_string()),
                 Err(e) => {
-                    report = report.fail(e);
+                    report = report.fail(DeviceError::from(e));
                     break;
                 }
             }
@@ -133,7 +161,13 @@ pub fn check_imu(config: &ImuConfig) -> DeviceReport {
     for baud in rates {
         let port = match SerialPort::open(&config.path, baud) {
             Ok(port) => port,
-            Err(e) => return report.fail(format!("{} (3dm-gx1 imu): {e}", config.path.display())),
+            Err(error) => {
+                return report.fail(CheckError::Open {
+                    device: "3dm-gx1 imu",
+                    path: config.path.clone(),
+                    error,
+                });
+            }
         };
         let mut imu = Gx1::new(port, StdDelay, config.driver_config());
         match identify(&mut imu) {
@@ -154,7 +188,7 @@ pub fn check_imu(config: &ImuConfig) -> DeviceReport {
         }
     }
     match first_error {
-        Some(e) => report.fail(e),
+        Some(e) => report.fail(DeviceError::from(e)),
         None => report,
     }
 }
@@ -180,13 +214,16 @@ pub fn check_counters(config: &CounterConfig) -> DeviceReport {
     match config.backend {
         CounterBackend::DevPort => match DevPort::open(&config.path) {
             Ok(bus) => read_counters(report, bus, config),
-            Err(e) => report.fail(e),
+            Err(e) => report.fail(DeviceError::from(e)),
         },
         CounterBackend::Socket => {
             let timeout = Duration::from_millis(u64::from(config.timeout_ms));
             match PortBusSocket::connect(&config.path, timeout) {
                 Ok(bus) => read_counters(report, bus, config),
-                Err(e) => report.fail(format!("{}: {e}", config.path.display())),
+                Err(error) => report.fail(CheckError::Connect {
+                    path: config.path.clone(),
+                    error,
+                }),
             }
         }
     }
@@ -194,8 +231,7 @@ pub fn check_counters(config: &CounterConfig) -> DeviceReport {
 
 fn read_counters<P>(mut report: DeviceReport, bus: P, config: &CounterConfig) -> DeviceReport
 where
-    P: PortIo,
-    CounterError<P::Error>: fmt::Display,
+    P: PortIo<Error = PortError>,
 {
     let mut board = Am9513::new(bus, config.board_config());
     let counters: Vec<CounterId> = config.encoder_config().counters.to_vec();
@@ -218,6 +254,6 @@ where
                 .push(format!("wheel counters: {}", values.join(", ")));
             report
         }
-        Err(e) => report.fail(e),
+        Err(e) => report.fail(DeviceError::from(e)),
     }
 }

@@ -6,13 +6,12 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use crate::config::{Config, CounterBackend};
-use crate::drivers::counter::{
-    Am9513, DevPort, EncoderWheels, PortBusSocket, PortIo, WheelCounter,
-};
+use crate::drivers::counter::{Am9513, DevPort, PortBusSocket, PortError, PortIo};
 use crate::drivers::gx1::Gx1;
 use crate::drivers::serial::{SerialError, SerialPort, StdDelay};
 use crate::drivers::sv203::{DriveCalibration, OutputScheduler, SpeedLevel, Sv203};
 
+use super::device_error::DeviceError;
 use super::drive::DriveReport;
 use super::truth::query_truth;
 use crate::nav::pose::Point;
@@ -26,14 +25,14 @@ use crate::runtime::hardware::WheelOdometry;
 #[non_exhaustive]
 pub enum DriveCommandError {
     /// A device could not be opened or prepared.
-    #[error("cannot prepare the {device} at {path}: {reason}")]
+    #[error("cannot prepare the {device} at {path}: {error}")]
     Device {
         /// Which device.
         device: &'static str,
         /// Its path.
         path: PathBuf,
         /// What failed.
-        reason: String,
+        error: DeviceError,
     },
     /// The drive itself could not start.
     #[error(transparent)]
@@ -43,12 +42,12 @@ pub enum DriveCommandError {
 fn device_error(
     device: &'static str,
     path: &Path,
-    reason: impl std::fmt::Display,
+    error: impl Into<DeviceError>,
 ) -> DriveCommandError {
     DriveCommandError::Device {
         device,
         path: path.to_owned(),
-        reason: reason.to_string(),
+        error: error.into(),
     }
 }
 
@@ -119,12 +118,12 @@ pub fn run_drive(
 
 fn open_servos(config: &Config) -> Result<ServoActuator, DriveCommandError> {
     let line = &config.sv203;
-    let fail = |e: &dyn std::fmt::Display| device_error("sv203 servo boards", &line.path, e);
-    let port = SerialPort::open(&line.path, line.baud).map_err(|e| fail(&e))?;
+    let fail = |e: DeviceError| device_error("sv203 servo boards", &line.path, e);
+    let port = SerialPort::open(&line.path, line.baud).map_err(|e| fail(e.into()))?;
     let mut boards = Sv203::new(port, StdDelay, line.driver_config());
     let scheduler =
         OutputScheduler::new::<SerialError>(line.scheduler_config(), &line.all_servos())
-            .map_err(|e| fail(&e))?;
+            .map_err(|e| fail(e.into()))?;
     let drive: DriveCalibration = line.drive_calibration();
     // Start from a known state: every wheel stopped, steering straight.
     let stop = drive.position(SpeedLevel::STOP);
@@ -139,7 +138,7 @@ fn open_servos(config: &Config) -> Result<ServoActuator, DriveCommandError> {
             .position(crate::drivers::sv203::SteeringAngle(0.0));
         moves.push((address, straight));
     }
-    boards.move_servos(&moves).map_err(|e| fail(&e))?;
+    boards.move_servos(&moves).map_err(|e| fail(e.into()))?;
     let steering = (0..4).map(|i| line.steering_calibration(i)).collect();
     ServoActuator::new(
         boards,
@@ -149,42 +148,39 @@ fn open_servos(config: &Config) -> Result<ServoActuator, DriveCommandError> {
         drive,
         steering,
     )
-    .map_err(|e| fail(&e))
+    .map_err(|e| fail(e.into()))
 }
 
 /// Opens the IMU at its working rate (switching it from the factory rate when the
 /// config allows), reads its gain scales and captures the gyro bias at standstill.
 fn open_imu(config: &Config) -> Result<Gx1Imu, DriveCommandError> {
     let c = &config.imu;
-    let fail = |e: &dyn std::fmt::Display| device_error("3dm-gx1 imu", &c.path, e);
+    let fail = |e: DeviceError| device_error("3dm-gx1 imu", &c.path, e);
     let open = |baud| -> Result<Gx1<SerialPort, StdDelay>, DriveCommandError> {
-        let port = SerialPort::open(&c.path, baud).map_err(|e| fail(&e))?;
+        let port = SerialPort::open(&c.path, baud).map_err(|e| fail(e.into()))?;
         let mut imu = Gx1::new(port, StdDelay, c.driver_config());
-        imu.stop_continuous().map_err(|e| fail(&e))?;
+        imu.stop_continuous().map_err(|e| fail(e.into()))?;
         Ok(imu)
     };
     let mut imu = match open(c.baud)
-        .and_then(|mut imu| imu.read_gains().map(|_| imu).map_err(|e| fail(&e)))
+        .and_then(|mut imu| imu.read_gains().map(|_| imu).map_err(|e| fail(e.into())))
     {
         Ok(imu) => imu,
         Err(first) if c.switch_baud && c.factory_baud != c.baud => {
             let mut imu = open(c.factory_baud).map_err(|_| first)?;
-            imu.switch_to_115200().map_err(|e| fail(&e))?;
-            imu.read_gains().map_err(|e| fail(&e))?;
+            imu.switch_to_115200().map_err(|e| fail(e.into()))?;
+            imu.read_gains().map_err(|e| fail(e.into()))?;
             imu
         }
         Err(first) => return Err(first),
     };
-    imu.capture_gyro_bias().map_err(|e| fail(&e))?;
+    imu.capture_gyro_bias().map_err(|e| fail(e.into()))?;
     Ok(Gx1Imu::new(imu))
 }
 
 fn open_counters<P>(config: &Config, bus: P) -> Result<CounterOdometry<P>, DriveCommandError>
 where
-    P: PortIo + Send,
-    EncoderWheels<P>: WheelCounter,
-    <EncoderWheels<P> as WheelCounter>::Error: std::fmt::Display,
-    crate::drivers::counter::CounterError<P::Error>: std::fmt::Display,
+    P: PortIo<Error = PortError> + Send,
 {
     let board = Am9513::new(bus, config.counter.board_config());
     let wheels = config

@@ -8,9 +8,11 @@
 //!   ([`truth`]) when it runs on hal-sim.
 //!
 //! [`cli`] is the command line itself: the only place that knows the flags.
+//! [`device_error`] is what both commands report when a device fails.
 
 pub mod check;
 pub mod cli;
+pub mod device_error;
 pub mod drive;
 pub mod drive_command;
 pub mod truth;

@@ -36,12 +36,12 @@ pub enum ConfigError {
         source: std::io::Error,
     },
     /// The TOML is malformed, a key is unknown or has the wrong type.
-    #[error("config {path}: {message}")]
+    #[error("config {path}: {error}")]
     Parse {
         /// File read.
         path: PathBuf,
-        /// The parser's message, which names the key and line.
-        message: String,
+        /// The parser's error, which names the key and line.
+        error: toml::de::Error,
     },
     /// A value is outside what the hardware accepts.
     #[error("config key `{key}`: {problem}")]
@@ -296,9 +296,9 @@ impl Config {
             source,
         })?;
         let mut config = Self::parse(&text).map_err(|e| match e {
-            ConfigError::Parse { message, .. } => ConfigError::Parse {
+            ConfigError::Parse { error, .. } => ConfigError::Parse {
                 path: path.to_path_buf(),
-                message,
+                error,
             },
             other => other,
         })?;
@@ -310,9 +310,9 @@ impl Config {
 
     /// Parses and checks config text.
     pub fn parse(text: &str) -> Result<Self, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+        let config: Config = toml::from_str(text).map_err(|error| ConfigError::Parse {
             path: PathBuf::new(),
-            message: e.to_string(),
+            error,
         })?;
         config.validate()?;
         Ok(config)

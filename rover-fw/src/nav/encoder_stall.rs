@@ -17,10 +17,11 @@ pub struct Stall {
     pub travel_m: f64,
 }
 
-impl Stall {
-    /// Why the failsafe stops the rover.
-    pub fn reason(&self) -> String {
-        format!(
+/// What the failsafe reports when it stops the rover for a stall.
+impl std::fmt::Display for Stall {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
             "wheel encoders measured {:.3} m of travel in {:.1} s of driving - \
              check the counter board, its power and the encoder wiring",
             self.travel_m, self.driven_s
@@ -94,11 +95,8 @@ mod tests {
         let found = run(&mut stall, 0.2, true, 0.0).expect("stalled");
         assert!((found.driven_s - 1.5).abs() < 1e-9, "{found:?}");
         assert_eq!(found.travel_m, 0.0);
-        assert!(
-            found.reason().contains("counter board"),
-            "{}",
-            found.reason()
-        );
+        let reason = found.to_string();
+        assert!(reason.contains("counter board"), "{reason}");
     }
 
     #[test]

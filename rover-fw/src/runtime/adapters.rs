@@ -2,23 +2,37 @@
 //! through the rate-aware output scheduler, the 3DM-GX1 polled for 0x31 (stabilised
 //! Euler angles, acceleration and rate), the AM9513 wheel encoders.
 
-use std::fmt::Display;
 use std::time::Instant;
 
-use crate::drivers::counter::{EncoderWheels, PortIo, WheelCounter};
-use crate::drivers::gx1::Gx1;
-use crate::drivers::serial::{SerialPort, StdDelay};
+use crate::drivers::counter::{CounterError, EncoderWheels, PortError, PortIo, WheelCounter};
+use crate::drivers::gx1::{Gx1, Gx1Error};
+use crate::drivers::serial::{SerialError, SerialPort, StdDelay};
 use crate::drivers::sv203::{
     DriveCalibration, OutputScheduler, ServoAddress, SpeedLevel, SteeringAngle,
-    SteeringCalibration, Sv203,
+    SteeringCalibration, Sv203, Sv203Error,
 };
 
 use super::hardware::{DriveActuator, DriveCommand, HardwareError, ImuSource, WheelOdometry};
 use crate::nav::ackermann::WHEEL_COUNT;
 use crate::nav::heading::ImuSample;
 
-fn hardware(device: &str, error: impl Display) -> HardwareError {
-    format!("{device}: {error}").into()
+/// What a real device did wrong, as the navigation loops see it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum AdapterError {
+    /// The servo boards refused a command, or their line failed.
+    #[error("sv203: {0}")]
+    Servo(Sv203Error<SerialError>),
+    /// The IMU gave no reading.
+    #[error("imu: {0}")]
+    Imu(Gx1Error<SerialError>),
+    /// The counter board could not be read.
+    #[error("counter: {0}")]
+    Counter(CounterError<PortError>),
+    /// The servo map given to [`ServoActuator::new`] is not six drive servos and
+    /// four steering servos with a calibration each.
+    #[error("servo map must name six drive and four steering servos")]
+    IncompleteServoMap,
 }
 
 /// The drive and steering servos on the SV203 line.
@@ -41,9 +55,9 @@ impl ServoActuator {
         steering_servos: Vec<ServoAddress>,
         drive: DriveCalibration,
         steering: Vec<SteeringCalibration>,
-    ) -> Result<Self, HardwareError> {
+    ) -> Result<Self, AdapterError> {
         if drive_servos.len() != WHEEL_COUNT || steering_servos.len() != 4 || steering.len() != 4 {
-            return Err("servo map must name six drive and four steering servos".into());
+            return Err(AdapterError::IncompleteServoMap);
         }
         Ok(Self {
             boards,
@@ -63,11 +77,11 @@ impl DriveActuator for ServoActuator {
             let level = self
                 .boards
                 .config()
-                .check_speed::<()>(level)
-                .map_err(|e| hardware("sv203", e))?;
+                .check_speed::<SerialError>(level)
+                .map_err(AdapterError::Servo)?;
             self.scheduler
-                .set_target::<()>(address, self.drive.position(level))
-                .map_err(|e| hardware("sv203", e))?;
+                .set_target::<SerialError>(address, self.drive.position(level))
+                .map_err(AdapterError::Servo)?;
         }
         for ((&address, calibration), &angle) in self
             .steering_servos
@@ -77,8 +91,8 @@ impl DriveActuator for ServoActuator {
         {
             // A NaN or infinite angle is refused, not sent as `M0` (pulses off).
             self.scheduler
-                .set_steering::<()>(address, SteeringAngle(angle), calibration)
-                .map_err(|e| hardware("sv203", e))?;
+                .set_steering::<SerialError>(address, SteeringAngle(angle), calibration)
+                .map_err(AdapterError::Servo)?;
         }
         // The scheduler only spends the wire time this period earned, newest
         // targets first; what does not fit waits (coalesced) for the next cycle.
@@ -94,7 +108,7 @@ impl DriveActuator for ServoActuator {
                 // lines; lost on the wire, they must go out on the next step, not
                 // only at the next idle-time refresh.
                 self.scheduler.resend_all();
-                return Err(hardware("sv203", e));
+                return Err(AdapterError::Servo(e).into());
             }
         }
         Ok(())
@@ -111,13 +125,13 @@ impl DriveActuator for ServoActuator {
             .collect();
         for &(address, position) in &moves {
             self.scheduler
-                .set_target::<()>(address, position)
-                .map_err(|e| hardware("sv203", e))?;
+                .set_target::<SerialError>(address, position)
+                .map_err(AdapterError::Servo)?;
         }
         self.boards
             .move_servos(&moves)
             .map(drop)
-            .map_err(|e| hardware("sv203", e))
+            .map_err(|e| AdapterError::Servo(e).into())
     }
 }
 
@@ -136,10 +150,7 @@ impl Gx1Imu {
 
 impl ImuSource for Gx1Imu {
     fn read(&mut self) -> Result<ImuSample, HardwareError> {
-        let reading = self
-            .imu
-            .euler_accel_rate()
-            .map_err(|e| hardware("imu", e))?;
+        let reading = self.imu.euler_accel_rate().map_err(AdapterError::Imu)?;
         Ok(ImuSample {
             yaw_rate_rps: reading.rate_rad_s[2],
             stabilised_yaw_rad: Some(reading.euler.yaw),
@@ -165,12 +176,10 @@ impl<P> CounterOdometry<P> {
 
 impl<P> WheelOdometry for CounterOdometry<P>
 where
-    P: PortIo + Send,
-    EncoderWheels<P>: WheelCounter,
-    <EncoderWheels<P> as WheelCounter>::Error: Display,
+    P: PortIo<Error = PortError> + Send,
 {
     fn read_travel(&mut self) -> Result<[Option<f64>; WHEEL_COUNT], HardwareError> {
-        let travel = self.wheels.sample().map_err(|e| hardware("counter", e))?;
+        let travel = self.wheels.sample().map_err(AdapterError::Counter)?;
         let previous = self.last_m.replace(travel.metres).unwrap_or(travel.metres);
         // Dead reckoning takes unsigned travel and the commanded direction, so the
         // counter's own direction bookkeeping stays at its default.

@@ -202,7 +202,12 @@ fn repeated_hardware_errors_trigger_the_failsafe_and_stop_every_wheel() {
         .run_lockstep(clock.as_ref(), &stack.shared, |_, now| {
             now > Duration::from_secs(5)
         });
-    let reason = stack.shared.failsafe().reason().unwrap_or_default();
+    let reason = stack
+        .shared
+        .failsafe()
+        .reason()
+        .map(|r| r.to_string())
+        .unwrap_or_default();
     assert!(
         reason.contains("localisation") && reason.contains("imu timed out"),
         "{reason}"
@@ -235,7 +240,12 @@ fn drive_1m_until_failsafe<O: WheelOdometry + 'static>(
         .run_lockstep(clock.as_ref(), &stack.shared, |shared, now| {
             now > Duration::from_secs(10) || shared.failsafe().is_triggered()
         });
-    let reason = stack.shared.failsafe().reason().unwrap_or_default();
+    let reason = stack
+        .shared
+        .failsafe()
+        .reason()
+        .map(|r| r.to_string())
+        .unwrap_or_default();
     (clock, plant, reason, stack.shared.status().pose)
 }
 

@@ -12,7 +12,7 @@ use crate::nav::goal::{GoalMode, Plan};
 use crate::nav::pose::{Point, Pose};
 use crate::runtime::clock::Clock;
 use crate::runtime::hardware::{DriveActuator, HardwareError, ImuSource, WheelOdometry};
-use crate::runtime::shared::{NavStatus, Shared};
+use crate::runtime::shared::{FailsafeReason, NavStatus, Shared};
 use crate::runtime::stack::NavStack;
 
 /// Why a path could not be driven at all.
@@ -81,7 +81,7 @@ pub struct DriveOutcome {
     /// Every waypoint was reached.
     pub reached: bool,
     /// Why not, when not.
-    pub failure: Option<String>,
+    pub failure: Option<DriveFailure>,
     /// Final believed pose.
     pub believed: Pose,
     /// Final status snapshot, with the loops' timing.
@@ -170,13 +170,32 @@ where
     })
 }
 
-fn failure_reason(status: &NavStatus, shared: &Shared) -> String {
+/// Why a drive did not complete its path.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum DriveFailure {
+    /// The failsafe stopped the rover.
+    #[error("stopped by the failsafe: {0}")]
+    Failsafe(FailsafeReason),
+    /// The path's time limit ran out first.
+    #[error("time limit reached with {reached} of {total} waypoints done; driving to {target:?}")]
+    TimeLimit {
+        /// Required waypoints reached.
+        reached: usize,
+        /// Required waypoints in the path.
+        total: usize,
+        /// The waypoint being driven to.
+        target: Option<Point>,
+    },
+}
+
+fn failure_reason(status: &NavStatus, shared: &Shared) -> DriveFailure {
     if let Some(reason) = &status.failsafe {
-        return format!("stopped by the failsafe: {reason}");
+        return DriveFailure::Failsafe(reason.clone());
     }
-    let target = shared.state().target.map(|w| w.point);
-    format!(
-        "time limit reached with {} of {} waypoints done; driving to {:?}",
-        status.reached_required, status.required_total, target
-    )
+    DriveFailure::TimeLimit {
+        reached: status.reached_required,
+        total: status.required_total,
+        target: shared.state().target.map(|w| w.point),
+    }
 }

@@ -12,7 +12,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use super::clock::Clock;
-use super::shared::{LoopStats, Shared};
+use super::shared::{FailsafeReason, LoopStats, Shared};
 use super::tasks::NavLoop;
 
 /// Schedules and measures one loop.
@@ -79,11 +79,11 @@ impl LoopTimer {
                 self.consecutive_errors += 1;
                 tracing::warn!(name = self.stats.name, %err, "navigation loop: hardware error");
                 if self.consecutive_errors >= self.failsafe_after_errors {
-                    let reason = format!(
-                        "{} loop: {} consecutive hardware errors, last: {err}",
-                        self.stats.name, self.consecutive_errors
-                    );
-                    shared.failsafe().trigger(&reason);
+                    shared.failsafe().trigger(FailsafeReason::HardwareErrors {
+                        loop_name: self.stats.name,
+                        count: self.consecutive_errors,
+                        last: err.to_string(),
+                    });
                 }
             }
         }
@@ -221,7 +221,7 @@ impl Drop for PanicStop<'_> {
         if std::thread::panicking() {
             self.shared
                 .failsafe()
-                .trigger(&format!("{} loop panicked", self.name));
+                .trigger(FailsafeReason::Panicked(self.name));
             self.shared.shut_down();
         }
     }

@@ -8,6 +8,7 @@ use serde::Serialize;
 
 use super::hardware::{DriveActuator, HardwareError};
 use crate::nav::ackermann::{Curvature, WHEEL_COUNT};
+use crate::nav::encoder_stall::Stall;
 use crate::nav::goal::{GoalMode, Plan, Waypoint};
 use crate::nav::pose::Pose;
 
@@ -108,7 +109,7 @@ pub struct NavStatus {
     /// Required waypoints in the plan.
     pub required_total: usize,
     /// Why the failsafe stopped the rover, if it did.
-    pub failsafe: Option<String>,
+    pub failsafe: Option<FailsafeReason>,
     /// Wheels dead reckoning is leaving out now because their encoders disagree
     /// with the others (stuck, slipping, lifted), order FL ML RL FR MR RR.
     pub excluded_wheels: [bool; WHEEL_COUNT],
@@ -213,11 +214,41 @@ impl<A: DriveActuator> StopWheels for A {
     }
 }
 
+/// Why the failsafe stopped the rover.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FailsafeReason {
+    /// A loop's hardware reads or writes failed this many cycles in a row.
+    #[error("{loop_name} loop: {count} consecutive hardware errors, last: {last}")]
+    HardwareErrors {
+        /// The loop.
+        loop_name: &'static str,
+        /// Consecutive failed cycles.
+        count: u32,
+        /// The last error's message: hardware errors are trait objects (any
+        /// driver's, or a fake's), so their text is what a status report keeps.
+        last: String,
+    },
+    /// A loop's thread panicked.
+    #[error("{0} loop panicked")]
+    Panicked(&'static str),
+    /// The encoders measured (next to) no travel while the wheels were driven.
+    #[error("{0}")]
+    EncoderStall(Stall),
+}
+
+/// A status report carries the reason as its message.
+impl Serialize for FailsafeReason {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_str(self)
+    }
+}
+
 /// The failsafe stop: any loop can stop all wheels immediately, without waiting
 /// for the control loop's next cycle. Once triggered it stays triggered.
 pub struct Failsafe {
     actuator: Arc<Mutex<dyn StopWheels>>,
-    reason: Mutex<Option<String>>,
+    reason: Mutex<Option<FailsafeReason>>,
     triggered: AtomicBool,
     halted: AtomicBool,
 }
@@ -234,13 +265,13 @@ impl Failsafe {
     }
 
     /// Stops every wheel now and records why (the first reason is kept).
-    pub fn trigger(&self, reason: &str) {
+    pub fn trigger(&self, reason: FailsafeReason) {
         if !self.triggered.swap(true, Ordering::AcqRel) {
             tracing::error!(%reason, "failsafe: stopping all wheels");
             *self
                 .reason
                 .lock()
-                .unwrap_or_else(|poisoned| poisoned.into_inner()) = Some(reason.to_owned());
+                .unwrap_or_else(|poisoned| poisoned.into_inner()) = Some(reason);
         }
         self.stop_now();
     }
@@ -281,7 +312,7 @@ impl Failsafe {
     }
 
     /// Why it was triggered.
-    pub fn reason(&self) -> Option<String> {
+    pub fn reason(&self) -> Option<FailsafeReason> {
         self.reason
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner())

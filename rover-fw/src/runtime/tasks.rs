@@ -4,7 +4,7 @@
 use std::sync::{Arc, Mutex};
 
 use super::hardware::{DriveActuator, DriveCommand, HardwareError, ImuSource, WheelOdometry};
-use super::shared::{Failsafe, Shared};
+use super::shared::{Failsafe, FailsafeReason, Shared};
 use crate::config::nav::NavConfig;
 use crate::nav::ackermann::{Ackermann, Curvature, WHEEL_COUNT, Wheel};
 use crate::nav::dead_reckoning::{DeadReckoning, OdometryInput};
@@ -22,6 +22,16 @@ pub trait NavLoop: Send {
 
     /// One cycle, `dt_s` after the previous one started.
     fn cycle(&mut self, dt_s: f64, shared: &Shared) -> Result<(), HardwareError>;
+}
+
+/// A localisation cycle that could not place the rover, beyond a failed read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum LocalisationError {
+    /// Every encoder is left out while the wheels are driven: dead reckoning is
+    /// blind.
+    #[error("no wheel encoder is working while driving - check the counter board and its wiring")]
+    NoWorkingEncoder,
 }
 
 /// Localisation (thesis: 20 Hz): heading first, then dead reckoning.
@@ -99,12 +109,14 @@ impl<I: ImuSource, O: WheelOdometry> NavLoop for LocalisationLoop<I, O> {
         if let Some(stall) = self.stall.step(dt, direction != 0.0, step.distance_m) {
             // Every encoder reading zero looks like standing still, not like a
             // failed read: only the time spent driving without travel shows it.
-            shared.failsafe().trigger(&stall.reason());
+            shared
+                .failsafe()
+                .trigger(FailsafeReason::EncoderStall(stall));
         }
         if step.working_wheels == 0 && direction != 0.0 {
             // Driving blind: counted like a failed read, so the failsafe stops the
             // rover when it persists.
-            return Err("no wheel encoder is working while driving - check the counter board and its wiring".into());
+            return Err(LocalisationError::NoWorkingEncoder.into());
         }
         Ok(())
     }
@@ -427,9 +439,11 @@ mod tests {
         // when another loop triggers the failsafe, which stops every wheel ...
         let command = control.next_command(0.1, &shared);
         assert_ne!(command.wheel_levels, DriveCommand::STOP.wheel_levels);
-        shared
-            .failsafe()
-            .trigger("localisation loop: imu timed out");
+        shared.failsafe().trigger(FailsafeReason::HardwareErrors {
+            loop_name: "localisation",
+            count: 5,
+            last: "imu timed out".into(),
+        });
         // ... and then the cycle sends: the command must not reach the wheels.
         control
             .send(&command, shared.failsafe())

@@ -33,7 +33,11 @@ fn check_names_the_device_that_does_not_answer_and_why() {
         .find(|r| r.device == "imu")
         .expect("imu reported");
     assert!(!imu.answered);
-    let error = imu.error.as_deref().unwrap_or_default();
+    let error = imu
+        .error
+        .as_ref()
+        .map(ToString::to_string)
+        .unwrap_or_default();
     assert!(
         error.contains("no-such-imu") && error.contains("check the path"),
         "{error}"

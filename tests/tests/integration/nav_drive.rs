@@ -117,7 +117,11 @@ fn an_imu_unplugged_mid_path_stops_the_rover_and_the_drive_fails_saying_why() {
     });
     let summary = stopper.expect("drive runs");
     assert!(!summary.report.reached);
-    let failure = summary.outcome.failure.unwrap_or_default();
+    let failure = summary
+        .outcome
+        .failure
+        .map(|f| f.to_string())
+        .unwrap_or_default();
     assert!(
         failure.contains("failsafe") && failure.contains("localisation"),
         "{failure}"
