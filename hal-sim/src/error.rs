@@ -59,6 +59,20 @@ pub enum SimError {
         /// What the OS said.
         source: std::io::Error,
     },
+    /// A socket in the device directory would not fit a Unix socket address.
+    #[error(
+        "device directory {} is too long: {} would be {bytes} bytes and a Unix socket path may have at most 107 (108 bytes with its NUL) - choose a shorter --dir",
+        dir.display(),
+        socket.display()
+    )]
+    DirTooLong {
+        /// The directory.
+        dir: PathBuf,
+        /// The longest socket path in it.
+        socket: PathBuf,
+        /// Its length, bytes.
+        bytes: usize,
+    },
     /// A pseudo-terminal could not be created or configured.
     #[error("cannot create the pseudo-terminal for {device}: {source}")]
     Pty {

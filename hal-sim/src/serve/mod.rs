@@ -3,6 +3,7 @@
 //! counter board's port bus, the control socket).
 
 pub(crate) mod control;
+pub(crate) mod device_dir;
 pub(crate) mod portbus;
 pub(crate) mod pty;
 pub(crate) mod serial_server;

@@ -119,7 +119,7 @@ pub(crate) fn replace_symlink(target: &Path, link: &Path) -> io::Result<()> {
     let tmp = link.with_extension("new-link");
     let _ = std::fs::remove_file(&tmp);
     std::os::unix::fs::symlink(target, &tmp)?;
-    std::fs::rename(&tmp, link)
+    std::fs::rename(&tmp, link).inspect_err(|_| remove_if_present(&tmp))
 }
 
 /// Removes a link or socket file if it is there.

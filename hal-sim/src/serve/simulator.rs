@@ -15,6 +15,7 @@ use crate::devices::counter::CounterBoard;
 use crate::devices::gx1::{Gx1, Gx1Stats};
 use crate::devices::sv203::{ServoChange, Sv203Pair, Sv203Stats};
 use crate::error::SimError;
+use crate::serve::device_dir::DeviceDir;
 use crate::serve::portbus::{CounterStats, serve_port_bus};
 use crate::serve::pty::{Pty, remove_if_present, replace_symlink};
 use crate::serve::serial_server::{LineDevice, SerialServer, TxChunk};
@@ -156,6 +157,8 @@ pub struct Simulator {
     shared: Arc<Shared>,
     paths: DevicePaths,
     threads: Vec<JoinHandle<()>>,
+    /// What the simulator created in its directory, removed after the threads stop.
+    dir: DeviceDir,
 }
 
 struct Sv203Line(Arc<Shared>);
@@ -313,12 +316,14 @@ fn spawn(
     spawn_guarded(shared, name, f).map_err(|source| SimError::Thread { what: name, source })
 }
 
-fn bind(path: &Path) -> Result<UnixListener, SimError> {
+/// Binds a socket at `path`, recorded in `dir` as soon as it exists.
+fn bind(path: &Path, dir: &mut DeviceDir) -> Result<UnixListener, SimError> {
     remove_stale_socket(path);
     let l = UnixListener::bind(path).map_err(|source| SimError::Link {
         path: path.to_path_buf(),
         source,
     })?;
+    dir.created(path);
     l.set_nonblocking(true).map_err(|source| SimError::Link {
         path: path.to_path_buf(),
         source,
@@ -346,24 +351,19 @@ pub(crate) fn remove_stale_socket(path: &Path) {
 
 impl Simulator {
     /// Creates the devices, links and sockets in `opts.dir` and starts the threads;
-    /// returns once every path can be opened.
+    /// returns once every path can be opened. A start that fails removes whatever
+    /// it had created.
     pub fn start(opts: StartOptions) -> Result<Simulator, SimError> {
         opts.world.validate()?;
-        let dir = opts.dir.clone();
-        let meta = std::fs::metadata(&dir).map_err(|source| SimError::Dir {
-            dir: dir.clone(),
-            source,
-        })?;
-        if !meta.is_dir() {
-            let source = std::io::Error::new(std::io::ErrorKind::NotADirectory, "not a directory");
-            return Err(SimError::Dir { dir, source });
-        }
         let paths = DevicePaths {
-            sv203: dir.join("sv203"),
-            gx1: dir.join("gx1"),
-            counter: dir.join("counter.sock"),
-            control: dir.join("control.sock"),
+            sv203: opts.dir.join("sv203"),
+            gx1: opts.dir.join("gx1"),
+            counter: opts.dir.join("counter.sock"),
+            control: opts.dir.join("control.sock"),
         };
+        // From here on every path created is recorded in `dir`, and dropping it on
+        // an early return removes them.
+        let mut dir = DeviceDir::open(&opts.dir, &[&paths.counter, &paths.control])?;
         let w = &opts.world;
         let core = Core {
             world: RoverWorld::new(w, opts.seed),
@@ -395,14 +395,19 @@ impl Simulator {
         };
         let sv_pty = Pty::open_raw("SV203")?;
         replace_symlink(&sv_pty.slave_path, &paths.sv203).map_err(link_err(&paths.sv203))?;
+        dir.created(&paths.sv203);
         let gx_pty = Pty::open_raw("3DM-GX1")?;
         replace_symlink(&gx_pty.slave_path, &paths.gx1).map_err(link_err(&paths.gx1))?;
-        let counter_listener = bind(&paths.counter)?;
-        let control_listener = bind(&paths.control)?;
+        dir.created(&paths.gx1);
+        let counter_listener = bind(&paths.counter, &mut dir)?;
+        let control_listener = bind(&paths.control, &mut dir)?;
+        // A failed spawn below drops `sim`, which stops the threads already started
+        // and then removes the paths.
         let mut sim = Simulator {
             shared: shared.clone(),
             paths: paths.clone(),
             threads: Vec::new(),
+            dir,
         };
         let s = shared.clone();
         sim.threads
@@ -551,14 +556,8 @@ impl Simulator {
         for t in self.threads.drain(..) {
             let _ = t.join();
         }
-        for p in [
-            &self.paths.sv203,
-            &self.paths.gx1,
-            &self.paths.counter,
-            &self.paths.control,
-        ] {
-            remove_if_present(p);
-        }
+        // After the joins: a serial thread that replugs its device recreates its link.
+        self.dir.remove_created();
     }
 }
 
