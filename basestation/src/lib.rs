@@ -30,4 +30,4 @@ pub mod sim_agent;
 
 pub use planner::plan::{Action, Plan, Score, Unassigned};
 pub use planner::scenario::{Scenario, ScenarioError};
-pub use planner::{Branching, Budget, CancelToken, PlanError, PlanOutcome, Planner};
+pub use planner::{Branching, Budget, BudgetError, CancelToken, PlanError, PlanOutcome, Planner};

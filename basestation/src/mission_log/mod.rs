@@ -8,7 +8,7 @@
 //!
 //! Writing happens on its own thread behind a channel, so the executive never waits
 //! on the disk. The writer closes a chunk and flushes at least once a second, so a
-//! crash loses at most the last second; [`summary`] reads a file cut short by a crash
+//! crash loses at most the last second; [`summarize`] reads a file cut short by a crash
 //! up to its last whole chunk.
 
 mod summary;
@@ -23,7 +23,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use serde::Serialize;
 
-pub use summary::{LogSummary, summarize, summarize_file};
+pub use summary::{LogSummary, SummaryError, summarize, summarize_file};
 
 /// Longest time between two flushes to disk.
 pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
@@ -51,13 +51,26 @@ pub enum LogError {
         source: mcap::McapError,
     },
     /// The log file cannot be read back.
-    #[error("cannot read mission log {path}: {message}")]
+    // The OS error is shown in the message, not chained as a source, so a report
+    // prints it once.
+    #[error("cannot read mission log {path}: {error}")]
     Read {
         /// The file.
         path: String,
-        /// What went wrong.
-        message: String,
+        /// The OS error.
+        error: std::io::Error,
     },
+    /// The file was read but is not a mission log.
+    #[error("cannot read mission log {path}: {error}")]
+    Summary {
+        /// The file.
+        path: String,
+        /// What is wrong with its bytes.
+        error: SummaryError,
+    },
+    /// The writer thread panicked, so the file may end early.
+    #[error("cannot finish the mission log: its writer thread panicked - the file may end early")]
+    WriterPanicked,
 }
 
 struct Record {
@@ -178,10 +191,7 @@ impl LogWriter {
     pub fn finish(mut self) -> Result<u64, LogError> {
         match self.handle.take().map(JoinHandle::join) {
             Some(Ok(r)) => r,
-            Some(Err(_)) => Err(LogError::Read {
-                path: "mission log".into(),
-                message: "the writer thread panicked".into(),
-            }),
+            Some(Err(_)) => Err(LogError::WriterPanicked),
             None => Ok(0),
         }
     }
@@ -280,6 +290,7 @@ mod tests {
     #[test]
     fn a_file_that_is_not_mcap_is_refused_with_a_reason() {
         let err = summarize(b"not a log").unwrap_err();
-        assert!(err.contains("not an MCAP file"), "{err}");
+        assert!(matches!(err, SummaryError::NoMagic), "{err:?}");
+        assert!(err.to_string().starts_with("not an MCAP file"), "{err}");
     }
 }

@@ -23,26 +23,41 @@ pub struct LogSummary {
     pub truncated: bool,
 }
 
+/// Why bytes are not a mission log that can be read back.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum SummaryError {
+    /// The bytes do not start with the MCAP magic.
+    #[error("not an MCAP file: it does not start with the MCAP magic bytes")]
+    NoMagic,
+    /// The MCAP reader refuses the file's start.
+    // The reader's error is shown in the message, not chained as a source, so a
+    // report prints it once.
+    #[error("not an MCAP file: {0}")]
+    Mcap(mcap::McapError),
+}
+
 /// Reads and summarises the log at `path`.
 pub fn summarize_file(path: &Path) -> Result<LogSummary, LogError> {
-    let bytes = std::fs::read(path).map_err(|e| LogError::Read {
-        path: path.display().to_string(),
-        message: e.to_string(),
+    let shown = || path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|error| LogError::Read {
+        path: shown(),
+        error,
     })?;
-    summarize(&bytes).map_err(|message| LogError::Read {
-        path: path.display().to_string(),
-        message,
+    summarize(&bytes).map_err(|error| LogError::Summary {
+        path: shown(),
+        error,
     })
 }
 
 /// Summarises the bytes of a mission log.
-pub fn summarize(bytes: &[u8]) -> Result<LogSummary, String> {
+pub fn summarize(bytes: &[u8]) -> Result<LogSummary, SummaryError> {
     if !bytes.starts_with(mcap::MAGIC) {
-        return Err("not an MCAP file: it does not start with the MCAP magic bytes".into());
+        return Err(SummaryError::NoMagic);
     }
     let stream =
         mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
-            .map_err(|e| format!("not an MCAP file: {e}"))?;
+            .map_err(SummaryError::Mcap)?;
     let mut out = LogSummary::default();
     let mut first_ns = None;
     for item in stream {

@@ -124,7 +124,19 @@ pub enum PlanError {
     Model(#[from] ModelError),
     /// A budget value is unusable.
     #[error("invalid planning budget: {0}")]
-    Budget(&'static str),
+    Budget(BudgetError),
+}
+
+/// A [`Budget`] value the search cannot work with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum BudgetError {
+    /// `Branching::Fixed(0)`.
+    #[error("the branching factor must be at least 1")]
+    ZeroBranching,
+    /// `Branching::Widening { max: 0 }`.
+    #[error("the widest branching factor must be at least 1")]
+    ZeroWidest,
 }
 
 /// The team planner.
@@ -284,11 +296,9 @@ fn widths(branching: Branching, tasks: usize) -> Result<Vec<usize>, PlanError> {
     // A width at or above the number of tasks keeps every child: nothing wider exists.
     let full = tasks.max(1);
     match branching {
-        Branching::Fixed(0) => Err(PlanError::Budget("the branching factor must be at least 1")),
+        Branching::Fixed(0) => Err(PlanError::Budget(BudgetError::ZeroBranching)),
         Branching::Fixed(b) => Ok(vec![b.min(full)]),
-        Branching::Widening { max: 0 } => Err(PlanError::Budget(
-            "the widest branching factor must be at least 1",
-        )),
+        Branching::Widening { max: 0 } => Err(PlanError::Budget(BudgetError::ZeroWidest)),
         Branching::Widening { max } => {
             let top = max.min(full);
             let mut out = vec![1];
@@ -330,6 +340,13 @@ mod tests {
         let w = widths(Branching::Widening { max: usize::MAX }, 10).unwrap();
         assert_eq!(w, vec![1, 2, 3, 4, 6, 9, 10]);
         assert_eq!(widths(Branching::Fixed(8), 3).unwrap(), vec![3]);
-        assert!(widths(Branching::Fixed(0), 3).is_err());
+        assert!(matches!(
+            widths(Branching::Fixed(0), 3),
+            Err(PlanError::Budget(BudgetError::ZeroBranching))
+        ));
+        assert!(matches!(
+            widths(Branching::Widening { max: 0 }, 3),
+            Err(PlanError::Budget(BudgetError::ZeroWidest))
+        ));
     }
 }

@@ -8,13 +8,17 @@ use plotters::prelude::*;
 use super::model::{Model, Point};
 use super::plan::{Action, Plan, energy_profile};
 
-/// A plan that could not be drawn.
+/// A plan that could not be drawn: what the plotting backend said.
+// The backend's error is shown in the message, not chained as a source, so a report
+// prints it once.
 #[derive(Debug, thiserror::Error)]
-#[error("cannot draw the plan: {0}")]
-pub struct PlotError(String);
+#[error("cannot draw the plan: {error}")]
+pub struct PlotError {
+    error: Box<dyn std::error::Error + Send + Sync>,
+}
 
-fn err(e: impl std::fmt::Display) -> PlotError {
-    PlotError(e.to_string())
+fn err(e: impl std::error::Error + Send + Sync + 'static) -> PlotError {
+    PlotError { error: Box::new(e) }
 }
 
 const AGENT_COLOURS: [RGBColor; 6] = [

@@ -173,12 +173,14 @@ pub enum ScenarioError {
         path: String,
     },
     /// The text does not parse into the scenario structure.
-    #[error("{path}: not a valid scenario: {message}")]
+    // The parser's error is shown in the message, not chained as a source, so a
+    // report prints it (several lines for TOML) once.
+    #[error("{path}: not a valid scenario: {error}")]
     Parse {
         /// The file.
         path: String,
         /// What the parser said, including the line where it applies.
-        message: String,
+        error: ParseError,
     },
     /// The structure parsed but breaks the model's rules.
     #[error("{path}: {} - fix these entries and load again", format_violations(.violations))]
@@ -188,6 +190,19 @@ pub enum ScenarioError {
         /// Every broken rule found.
         violations: Vec<RuleViolation>,
     },
+}
+
+/// A scenario file's text that does not parse, by format.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ParseError {
+    /// TOML syntax, or a TOML value that does not fit the structure (boxed: the
+    /// error is large, and every scenario result carries its size).
+    #[error("{}", .0.to_string().trim_end())]
+    Toml(Box<toml::de::Error>),
+    /// JSON syntax, or a JSON value that does not fit the structure.
+    #[error("{0}")]
+    Json(serde_json::Error),
 }
 
 fn format_violations(violations: &[RuleViolation]) -> String {
@@ -217,7 +232,7 @@ impl Scenario {
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
         let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             path: origin.to_string(),
-            message: e.to_string().trim_end().to_string(),
+            error: ParseError::Toml(Box::new(e)),
         })?;
         scenario.validate(origin)?;
         Ok(scenario)
@@ -227,7 +242,7 @@ impl Scenario {
     pub fn from_json_str(text: &str, origin: &str) -> Result<Self, ScenarioError> {
         let scenario: Scenario = serde_json::from_str(text).map_err(|e| ScenarioError::Parse {
             path: origin.to_string(),
-            message: e.to_string(),
+            error: ParseError::Json(e),
         })?;
         scenario.validate(origin)?;
         Ok(scenario)

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use basestation::planner::builtin;
-use basestation::planner::scenario::{Scenario, ScenarioError};
+use basestation::planner::scenario::{ParseError, Scenario, ScenarioError};
 
 fn temp_file(name: &str, text: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("basestation-tests-{}", std::process::id()));
@@ -109,6 +109,44 @@ fn cycles_duplicates_and_unknown_kinds_are_rejected() {
         .to_string();
     assert!(
         err.starts_with("kinds.toml: not a valid scenario") && err.contains("robot"),
+        "{err}"
+    );
+}
+
+#[test]
+fn text_that_does_not_parse_names_the_format_and_the_place() {
+    let err = Scenario::from_toml_str("name = ", "bad.toml").unwrap_err();
+    assert!(
+        matches!(
+            &err,
+            ScenarioError::Parse {
+                error: ParseError::Toml(_),
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    let text = err.to_string();
+    assert!(
+        text.starts_with("bad.toml: not a valid scenario: ")
+            && text.contains("line 1")
+            && !text.ends_with('\n'),
+        "{text}"
+    );
+    let err = Scenario::from_json_str("{\"name\": 3}", "bad.json").unwrap_err();
+    assert!(
+        matches!(
+            &err,
+            ScenarioError::Parse {
+                error: ParseError::Json(_),
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    assert!(
+        err.to_string()
+            .starts_with("bad.json: not a valid scenario: invalid type"),
         "{err}"
     );
 }
