@@ -31,6 +31,15 @@ pub enum WaypointError {
         /// Its distance from the start, metres.
         distance_m: f64,
     },
+    /// The whole path is longer than a drive may be.
+    #[error(
+        "the path through the waypoints is {length_km:.0} km long; a drive is limited to {} km",
+        MAX_PATH_LENGTH_M / 1000.0
+    )]
+    TooLong {
+        /// Its length from the start through every waypoint, km.
+        length_km: f64,
+    },
     /// The list is empty.
     #[error("no waypoints given")]
     Empty,
@@ -39,6 +48,12 @@ pub enum WaypointError {
 /// Farthest a waypoint may be from the start, metres: far beyond what dead
 /// reckoning can reach with useful accuracy, and it keeps time limits finite.
 pub const MAX_WAYPOINT_DISTANCE_M: f64 = 1000.0;
+
+/// Longest path from the start through every waypoint, metres. The plan holds a
+/// point every `nav.goal.waypoint_spacing_m`: at the finest spacing allowed,
+/// 10 km is half a million points (16 MB), and a list of many far waypoints
+/// cannot make it more.
+pub const MAX_PATH_LENGTH_M: f64 = 10_000.0;
 
 /// Parses `"x1,y1 x2,y2 ..."` (metres, start frame).
 pub fn parse_waypoints(text: &str) -> Result<Vec<Point>, WaypointError> {
@@ -69,6 +84,16 @@ pub fn parse_waypoints(text: &str) -> Result<Vec<Point>, WaypointError> {
         return Err(WaypointError::TooFar {
             index: index + 1,
             distance_m,
+        });
+    }
+    let length_m: f64 = std::iter::once(Point::default())
+        .chain(points.iter().copied())
+        .zip(&points)
+        .map(|(from, &to)| from.distance_to(to))
+        .sum();
+    if length_m > MAX_PATH_LENGTH_M {
+        return Err(WaypointError::TooLong {
+            length_km: length_m / 1000.0,
         });
     }
     if points.is_empty() {
@@ -236,5 +261,15 @@ mod tests {
         assert_eq!(json["truth"], serde_json::Value::Null);
         assert!((json["believed"]["heading"].as_f64().unwrap_or(0.0) - 0.5).abs() < 1e-9);
         assert_eq!(json["reached"], serde_json::Value::Bool(true));
+    }
+
+    #[test]
+    fn a_path_longer_than_any_drive_is_refused() {
+        // Every waypoint is within reach of the start, but back and forth over
+        // 2 km twenty times is 79 km of plan to fill in.
+        let text = "1000,0 -1000,0 ".repeat(20);
+        let err = parse_waypoints(&text).expect_err("too long").to_string();
+        assert!(err.contains("79 km") && err.contains("10 km"), "{err}");
+        assert!(parse_waypoints(&"1000,0 -1000,0 ".repeat(2)).is_ok());
     }
 }

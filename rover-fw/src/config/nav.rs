@@ -1,10 +1,10 @@
 //! Lab-tunable navigation settings: the `[nav]` table of the rover's TOML config.
 //!
 //! Every default comes from the thesis (chapter 6) or from `spec/devices.md`; each
-//! value is checked by [`NavConfig::validate`] with an error naming its key.
+//! value is checked by [`NavConfig::validate`] (rows in [`super::validation`])
+//! with an error naming its key.
 
 use serde::Deserialize;
-use thiserror::Error;
 
 /// Lab-tunable navigation settings, the `[nav]` table of the rover's config.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -270,231 +270,6 @@ impl Default for GoalConfig {
     }
 }
 
-/// A `[nav]` value outside its valid range.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[non_exhaustive]
-pub enum NavConfigError {
-    /// The named key holds a value outside its valid range.
-    #[error("invalid config value nav.{key} = {value}: {expected}")]
-    OutOfRange {
-        /// Dotted key below `[nav]`.
-        key: &'static str,
-        /// The value found.
-        value: f64,
-        /// What the value must be.
-        expected: &'static str,
-    },
-}
-
-fn check(
-    key: &'static str,
-    value: f64,
-    ok: bool,
-    expected: &'static str,
-) -> Result<(), NavConfigError> {
-    if ok && value.is_finite() {
-        Ok(())
-    } else {
-        Err(NavConfigError::OutOfRange {
-            key,
-            value,
-            expected,
-        })
-    }
-}
-
-impl NavConfig {
-    /// Checks every value; the error names the offending key.
-    pub fn validate(&self) -> Result<(), NavConfigError> {
-        let positive = "must be a positive number";
-        let unit = "must be in [0, 1)";
-        for (key, hz) in [
-            ("localisation_hz", self.localisation_hz),
-            ("goal_hz", self.goal_hz),
-            ("control_hz", self.control_hz),
-        ] {
-            check(key, hz, hz > 0.0 && hz <= 1000.0, "must be in (0, 1000] Hz")?;
-        }
-        let errors = f64::from(self.failsafe_after_errors);
-        check(
-            "failsafe_after_errors",
-            errors,
-            errors >= 1.0,
-            "must be at least 1",
-        )?;
-        let h = &self.heading;
-        check(
-            "heading.rate_filter_nu",
-            h.rate_filter_nu,
-            (0.0..1.0).contains(&h.rate_filter_nu),
-            unit,
-        )?;
-        check(
-            "heading.rate_filter_reference_hz",
-            h.rate_filter_reference_hz,
-            h.rate_filter_reference_hz > 0.0,
-            positive,
-        )?;
-        check(
-            "heading.imu_yaw_sign",
-            h.imu_yaw_sign,
-            h.imu_yaw_sign.abs() == 1.0,
-            "must be 1 or -1",
-        )?;
-        check(
-            "heading.gyro_bias_rps",
-            h.gyro_bias_rps,
-            h.gyro_bias_rps.abs() < 1.0,
-            "must be below 1 rad/s",
-        )?;
-        check(
-            "heading.bias_calibration_s",
-            h.bias_calibration_s,
-            (0.0..=60.0).contains(&h.bias_calibration_s),
-            "must be in [0, 60] s",
-        )?;
-        let o = &self.odometry;
-        check(
-            "odometry.metres_per_count",
-            o.metres_per_count,
-            o.metres_per_count > 0.0,
-            positive,
-        )?;
-        check(
-            "odometry.agreement_window_s",
-            o.agreement_window_s,
-            o.agreement_window_s > 0.0,
-            positive,
-        )?;
-        check(
-            "odometry.disagreement_abs_m",
-            o.disagreement_abs_m,
-            o.disagreement_abs_m >= 0.0,
-            "must be >= 0",
-        )?;
-        check(
-            "odometry.disagreement_rel",
-            o.disagreement_rel,
-            o.disagreement_rel >= 0.0,
-            "must be >= 0",
-        )?;
-        check(
-            "odometry.stall_after_s",
-            o.stall_after_s,
-            o.stall_after_s > 0.0 && o.stall_after_s <= 60.0,
-            "must be in (0, 60] s",
-        )?;
-        // Half the travel at cruise speed: a rover driving normally must never
-        // look stalled.
-        let cruise_travel = self.goal.cruise_speed_mps * o.stall_after_s;
-        check(
-            "odometry.stall_travel_m",
-            o.stall_travel_m,
-            o.stall_travel_m > 0.0 && o.stall_travel_m < 0.5 * cruise_travel,
-            "must be positive and below half the travel at goal.cruise_speed_mps over odometry.stall_after_s",
-        )?;
-        let g = &self.geometry;
-        check(
-            "geometry.axle_spacing_m",
-            g.axle_spacing_m,
-            g.axle_spacing_m > 0.0,
-            positive,
-        )?;
-        check("geometry.track_m", g.track_m, g.track_m > 0.0, positive)?;
-        check(
-            "geometry.min_turn_radius_m",
-            g.min_turn_radius_m,
-            g.min_turn_radius_m > g.track_m / 2.0,
-            "must exceed half the track",
-        )?;
-        let p = &self.position;
-        check(
-            "position.max_search_radius_m",
-            p.max_search_radius_m,
-            p.max_search_radius_m > g.min_turn_radius_m,
-            "must exceed geometry.min_turn_radius_m",
-        )?;
-        let iterations = f64::from(p.bisection_iterations);
-        check(
-            "position.bisection_iterations",
-            iterations,
-            (1.0..=60.0).contains(&iterations),
-            "must be in 1..=60",
-        )?;
-        check(
-            "position.approach_margin",
-            p.approach_margin,
-            (1.0..=3.0).contains(&p.approach_margin),
-            "must be in [1, 3]",
-        )?;
-        let s = &self.speed;
-        check(
-            "speed.filter_nu",
-            s.filter_nu,
-            (0.0..1.0).contains(&s.filter_nu),
-            unit,
-        )?;
-        check(
-            "speed.filter_reference_hz",
-            s.filter_reference_hz,
-            s.filter_reference_hz > 0.0,
-            positive,
-        )?;
-        check(
-            "speed.kp_levels_per_mps",
-            s.kp_levels_per_mps,
-            s.kp_levels_per_mps > 0.0,
-            positive,
-        )?;
-        let level = f64::from(s.max_level);
-        check(
-            "speed.max_level",
-            level,
-            (1.0..=10.0).contains(&level),
-            "must be in 1..=10",
-        )?;
-        check(
-            "speed.mps_per_level",
-            s.mps_per_level,
-            s.mps_per_level > 0.0,
-            positive,
-        )?;
-        check(
-            "speed.start_hold_max_s",
-            s.start_hold_max_s,
-            (0.0..=30.0).contains(&s.start_hold_max_s),
-            "must be in [0, 30] s",
-        )?;
-        let q = &self.goal;
-        check(
-            "goal.reach_radius_m",
-            q.reach_radius_m,
-            q.reach_radius_m > 0.0,
-            positive,
-        )?;
-        check(
-            "goal.waypoint_spacing_m",
-            q.waypoint_spacing_m,
-            q.waypoint_spacing_m > 0.0,
-            positive,
-        )?;
-        check(
-            "goal.lookahead_m",
-            q.lookahead_m,
-            q.lookahead_m >= 0.0,
-            "must be >= 0",
-        )?;
-        let top = level * s.mps_per_level;
-        check(
-            "goal.cruise_speed_mps",
-            q.cruise_speed_mps,
-            q.cruise_speed_mps > 0.0 && q.cruise_speed_mps <= top,
-            "must be positive and at most speed.max_level * speed.mps_per_level",
-        )?;
-        Ok(())
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -502,7 +277,7 @@ mod tests {
     #[test]
     fn defaults_are_valid_and_match_the_thesis() {
         let config = NavConfig::default();
-        assert_eq!(config.validate(), Ok(()));
+        config.validate().expect("the defaults are valid");
         assert_eq!(config.heading.rate_filter_nu, 0.8);
         assert_eq!(config.speed.filter_nu, 0.85);
         assert_eq!(config.position.bisection_iterations, 10);
