@@ -73,6 +73,21 @@ pub enum SimError {
         /// Its length, bytes.
         bytes: usize,
     },
+    /// Another simulator holds the device directory.
+    #[error(
+        "device directory {} is in use by another hal-sim ({}; it holds {}) - stop it or choose another --dir",
+        dir.display(),
+        pid.map_or_else(|| "pid unknown".to_string(), |p| format!("pid {p}")),
+        lock.display()
+    )]
+    DirInUse {
+        /// The directory.
+        dir: PathBuf,
+        /// Its lock file.
+        lock: PathBuf,
+        /// The pid written in the lock file, if it could be read.
+        pid: Option<u32>,
+    },
     /// A pseudo-terminal could not be created or configured.
     #[error("cannot create the pseudo-terminal for {device}: {source}")]
     Pty {

@@ -1,7 +1,10 @@
-//! The device directory: a start that fails leaves nothing behind in it.
+//! The device directory: a start that fails leaves nothing behind in it, and a
+//! second simulator cannot take it over from a running one.
 
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 use hal_sim::{Simulator, StartOptions, World};
 
@@ -101,4 +104,118 @@ fn the_binary_refuses_a_dir_too_long_for_a_socket_in_one_line_and_leaves_it_empt
         "{err}"
     );
     assert_eq!(entries(&dir), Vec::<String>::new());
+}
+
+#[test]
+fn a_second_simulator_in_the_same_dir_is_refused_naming_the_first_ones_pid() {
+    let dir = temp_dir("second");
+    let first = start_in(&dir).expect("the first starts");
+    let before = entries(&dir);
+    let err = start_in(&dir)
+        .err()
+        .expect("the second is refused")
+        .to_string();
+    assert!(
+        err.contains(&format!("pid {}", std::process::id()))
+            && err.contains("--dir")
+            && err.contains(&dir.display().to_string()),
+        "{err}"
+    );
+    // The refusal took nothing from the first: same entries, and its sockets answer.
+    assert_eq!(entries(&dir), before);
+    std::os::unix::net::UnixStream::connect(&first.paths().control)
+        .expect("the first's control socket still answers");
+    first.stop();
+    assert_eq!(entries(&dir), Vec::<String>::new());
+    start_in(&dir).expect("the directory is free once the first stopped");
+}
+
+/// A child process killed when the test ends, passed or failed.
+struct Running(std::process::Child);
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Starts the binary on `dir` and waits for its JSON line.
+fn spawn_binary(dir: &Path) -> Running {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_hal-sim"))
+        .arg("--dir")
+        .arg(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn hal-sim");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("its JSON line");
+    let child = Running(child);
+    assert!(line.contains("control.sock"), "{line}");
+    child
+}
+
+#[test]
+fn the_lock_of_a_killed_simulator_does_not_block_the_next_one() {
+    let dir = temp_dir("killed");
+    let mut first = spawn_binary(&dir);
+    let pid = first.0.id();
+    let err = start_in(&dir)
+        .err()
+        .expect("refused while the first runs")
+        .to_string();
+    assert!(err.contains(&format!("pid {pid}")), "{err}");
+    // SIGKILL: no clean-up at all, the lock file and the links stay behind.
+    first.0.kill().expect("kill");
+    first.0.wait().expect("reap");
+    let lock = dir.join("hal-sim.lock");
+    assert_eq!(
+        std::fs::read_to_string(&lock)
+            .expect("the stale lock file")
+            .trim(),
+        pid.to_string()
+    );
+    let next = start_in(&dir).expect("a dead owner's lock does not block");
+    assert_eq!(
+        std::fs::read_to_string(&lock).expect("lock file").trim(),
+        std::process::id().to_string()
+    );
+    // The dead one's stale link and socket were replaced by live ones.
+    std::fs::metadata(&next.paths().sv203).expect("the link names a live pty");
+    std::os::unix::net::UnixStream::connect(&next.paths().control).expect("control answers");
+}
+
+#[test]
+fn the_binary_refuses_a_dir_in_use_in_one_line_naming_the_pid() {
+    let dir = temp_dir("bin-second");
+    let first = start_in(&dir).expect("the first starts");
+    let mut second = Running(
+        Command::new(env!("CARGO_BIN_EXE_hal-sim"))
+            .arg("--dir")
+            .arg(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn hal-sim"),
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let status = loop {
+        if let Some(status) = second.0.try_wait().expect("wait") {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "the second hal-sim kept running");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(status.code(), Some(1));
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut second.0.stderr.take().expect("stderr"), &mut err)
+        .expect("stderr");
+    assert!(
+        err.lines().count() == 1 && err.contains(&format!("pid {}", std::process::id())),
+        "{err}"
+    );
+    assert!(first.paths().sv203.exists(), "the first's link is gone");
 }

@@ -1,31 +1,56 @@
-//! The device directory: the checks made before anything is created in it, and the
-//! record of what a simulator created there, removed again on every way out - a
-//! start that fails half-way as well as a stop.
+//! The device directory: the checks made before anything is created in it, the
+//! lock that keeps a second simulator out of it, and the record of what a simulator
+//! created there, removed again on every way out - a start that fails half-way as
+//! well as a stop.
 //!
 //! A link left behind by a failed start is worse than none: it names a pty number
 //! that the next simulator (in any directory) may be given, so a driver opening the
-//! stale link would talk to another instance's device.
+//! stale link would talk to another instance's device. A second simulator in the
+//! same directory would replace the first one's links and sockets, leave it running
+//! with no devices, and empty the directory under it when stopped.
+//!
+//! The lock is an exclusive `flock(2)` on [`LOCK_FILE`], which holds the owner's
+//! pid for the error message. The kernel releases it when the owner dies, however
+//! it dies, so a lock file left by a killed simulator does not block the next one.
 
+use std::fs::File;
+use std::io::{Read, Seek, Write};
 use std::os::unix::ffi::OsStrExt;
+use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
+
+use nix::errno::Errno;
+use nix::fcntl::{Flock, FlockArg};
 
 use crate::error::SimError;
 use crate::serve::pty::remove_if_present;
+
+/// The lock file in the device directory; holds the owner's pid.
+pub(crate) const LOCK_FILE: &str = "hal-sim.lock";
+/// Times the lock is tried again after its file was replaced under us (the owner
+/// removed it as it stopped, and another simulator may have made a new one).
+const LOCK_ATTEMPTS: usize = 5;
 
 /// Longest path a Unix socket can be bound to, bytes: `sun_path` holds 108 bytes
 /// including the terminating NUL (Linux `unix(7)`).
 pub(crate) const SOCKET_PATH_MAX: usize = 107;
 
-/// A device directory in use, and what this simulator created in it. Dropping it
-/// removes every created path, newest first.
+/// A device directory held by this simulator, and what it created there. Dropping
+/// it removes every created path, newest first, then the lock file, and only then
+/// releases the lock.
 #[derive(Debug)]
 pub(crate) struct DeviceDir {
     created: Vec<PathBuf>,
+    lock_path: PathBuf,
+    /// Dropped after [`Drop::drop`] has removed the paths: nobody else can start in
+    /// the directory before they are gone.
+    _lock: Flock<File>,
 }
 
 impl DeviceDir {
     /// Checks that `dir` is a directory and that each of `sockets` (paths in it)
-    /// fits a Unix socket address, before anything is created.
+    /// fits a Unix socket address, then takes the directory's lock; refuses if
+    /// another simulator holds it.
     pub fn open(dir: &Path, sockets: &[&Path]) -> Result<DeviceDir, SimError> {
         let meta = std::fs::metadata(dir).map_err(|source| SimError::Dir {
             dir: dir.to_path_buf(),
@@ -48,8 +73,12 @@ impl DeviceDir {
                 bytes: long.as_os_str().as_bytes().len(),
             });
         }
+        let lock_path = dir.join(LOCK_FILE);
+        let lock = lock(dir, &lock_path)?;
         Ok(DeviceDir {
             created: Vec::new(),
+            lock_path,
+            _lock: lock,
         })
     }
 
@@ -73,7 +102,59 @@ impl DeviceDir {
 impl Drop for DeviceDir {
     fn drop(&mut self) {
         self.remove_created();
+        remove_if_present(&self.lock_path);
     }
+}
+
+/// Takes the exclusive lock on `path` in `dir` and writes this process's pid in it.
+fn lock(dir: &Path, path: &Path) -> Result<Flock<File>, SimError> {
+    let dir_err = |source: std::io::Error| SimError::Dir {
+        dir: dir.to_path_buf(),
+        source,
+    };
+    for _ in 0..LOCK_ATTEMPTS {
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+            .map_err(dir_err)?;
+        let mut held = match Flock::lock(file, FlockArg::LockExclusiveNonblock) {
+            Ok(held) => held,
+            Err((mut file, Errno::EWOULDBLOCK)) => {
+                return Err(SimError::DirInUse {
+                    dir: dir.to_path_buf(),
+                    lock: path.to_path_buf(),
+                    pid: owner_pid(&mut file),
+                });
+            }
+            Err((_, e)) => return Err(dir_err(e.into())),
+        };
+        // The owner removes the file as it stops: a lock taken on a file that is no
+        // longer at `path` keeps nobody out, so open the one there now and try again.
+        let ours = held.metadata().map_err(dir_err)?;
+        if !std::fs::metadata(path).is_ok_and(|m| (m.dev(), m.ino()) == (ours.dev(), ours.ino())) {
+            continue;
+        }
+        held.set_len(0)
+            .and_then(|()| writeln!(&mut *held, "{}", std::process::id()))
+            .map_err(dir_err)?;
+        return Ok(held);
+    }
+    Err(dir_err(std::io::Error::other(format!(
+        "{} kept being replaced while taking the lock",
+        path.display()
+    ))))
+}
+
+/// The pid the lock's owner wrote in it; `None` before it wrote one.
+fn owner_pid(file: &mut File) -> Option<u32> {
+    let mut text = String::new();
+    file.rewind().ok()?;
+    // A pid is a few digits; read no more than a line's worth of anything else.
+    file.take(64).read_to_string(&mut text).ok()?;
+    text.trim().parse().ok()
 }
 
 #[cfg(test)]
@@ -109,6 +190,31 @@ mod tests {
         for d in [fits, too_long] {
             let _ = std::fs::remove_dir_all(d);
         }
+    }
+
+    #[test]
+    fn a_held_lock_refuses_and_a_lock_nobody_holds_is_taken_over() {
+        let dir = dir_of_length("lock", 60);
+        let lock_path = dir.join(LOCK_FILE);
+        // Held by someone who has not written a pid yet.
+        let file = File::create(&lock_path).expect("lock file");
+        let held = Flock::lock(file, FlockArg::LockExclusive).expect("flock");
+        let err = DeviceDir::open(&dir, &[])
+            .expect_err("refused while held")
+            .to_string();
+        assert!(
+            err.contains("pid unknown") && err.contains(LOCK_FILE),
+            "{err}"
+        );
+        drop(held);
+        // Left by an owner that is gone: the file remains, nobody holds it.
+        std::fs::write(&lock_path, "4000000000\n").expect("stale pid");
+        let claim = DeviceDir::open(&dir, &[]).expect("a lock nobody holds is free");
+        let pid = std::fs::read_to_string(&lock_path).expect("lock file");
+        assert_eq!(pid, format!("{}\n", std::process::id()));
+        drop(claim);
+        assert!(!lock_path.exists(), "the lock file is left behind");
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]
