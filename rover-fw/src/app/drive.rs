@@ -139,6 +139,9 @@ pub struct DriveReport {
     pub excluded_wheels: [bool; WHEEL_COUNT],
     /// Localisation steps each wheel was left out over the drive, same order.
     pub exclusion_counts: [u64; WHEEL_COUNT],
+    /// Whether the last stop reached the servo boards. False means the boards may
+    /// still hold driving targets: the rover may be moving.
+    pub stop_sent: bool,
 }
 
 impl DriveReport {
@@ -151,6 +154,7 @@ impl DriveReport {
             truth: truth.map(Into::into),
             excluded_wheels: outcome.status.excluded_wheels,
             exclusion_counts: outcome.status.exclusion_counts,
+            stop_sent: outcome.status.stop.is_sent(),
         }
     }
 }
@@ -167,6 +171,7 @@ pub fn failure_line(error: &str) -> String {
         truth: Option<ReportPose>,
         excluded_wheels: Option<[bool; WHEEL_COUNT]>,
         exclusion_counts: Option<[u64; WHEEL_COUNT]>,
+        stop_sent: Option<bool>,
         error: &'a str,
     }
     let report = FailureReport {
@@ -175,12 +180,13 @@ pub fn failure_line(error: &str) -> String {
         truth: None,
         excluded_wheels: None,
         exclusion_counts: None,
+        stop_sent: None,
         error,
     };
     // Plain fields and a string always serialise; the fallback keeps the
     // contract even so.
     serde_json::to_string(&report).unwrap_or_else(|_| {
-        r#"{"reached":false,"believed":null,"truth":null,"excluded_wheels":null,"exclusion_counts":null,"error":"unprintable error"}"#.to_owned()
+        r#"{"reached":false,"believed":null,"truth":null,"excluded_wheels":null,"exclusion_counts":null,"stop_sent":null,"error":"unprintable error"}"#.to_owned()
     })
 }
 
@@ -207,6 +213,7 @@ mod tests {
             truth: None,
             excluded_wheels: [false; WHEEL_COUNT],
             exclusion_counts: [0; WHEEL_COUNT],
+            stop_sent: true,
         };
         let success = serde_json::to_value(report).expect("json");
         let keys = |v: &serde_json::Value| {
@@ -256,6 +263,7 @@ mod tests {
             truth: None,
             excluded_wheels: [false; WHEEL_COUNT],
             exclusion_counts: [0; WHEEL_COUNT],
+            stop_sent: true,
         };
         let json = serde_json::to_value(report).expect("json");
         assert_eq!(json["truth"], serde_json::Value::Null);

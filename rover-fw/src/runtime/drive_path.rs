@@ -12,7 +12,7 @@ use crate::nav::goal::{GoalMode, Plan};
 use crate::nav::pose::{Point, Pose};
 use crate::runtime::clock::Clock;
 use crate::runtime::hardware::{DriveActuator, HardwareError, ImuSource, WheelOdometry};
-use crate::runtime::shared::{FailsafeReason, NavStatus, Shared};
+use crate::runtime::shared::{FailsafeReason, NavStatus, Shared, StopRecord};
 use crate::runtime::stack::NavStack;
 
 /// Why a path could not be driven at all.
@@ -157,9 +157,14 @@ where
             loops.run_lockstep(clock.as_ref(), &shared, finished);
         }
     }
-    shared.failsafe().stop_now();
+    // The last word on the wheels: one more stop, unless one already went out
+    // after the hold (the record stays true either way).
+    if !shared.failsafe().retry_stop() {
+        shared.failsafe().stop_now();
+    }
     let status = shared.status();
-    let reached = status.mode == GoalMode::Arrived && status.failsafe.is_none();
+    let reached =
+        status.mode == GoalMode::Arrived && status.failsafe.is_none() && status.stop.is_sent();
     let failure = (!reached).then(|| failure_reason(&status, &shared));
     Ok(DriveOutcome {
         reached,
@@ -177,6 +182,18 @@ pub enum DriveFailure {
     /// The failsafe stopped the rover.
     #[error("stopped by the failsafe: {0}")]
     Failsafe(FailsafeReason),
+    /// The failsafe fired, but its stop never reached the servo boards: they keep
+    /// their last targets, so the rover may still be driving.
+    #[error("the failsafe fired ({reason}) but {stop}")]
+    StopNotSent {
+        /// Why the failsafe fired.
+        reason: FailsafeReason,
+        /// What became of its stop.
+        stop: StopRecord,
+    },
+    /// The drive ended, but the stop at its end never reached the servo boards.
+    #[error("the drive ended but {0}")]
+    EndStopNotSent(StopRecord),
     /// The path's time limit ran out first.
     #[error("time limit reached with {reached} of {total} waypoints done; driving to {target:?}")]
     TimeLimit {
@@ -190,12 +207,142 @@ pub enum DriveFailure {
 }
 
 fn failure_reason(status: &NavStatus, shared: &Shared) -> DriveFailure {
-    if let Some(reason) = &status.failsafe {
-        return DriveFailure::Failsafe(reason.clone());
+    let stop_sent = status.stop.is_sent();
+    match (&status.failsafe, stop_sent) {
+        (Some(reason), true) => return DriveFailure::Failsafe(reason.clone()),
+        (Some(reason), false) => {
+            return DriveFailure::StopNotSent {
+                reason: reason.clone(),
+                stop: status.stop.clone(),
+            };
+        }
+        (None, false) => return DriveFailure::EndStopNotSent(status.stop.clone()),
+        (None, true) => {}
     }
     DriveFailure::TimeLimit {
         reached: status.reached_required,
         total: status.required_total,
         target: shared.state().target.map(|w| w.point),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::{Arc, Mutex};
+
+    use super::*;
+    use crate::runtime::clock::ManualClock;
+    use crate::runtime::hardware::DriveCommand;
+    use crate::runtime::test_plant::{Plant, PlantActuator, PlantConfig, PlantImu, PlantOdometry};
+
+    /// The plant's servo line, which the test can cut: the boards keep their last
+    /// targets then, as the SV203 does (issue 16 #13).
+    struct CuttableLine {
+        plant: PlantActuator,
+        cut: Arc<AtomicBool>,
+    }
+
+    impl DriveActuator for CuttableLine {
+        fn apply(&mut self, command: &DriveCommand) -> Result<(), HardwareError> {
+            if self.cut.load(Ordering::Acquire) {
+                return Err("sv203: serial port is gone".into());
+            }
+            self.plant.apply(command)
+        }
+
+        fn stop_all(&mut self) -> Result<(), HardwareError> {
+            if self.cut.load(Ordering::Acquire) {
+                return Err("sv203: serial port is gone".into());
+            }
+            self.plant.stop_all()
+        }
+    }
+
+    fn drive_with_cut_line(restore_after: Option<Duration>) -> (DriveOutcome, Arc<Mutex<Plant>>) {
+        let mut config = NavConfig::default();
+        config.heading.bias_calibration_s = 0.0;
+        let clock = Arc::new(ManualClock::new());
+        let plant = Plant::new(PlantConfig::default(), Arc::clone(&clock));
+        let cut = Arc::new(AtomicBool::new(false));
+        // The line dies 3 s into the drive (the odometry read is the loops' clock).
+        struct CutAt {
+            odometry: PlantOdometry,
+            clock: Arc<ManualClock>,
+            cut: Arc<AtomicBool>,
+            restore_after: Option<Duration>,
+        }
+        impl WheelOdometry for CutAt {
+            fn read_travel(
+                &mut self,
+            ) -> Result<[Option<f64>; crate::nav::ackermann::WHEEL_COUNT], HardwareError>
+            {
+                let now = self.clock.now();
+                let cut_from = Duration::from_secs(3);
+                let restored = self
+                    .restore_after
+                    .is_some_and(|after| now >= cut_from + after);
+                self.cut
+                    .store(now >= cut_from && !restored, Ordering::Release);
+                self.odometry.read_travel()
+            }
+        }
+        let odometry = CutAt {
+            odometry: PlantOdometry(Arc::clone(&plant)),
+            clock: Arc::clone(&clock),
+            cut: Arc::clone(&cut),
+            restore_after,
+        };
+        let line = CuttableLine {
+            plant: PlantActuator(Arc::clone(&plant)),
+            cut,
+        };
+        let outcome = drive_path(
+            &config,
+            PlantImu(Arc::clone(&plant)),
+            odometry,
+            line,
+            &[Point::new(5.0, 0.0)],
+            clock,
+            RunMode::Lockstep,
+        )
+        .expect("the drive runs");
+        (outcome, plant)
+    }
+
+    #[test]
+    fn a_failsafe_whose_stop_cannot_be_sent_says_so_and_the_rover_is_not_reported_stopped() {
+        let (outcome, plant) = drive_with_cut_line(None);
+        let failure = outcome.failure.expect("the drive failed");
+        let text = failure.to_string();
+        assert!(
+            matches!(failure, DriveFailure::StopNotSent { .. }),
+            "{failure:?}"
+        );
+        assert!(
+            text.contains("could not be sent") && !text.starts_with("stopped by"),
+            "{text}"
+        );
+        assert!(!outcome.status.stop.is_sent());
+        // The truth the record must match: the boards kept their driving targets.
+        let mut plant = plant.lock().unwrap();
+        let last = plant.commands.last().map(|(_, c)| *c).expect("commands");
+        assert_ne!(last.wheel_levels, DriveCommand::STOP.wheel_levels);
+        assert!(plant.truth_now().x > 0.3, "the rover kept driving");
+    }
+
+    #[test]
+    fn a_stop_that_gets_through_once_the_line_is_back_is_recorded_as_sent() {
+        let (outcome, plant) = drive_with_cut_line(Some(Duration::from_millis(500)));
+        let failure = outcome.failure.expect("the drive failed");
+        assert!(matches!(failure, DriveFailure::Failsafe(_)), "{failure:?}");
+        assert!(
+            matches!(outcome.status.stop, StopRecord::Sent { attempts } if attempts > 1),
+            "{:?}",
+            outcome.status.stop
+        );
+        let plant = plant.lock().unwrap();
+        let last = plant.commands.last().map(|(_, c)| *c).expect("commands");
+        assert_eq!(last.wheel_levels, DriveCommand::STOP.wheel_levels);
     }
 }

@@ -4,7 +4,8 @@
 //! - [`clock`]: the robot clock, injectable so a run replays exactly.
 //! - [`hardware`]: what the loops need from the devices, as traits;
 //!   [`adapters`] puts the real drivers behind them.
-//! - [`shared`]: the shared state (table 6.1), loop statistics and the failsafe.
+//! - [`shared`]: the shared state (table 6.1) and loop statistics;
+//!   [`failsafe`]: the stop any loop can pull, and the record of whether it went out.
 //! - [`tasks`]: the loops' bodies around the [`crate::nav`] algorithms;
 //!   [`runner`] runs them at their rates, threaded or in lockstep; [`stack`]
 //!   builds the three of them over one shared state.
@@ -13,6 +14,7 @@
 pub mod adapters;
 pub mod clock;
 pub mod drive_path;
+pub mod failsafe;
 pub mod hardware;
 pub mod runner;
 pub mod shared;

@@ -1,14 +1,14 @@
-//! The small, explicit state the navigation loops share (thesis table 6.1), the
-//! loops' timing statistics and the failsafe stop.
+//! The small, explicit state the navigation loops share (thesis table 6.1) and the
+//! loops' timing statistics, behind one handle with the failsafe
+//! ([`super::failsafe`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use serde::Serialize;
 
-use super::hardware::{DriveActuator, HardwareError};
+pub use super::failsafe::{Failsafe, FailsafeReason, StopRecord};
 use crate::nav::ackermann::{Curvature, WHEEL_COUNT};
-use crate::nav::encoder_stall::Stall;
 use crate::nav::goal::{GoalMode, Plan, Waypoint};
 use crate::nav::pose::Pose;
 
@@ -110,6 +110,8 @@ pub struct NavStatus {
     pub required_total: usize,
     /// Why the failsafe stopped the rover, if it did.
     pub failsafe: Option<FailsafeReason>,
+    /// Whether the failsafe's last stop reached the servo boards.
+    pub stop: StopRecord,
     /// Wheels dead reckoning is leaving out now because their encoders disagree
     /// with the others (stuck, slipping, lifted), order FL ML RL FR MR RR.
     pub excluded_wheels: [bool; WHEEL_COUNT],
@@ -196,126 +198,10 @@ impl Shared {
             reached_required: state.reached_required,
             required_total: state.required_total,
             failsafe: self.failsafe.reason(),
+            stop: self.failsafe.stop_record(),
             excluded_wheels: state.excluded_wheels,
             exclusion_counts: state.exclusion_counts,
             loops,
         }
-    }
-}
-
-/// Object-safe stop for the failsafe path.
-trait StopWheels: Send {
-    fn stop_wheels(&mut self) -> Result<(), HardwareError>;
-}
-
-impl<A: DriveActuator> StopWheels for A {
-    fn stop_wheels(&mut self) -> Result<(), HardwareError> {
-        self.stop_all()
-    }
-}
-
-/// Why the failsafe stopped the rover.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum FailsafeReason {
-    /// A loop's hardware reads or writes failed this many cycles in a row.
-    #[error("{loop_name} loop: {count} consecutive hardware errors, last: {last}")]
-    HardwareErrors {
-        /// The loop.
-        loop_name: &'static str,
-        /// Consecutive failed cycles.
-        count: u32,
-        /// The last error's message: hardware errors are trait objects (any
-        /// driver's, or a fake's), so their text is what a status report keeps.
-        last: String,
-    },
-    /// A loop's thread panicked.
-    #[error("{0} loop panicked")]
-    Panicked(&'static str),
-    /// The encoders measured (next to) no travel while the wheels were driven.
-    #[error("{0}")]
-    EncoderStall(Stall),
-}
-
-/// A status report carries the reason as its message.
-impl Serialize for FailsafeReason {
-    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        serializer.collect_str(self)
-    }
-}
-
-/// The failsafe stop: any loop can stop all wheels immediately, without waiting
-/// for the control loop's next cycle. Once triggered it stays triggered.
-pub struct Failsafe {
-    actuator: Arc<Mutex<dyn StopWheels>>,
-    reason: Mutex<Option<FailsafeReason>>,
-    triggered: AtomicBool,
-    halted: AtomicBool,
-}
-
-impl Failsafe {
-    /// A failsafe stopping the wheels through `actuator` (shared with the control loop).
-    pub fn new<A: DriveActuator + 'static>(actuator: Arc<Mutex<A>>) -> Self {
-        Self {
-            actuator,
-            reason: Mutex::new(None),
-            triggered: AtomicBool::new(false),
-            halted: AtomicBool::new(false),
-        }
-    }
-
-    /// Stops every wheel now and records why (the first reason is kept).
-    pub fn trigger(&self, reason: FailsafeReason) {
-        if !self.triggered.swap(true, Ordering::AcqRel) {
-            tracing::error!(%reason, "failsafe: stopping all wheels");
-            *self
-                .reason
-                .lock()
-                .unwrap_or_else(|poisoned| poisoned.into_inner()) = Some(reason);
-        }
-        self.stop_now();
-    }
-
-    /// Stops every wheel now without marking a failure (the normal end of a drive).
-    pub fn stop_now(&self) {
-        let mut actuator = self
-            .actuator
-            .lock()
-            .unwrap_or_else(|poisoned| poisoned.into_inner());
-        if let Err(err) = actuator.stop_wheels() {
-            tracing::error!(%err, "failsafe: the stop command itself failed");
-        }
-    }
-
-    /// Stops every wheel and keeps them stopped without marking a failure: the
-    /// end of a drive, while localisation still counts the wheels running down.
-    /// Latched before the stop, like [`Failsafe::trigger`], so a control cycle
-    /// under way cannot restart the wheels after it.
-    pub fn halt(&self) {
-        self.halted.store(true, Ordering::Release);
-        self.stop_now();
-    }
-
-    /// True once halted.
-    pub fn is_halted(&self) -> bool {
-        self.halted.load(Ordering::Acquire)
-    }
-
-    /// True once triggered or halted: no command but stop may reach the wheels.
-    pub fn holds_wheels(&self) -> bool {
-        self.is_triggered() || self.is_halted()
-    }
-
-    /// True once triggered.
-    pub fn is_triggered(&self) -> bool {
-        self.triggered.load(Ordering::Acquire)
-    }
-
-    /// Why it was triggered.
-    pub fn reason(&self) -> Option<FailsafeReason> {
-        self.reason
-            .lock()
-            .unwrap_or_else(|poisoned| poisoned.into_inner())
-            .clone()
     }
 }

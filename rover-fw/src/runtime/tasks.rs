@@ -302,6 +302,9 @@ impl<A: DriveActuator> NavLoop for ControlLoop<A> {
             // The wheels were stopped: dead reckoning counts what they still
             // roll in the last commanded direction, and no stall is looked for.
             shared.state().direction = 0.0;
+            // A stop the line did not carry leaves the boards on their last
+            // targets: it goes again every cycle until one gets through.
+            shared.failsafe().retry_stop();
             return Ok(());
         }
         let command = self.next_command(dt_s, shared);
