@@ -208,8 +208,7 @@ fn a_signed_frame_keeps_its_bytes() {
 // The shared vectors were computed from the spec independently of this crate.
 
 fn legacy_vectors() -> serde_json::Value {
-    let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../spec/vectors/legacy_framing.json");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../spec/vectors/legacy_framing.json");
     let text = std::fs::read_to_string(&path)
         .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
     serde_json::from_str(&text).unwrap()
