@@ -9,6 +9,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::error::WorldError;
+use crate::world::array_keys;
 use crate::world::faults::Faults;
 
 /// A whole simulated world, deserialised from TOML. [`World::default`] is the
@@ -185,6 +186,7 @@ pub struct ImuConfig {
     /// Gyro white noise, rad/s standard deviation per sample.
     pub gyro_noise_rad_s: f64,
     /// Gyro bias before a bias capture, rad/s, IMU axes.
+    #[serde(deserialize_with = "array_keys::gyro_bias")]
     pub gyro_bias_rad_s: [f64; 3],
     /// Bias left after a bias capture (0x06), fraction of the original bias.
     pub bias_after_capture: f64,
@@ -259,6 +261,7 @@ impl Default for Gx1Config {
 #[serde(default, deny_unknown_fields)]
 pub struct Sv203Config {
     /// Board ids of the two boards on the line.
+    #[serde(deserialize_with = "array_keys::board_ids")]
     pub board_ids: [u8; 2],
     /// Idle time a board needs after a line before the next one, milliseconds.
     pub min_line_gap_ms: f64,
@@ -271,6 +274,7 @@ pub struct Sv203Config {
     /// Longest accepted line, characters before the CR.
     pub max_line_chars: usize,
     /// Values the A/D channels 1-5 read, per board (0-255).
+    #[serde(deserialize_with = "array_keys::adc")]
     pub adc: [[u8; 5]; 2],
 }
 
@@ -416,6 +420,7 @@ pub struct ObstacleObject {
     #[serde(default)]
     pub height_m: f64,
     /// Colour, 8-bit RGB.
+    #[serde(deserialize_with = "array_keys::object_color")]
     pub color: [u8; 3],
 }
 

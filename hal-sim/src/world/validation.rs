@@ -263,10 +263,21 @@ impl World {
         if g.counts_per_level == 0 || g.max_level == 0 {
             return invalid("rover.counts_per_level / max_level", "must be positive");
         }
-        if let Some(w) = self.encoders.dead.iter().find(|w| !(1..=6).contains(*w)) {
+        let dead = &self.encoders.dead;
+        if let Some(w) = dead.iter().find(|w| !(1..=6).contains(*w)) {
             return invalid(
                 "encoders.dead",
                 &format!("wheel {w} does not exist: use 1-6 (FL ML RL FR MR RR)"),
+            );
+        }
+        if let Some(w) = dead
+            .iter()
+            .enumerate()
+            .find_map(|(i, w)| dead[..i].contains(w).then_some(w))
+        {
+            return invalid(
+                "encoders.dead",
+                &format!("lists wheel {w} twice: name each dead wheel once"),
             );
         }
         if self.sv203.board_ids.contains(&0) || self.sv203.board_ids[0] == self.sv203.board_ids[1] {
@@ -361,6 +372,19 @@ mod tests {
             "[[objects]]\nkind = \"ball\"\nx = nan\ny = 0.0\nradius_m = 0.1\ncolor = [1, 2, 3]\n",
         );
         assert!(err.contains("`objects[0].x`"), "{err}");
+    }
+
+    #[test]
+    fn a_dead_encoder_list_with_a_wheel_twice_or_one_that_does_not_exist_is_refused() {
+        for (list, says) in [("[2, 4, 2]", "wheel 2 twice"), ("[1, 7]", "wheel 7")] {
+            let err = error_of(&format!("[encoders]\ndead = {list}\n"));
+            assert!(
+                err.contains("`encoders.dead`") && err.contains(says),
+                "{err}"
+            );
+        }
+        let w = World::from_toml_str("[encoders]\ndead = [2, 4, 6]\n").expect("valid");
+        assert_eq!(w.encoders.dead, [2, 4, 6]);
     }
 
     #[test]
