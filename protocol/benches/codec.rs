@@ -36,16 +36,35 @@ fn binary_round_trip(c: &mut Criterion) {
     });
     group.bench_function("binary signed encode+verify", |b| {
         let key = Key::new([3; 32]);
-        let mut signer = Signer::new(key.clone());
-        let mut decoder = FrameDecoder::<ToExecutive>::new(Some(Verifier::new(key, true)));
+        let signer = Signer::new(key.clone());
+        let verifier = Verifier::new(key, true);
+        let session = SessionId {
+            agent: [1; NONCE_LEN],
+            executive: [2; NONCE_LEN],
+        };
+        let mut decoder = FrameDecoder::<ToExecutive>::new();
         let mut out = [0u8; frame::MAX_FRAME];
-        let mut now = 0u64;
+        let mut counter = 0u64;
         b.iter(|| {
-            now += 1;
-            let n =
-                frame::encode(black_box(&envelope), Some((&mut signer, now)), &mut out).unwrap();
+            counter += 1;
+            let signing = frame::Signing {
+                signer: &signer,
+                session,
+                counter,
+            };
+            let n = frame::encode(black_box(&envelope), Some(signing), &mut out).unwrap();
             let mut got = 0;
-            decoder.feed(&out[..n], |e| got += e.seq);
+            for &byte in &out[..n] {
+                let checked = decoder.push_with(byte, |d| {
+                    let sig = d.signature.ok_or(DropReason::Unsigned)?;
+                    verifier
+                        .check(&session, d.signed, &sig)
+                        .map(|()| d.envelope)
+                });
+                if let Some(e) = checked {
+                    got += e.seq;
+                }
+            }
             black_box(got)
         })
     });

@@ -4,11 +4,15 @@
 //! `body = postcard(Envelope) [timestamp tag] crc32`:
 //! - the envelope's first field is the protocol version, a single byte, so a frame of
 //!   an unknown version is recognised before its message is decoded;
-//! - the optional signature block ([`crate::signing`]) follows the envelope;
+//! - the optional signature block ([`crate::signing`]: counter and tag) follows the
+//!   envelope;
 //! - the CRC (CRC-32/ISO-HDLC, little-endian) covers everything before it.
 //!
 //! [`FrameDecoder`] is the streaming side: it takes bytes in any chunking, yields whole
-//! envelopes, and drops and counts everything else, resynchronising at the next 0x00.
+//! frames, and drops and counts everything else, resynchronising at the next 0x00.
+//! Whether a signed frame is accepted depends on the link's session, so the decoder
+//! hands each frame to a check the caller gives ([`FrameDecoder::push_with`]); the
+//! link core ([`crate::link::LinkCore`]) is that caller.
 
 use core::marker::PhantomData;
 
@@ -17,10 +21,13 @@ use serde::{Deserialize, Serialize, de::DeserializeOwned};
 
 use crate::drops::{DropReason, DropStats};
 use crate::message::{FiniteValues, Name};
-use crate::signing::{SIGNATURE_LEN, Signature, Signer, Verifier};
+use crate::session::SessionId;
+use crate::signing::{SIGNATURE_LEN, Signature, Signer};
 
-/// The protocol version this build speaks; a change of wire bytes bumps it.
-pub const PROTOCOL_VERSION: u8 = 1;
+/// The protocol version this build speaks; a change of wire bytes bumps it. Version 2
+/// binds signatures to sessions (a nonce in `Hello`, the `Welcome` answer, counters
+/// instead of timestamps).
+pub const PROTOCOL_VERSION: u8 = 2;
 /// Longest serialised envelope.
 pub const MAX_ENVELOPE: usize = 512;
 /// CRC bytes at the end of every body.
@@ -71,6 +78,13 @@ pub enum EncodeError {
     NonFinite,
     /// A name is empty, holds a space, or is a reserved word (text framing only).
     BadField,
+    /// The message exists only in the binary framing: sessions need signatures.
+    BinaryOnly,
+    /// A signed link has no open session to sign in yet.
+    NoSession,
+    /// `Hello` and `Welcome` open a session on a signed link: they are sent with the
+    /// link's `hello` and `welcome`, which give them their nonces.
+    Handshake,
 }
 
 impl core::fmt::Display for EncodeError {
@@ -80,25 +94,44 @@ impl core::fmt::Display for EncodeError {
             Self::BufferTooSmall => "output buffer too small for the frame",
             Self::NonFinite => "a real field is not finite",
             Self::BadField => "a name field is empty, holds a space or is reserved",
+            Self::BinaryOnly => "the message exists only in the binary framing",
+            Self::NoSession => {
+                "no session on this signed link yet - the agent says Hello and the executive answers Welcome first"
+            }
+            Self::Handshake => "Hello and Welcome are sent with the link's hello and welcome",
         })
     }
 }
 
 impl core::error::Error for EncodeError {}
 
-/// Encodes one envelope into `out` as a complete frame (delimiter included), signing
-/// it when a signer is given. Returns the number of bytes written.
+/// How one frame is signed: by whom, in which session, as which frame of it.
+#[derive(Debug, Clone, Copy)]
+pub struct Signing<'a> {
+    /// The link's signer.
+    pub signer: &'a Signer,
+    /// The session the frame belongs to.
+    pub session: SessionId,
+    /// The sender's counter for this frame in that session.
+    pub counter: u64,
+}
+
+/// Encodes one envelope into `out` as a complete frame (delimiter included), signed
+/// when `signing` is given. Returns the number of bytes written.
 pub fn encode<M: Serialize>(
     envelope: &Envelope<M>,
-    signer: Option<(&mut Signer, u64)>,
+    signing: Option<Signing<'_>>,
     out: &mut [u8],
 ) -> Result<usize, EncodeError> {
     let mut body = [0u8; MAX_BODY];
     let mut len = postcard::to_slice(envelope, &mut body[..MAX_ENVELOPE])
         .map_err(|_| EncodeError::TooLong)?
         .len();
-    if let Some((signer, now_us)) = signer {
-        let sig = signer.sign(&body[..len], now_us).to_bytes();
+    if let Some(s) = signing {
+        let sig = s
+            .signer
+            .sign(&s.session, s.counter, &body[..len])
+            .to_bytes();
         body[len..len + SIGNATURE_LEN].copy_from_slice(&sig);
         len += SIGNATURE_LEN;
     }
@@ -122,12 +155,22 @@ pub fn seal(buf: &mut [u8], len: usize, out: &mut [u8]) -> Result<usize, EncodeE
     Ok(n + 1)
 }
 
+/// One frame as it came off the wire, before the link's session has judged it.
+#[derive(Debug)]
+pub struct Decoded<'a, M> {
+    /// The envelope.
+    pub envelope: Envelope<M>,
+    /// The serialised envelope: what the signature covers.
+    pub signed: &'a [u8],
+    /// The signature block, when the frame has one.
+    pub signature: Option<Signature>,
+}
+
 /// Decodes the bytes of one frame between delimiters (COBS-encoded, delimiter
-/// excluded), in place. A verifier, when given, decides on the signature.
+/// excluded), in place. The signature, if any, is returned unchecked.
 pub fn decode<M: DeserializeOwned + FiniteValues>(
     encoded: &mut [u8],
-    verifier: Option<&mut Verifier>,
-) -> Result<Envelope<M>, DropReason> {
+) -> Result<Decoded<'_, M>, DropReason> {
     if encoded.len() > MAX_FRAME - 1 {
         return Err(DropReason::TooLong);
     }
@@ -151,13 +194,14 @@ pub fn decode<M: DeserializeOwned + FiniteValues>(
         SIGNATURE_LEN => Signature::from_bytes(rest),
         _ => return Err(DropReason::Undecodable),
     };
-    if let Some(verifier) = verifier {
-        verifier.verify(&envelope.sender, signed, signature.as_ref())?;
-    }
     if !envelope.message.is_finite() {
         return Err(DropReason::Undecodable);
     }
-    Ok(envelope)
+    Ok(Decoded {
+        envelope,
+        signed,
+        signature,
+    })
 }
 
 /// Streaming decoder for one direction of a link.
@@ -166,30 +210,34 @@ pub struct FrameDecoder<M> {
     buf: heapless::Vec<u8, MAX_FRAME>,
     overflowed: bool,
     stats: DropStats,
-    verifier: Option<Verifier>,
     _message: PhantomData<fn() -> M>,
 }
 
 impl<M: DeserializeOwned + FiniteValues> Default for FrameDecoder<M> {
     fn default() -> Self {
-        Self::new(None)
+        Self::new()
     }
 }
 
 impl<M: DeserializeOwned + FiniteValues> FrameDecoder<M> {
-    /// A decoder; with a verifier it checks signatures as that verifier says.
-    pub fn new(verifier: Option<Verifier>) -> Self {
+    /// A decoder waiting for the first frame.
+    pub fn new() -> Self {
         Self {
             buf: heapless::Vec::new(),
             overflowed: false,
             stats: DropStats::default(),
-            verifier,
             _message: PhantomData,
         }
     }
 
-    /// Takes one byte; returns an envelope when it completed a good frame.
-    pub fn push(&mut self, byte: u8) -> Option<Envelope<M>> {
+    /// Takes one byte; when it ends a frame that decodes, hands the frame to `check`,
+    /// whose answer is returned. Every frame refused, by the framing or by `check`, is
+    /// counted in [`FrameDecoder::stats`].
+    pub fn push_with<R>(
+        &mut self,
+        byte: u8,
+        check: impl FnOnce(Decoded<'_, M>) -> Result<R, DropReason>,
+    ) -> Option<R> {
         if byte != DELIMITER {
             if self.buf.push(byte).is_err() {
                 self.overflowed = true;
@@ -206,10 +254,10 @@ impl<M: DeserializeOwned + FiniteValues> FrameDecoder<M> {
             // Back-to-back delimiters are how a sender flushes a line: not a drop.
             return None;
         }
-        let result = decode(&mut self.buf, self.verifier.as_mut());
+        let result = decode(&mut self.buf).and_then(check);
         self.buf.clear();
         match result {
-            Ok(envelope) => Some(envelope),
+            Ok(r) => Some(r),
             Err(reason) => {
                 self.stats.record(reason);
                 None
@@ -217,7 +265,13 @@ impl<M: DeserializeOwned + FiniteValues> FrameDecoder<M> {
         }
     }
 
-    /// Takes a chunk of bytes and hands every good envelope in it to `on_message`.
+    /// Takes one byte; returns an envelope when it completed a frame that decodes,
+    /// signed or not (signatures are not checked here).
+    pub fn push(&mut self, byte: u8) -> Option<Envelope<M>> {
+        self.push_with(byte, |d| Ok(d.envelope))
+    }
+
+    /// Takes a chunk of bytes and hands every envelope in it to `on_message`.
     pub fn feed(&mut self, bytes: &[u8], mut on_message: impl FnMut(Envelope<M>)) {
         for &b in bytes {
             if let Some(envelope) = self.push(b) {

@@ -1,35 +1,49 @@
-//! One end of an agent link: a framing over a [`Transport`].
+//! One end of an agent link as a sans-io core: bytes in, messages out; message in,
+//! bytes out.
 //!
-//! The same type serves the executive (sending [`ToAgent`](crate::ToAgent), receiving
-//! [`ToExecutive`](crate::ToExecutive)) and the agents (the other way round), in
-//! either framing, so a whole exchange runs in a unit test over the in-memory pair.
+//! [`LinkCore`] owns everything both ends of a link share: the framing's decoder and
+//! encoder, the sender id and sequence numbers, signing and verification, the session
+//! (`spec/protocol.md`, "Sessions"), the drop counters, and the text framing's rule
+//! that a bad header ends the link. It never touches a socket or a clock: the caller
+//! feeds it received bytes and writes out the bytes it encodes, and passes in the
+//! nonces a session needs. The rover's blocking [`Link`] over a [`Transport`] and
+//! the base station's async connection are thin loops around it, so a fix lands in
+//! both at once.
+//!
+//! The same type serves the executive (sending [`ToAgent`], receiving
+//! [`ToExecutive`]) and the agents (the other way round); the two handshake messages
+//! have their own methods, [`LinkCore::hello`] on the agent's end and
+//! [`LinkCore::welcome`] on the executive's.
+//!
+//! [`Transport`]: crate::transport::Transport
 
-use serde::{Serialize, de::DeserializeOwned};
+mod blocking;
 
-use crate::drops::DropStats;
-use crate::frame::{self, EncodeError, Envelope, FrameDecoder, MAX_FRAME};
-use crate::message::{FiniteValues, Name};
+use serde::{Deserialize, Serialize, de::DeserializeOwned};
+
+use crate::drops::{DropReason, DropStats};
+use crate::frame::{self, Decoded, EncodeError, Envelope, FrameDecoder, MAX_FRAME, Signing};
+use crate::message::{FiniteValues, Hello, Name, ToAgent, ToExecutive};
+use crate::session::{Handshake, Nonce, Session, SessionId, SessionMessage};
 use crate::signing::{Signer, Verifier};
 use crate::text::{self, MAX_TEXT_FRAME, TextDecoder, TextMessage};
-use crate::transport::Transport;
 
-/// Bytes read from the transport per call.
-const READ_CHUNK: usize = 64;
-const OUT_BUF: usize = if MAX_FRAME > MAX_TEXT_FRAME {
+pub use blocking::{Link, LinkError, POLL_BUDGET};
+
+/// Longest encoded frame of either framing: the buffer [`LinkCore::encode`] needs.
+pub const MAX_ENCODED: usize = if MAX_FRAME > MAX_TEXT_FRAME {
     MAX_FRAME
 } else {
     MAX_TEXT_FRAME
 };
-/// Most received bytes one [`Link::poll`] call decodes: the longest frame of either
-/// framing twice over, so a whole frame behind a frame's worth of garbage still comes
-/// out of one call, while a 57600-baud radio (about 6 kB/s) needs only a few calls a
-/// second to keep up.
-pub const POLL_BUDGET: usize = 2 * OUT_BUF;
 
-/// Which framing a link speaks (chosen per agent in the mission configuration).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which framing a link speaks (chosen per agent in the mission configuration, where
+/// it is spelled `"binary"` or `"text"`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Framing {
     /// postcard + CRC + COBS frames (the default).
+    #[default]
     Binary,
     /// The thesis's `%06d %02d\n` text framing.
     Text,
@@ -44,195 +58,371 @@ pub struct Received<M> {
     pub message: M,
 }
 
-/// Why a link operation failed.
+/// What ends a link: the bytes that follow cannot be trusted to mean anything.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[non_exhaustive]
-pub enum LinkError<E> {
-    /// The transport failed.
-    Transport(E),
-    /// The message could not be encoded.
-    Encode(EncodeError),
-    /// The transport's `recv` reported more bytes than the buffer it was handed: a bug
-    /// in the transport, whose bytes cannot be trusted.
-    RecvOverrun {
-        /// Bytes the transport said it wrote.
-        reported: usize,
-        /// Size of the buffer it was given.
-        capacity: usize,
-    },
+pub enum LinkFault {
+    /// A text-framed peer sent a header that is not `%06d %02d\n`; the spec makes that
+    /// an error for the whole connection.
+    BadTextHeader,
 }
 
-impl<E: core::fmt::Display> core::fmt::Display for LinkError<E> {
+impl core::fmt::Display for LinkFault {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            Self::Transport(e) => write!(f, "link transport failed: {e}"),
-            Self::Encode(e) => write!(f, "cannot encode message: {e}"),
-            Self::RecvOverrun { reported, capacity } => write!(
-                f,
-                "link transport reported {reported} bytes received into a {capacity}-byte \
-                 buffer - its recv implementation is broken"
-            ),
+            Self::BadTextHeader => {
+                f.write_str("bad text-framing header from the peer - closing the connection")
+            }
         }
     }
 }
 
-impl<E: core::fmt::Debug + core::fmt::Display> core::error::Error for LinkError<E> {}
+impl core::error::Error for LinkFault {}
 
+// Fixed-size by design: the rover has no allocator to box the text decoder, and a link
+// holds exactly one decoder.
+#[allow(clippy::large_enum_variant)]
 enum Decoder<In> {
     Binary(FrameDecoder<In>),
-    Text(TextDecoder<In>),
+    Text {
+        decoder: TextDecoder<In>,
+        failed: bool,
+    },
 }
 
-/// One end of a link: sends `Out`, receives `In`.
-pub struct Link<T, Out, In> {
-    transport: T,
+/// The session state of one end of a signed link.
+#[derive(Debug, Default)]
+struct Sessions {
+    /// The agent: the nonce of its last Hello, the only one a Welcome may answer. The
+    /// executive: the nonce of the last verified Hello, until it is answered.
+    hello: Option<Nonce>,
+    /// The session frames are signed and checked in.
+    open: Option<Session>,
+    /// The executive: a session it has answered with a Welcome and in which no frame
+    /// of the agent has arrived yet. A replayed Hello gets this far and no further.
+    answered: Option<Session>,
+    /// Sessions opened so far on this link.
+    opened: u32,
+}
+
+impl Sessions {
+    /// Judges one decoded frame: its signature, its session, its counter.
+    fn admit<M: SessionMessage>(
+        &mut self,
+        frame: Decoded<'_, M>,
+        verifier: Option<&Verifier>,
+    ) -> Result<Envelope<M>, DropReason> {
+        let Decoded {
+            envelope,
+            signed,
+            signature,
+        } = frame;
+        let handshake = envelope.message.handshake();
+        let Some(verifier) = verifier else {
+            // Nothing is checked; a signed Welcome still tells a signing agent its
+            // session.
+            if let (Handshake::Welcome(id), Some(_)) = (handshake, signature)
+                && self.hello == Some(id.agent)
+            {
+                self.open(Session::new(id));
+            }
+            return Ok(envelope);
+        };
+        let Some(sig) = signature else {
+            return if verifier.requires_signatures() {
+                Err(DropReason::Unsigned)
+            } else {
+                Ok(envelope)
+            };
+        };
+        let check = |session: &SessionId| verifier.check(session, signed, &sig);
+        match handshake {
+            Handshake::Hello(Some(na)) => {
+                check(&SessionId::opening(na))?;
+                self.hello = Some(na);
+            }
+            // A signed Hello of this version always carries its nonce.
+            Handshake::Hello(None) => return Err(DropReason::Undecodable),
+            Handshake::Welcome(id) => {
+                if self.hello != Some(id.agent) {
+                    // Not an answer to this agent's last Hello: an old session's.
+                    return Err(DropReason::BadSignature);
+                }
+                check(&id)?;
+                let mut session = Session::new(id);
+                session.accept(sig.counter)?;
+                self.open(session);
+            }
+            Handshake::None => {
+                if let Some(open) = self.open.as_mut().filter(|s| check(&s.id()).is_ok()) {
+                    open.accept(sig.counter)?;
+                } else if let Some(answered) =
+                    self.answered.as_mut().filter(|s| check(&s.id()).is_ok())
+                {
+                    answered.accept(sig.counter)?;
+                    // The first frame signed in the answered session: only a holder of
+                    // the key can make it, so the session takes over.
+                    if let Some(session) = self.answered.take() {
+                        self.open(session);
+                    }
+                } else {
+                    return Err(DropReason::BadSignature);
+                }
+            }
+        }
+        Ok(envelope)
+    }
+
+    fn open(&mut self, session: Session) {
+        self.open = Some(session);
+        self.hello = None;
+        self.opened = self.opened.saturating_add(1);
+    }
+}
+
+/// One end of a link: encodes `Out`, decodes `In`.
+pub struct LinkCore<Out, In> {
     id: Name,
     seq: u32,
-    signer: Option<Signer>,
     decoder: Decoder<In>,
-    inbox: [u8; READ_CHUNK],
-    inbox_pos: usize,
-    inbox_len: usize,
+    signer: Option<Signer>,
+    verifier: Option<Verifier>,
+    sessions: Sessions,
     _out: core::marker::PhantomData<fn(Out)>,
 }
 
-impl<T, Out, In> Link<T, Out, In>
+impl<Out, In> LinkCore<Out, In>
 where
-    T: Transport,
-    Out: Serialize + TextMessage,
-    In: DeserializeOwned + TextMessage + FiniteValues,
+    Out: Serialize + TextMessage + SessionMessage,
+    In: DeserializeOwned + TextMessage + FiniteValues + SessionMessage,
 {
-    /// A binary-framed link speaking as `id`, signing with `signer` when given and
+    /// A binary-framed end speaking as `id`, signing with `signer` when given and
     /// checking received frames with `verifier` when given.
-    pub fn binary(
-        transport: T,
+    pub fn binary(id: Name, signer: Option<Signer>, verifier: Option<Verifier>) -> Self {
+        Self::with_decoder(id, signer, verifier, Decoder::Binary(FrameDecoder::new()))
+    }
+
+    /// A text-framed (legacy) end; it carries no sender id, signature or session.
+    pub fn text(id: Name) -> Self {
+        let decoder = Decoder::Text {
+            decoder: TextDecoder::new(),
+            failed: false,
+        };
+        Self::with_decoder(id, None, None, decoder)
+    }
+
+    /// An end in `framing`; the text framing ignores `signer` and `verifier`, which the
+    /// mission configuration never gives it.
+    pub fn new(
         id: Name,
+        framing: Framing,
         signer: Option<Signer>,
         verifier: Option<Verifier>,
     ) -> Self {
-        Self::with_decoder(
-            transport,
-            id,
-            signer,
-            Decoder::Binary(FrameDecoder::new(verifier)),
-        )
+        match framing {
+            Framing::Binary => Self::binary(id, signer, verifier),
+            Framing::Text => Self::text(id),
+        }
     }
 
-    /// A text-framed (legacy) link; it carries no sender id or signature.
-    pub fn text(transport: T, id: Name) -> Self {
-        Self::with_decoder(transport, id, None, Decoder::Text(TextDecoder::new()))
-    }
-
-    fn with_decoder(transport: T, id: Name, signer: Option<Signer>, decoder: Decoder<In>) -> Self {
+    fn with_decoder(
+        id: Name,
+        signer: Option<Signer>,
+        verifier: Option<Verifier>,
+        decoder: Decoder<In>,
+    ) -> Self {
         Self {
-            transport,
             id,
             seq: 0,
-            signer,
             decoder,
-            inbox: [0; READ_CHUNK],
-            inbox_pos: 0,
-            inbox_len: 0,
+            signer,
+            verifier,
+            sessions: Sessions::default(),
             _out: core::marker::PhantomData,
         }
     }
 
-    /// The framing this link speaks.
+    /// The framing this end speaks.
     pub fn framing(&self) -> Framing {
         match self.decoder {
             Decoder::Binary(_) => Framing::Binary,
-            Decoder::Text(_) => Framing::Text,
+            Decoder::Text { .. } => Framing::Text,
         }
     }
 
-    /// Encodes and sends one message; `now_us` stamps the signature, if any.
-    pub fn send(&mut self, message: &Out, now_us: u64) -> Result<(), LinkError<T::Error>> {
-        let mut out = [0u8; OUT_BUF];
-        let n = match self.decoder {
-            Decoder::Binary(_) => {
-                let envelope = Envelope::new(self.id.clone(), self.seq, message);
-                let signer = self.signer.as_mut().map(|s| (s, now_us));
-                frame::encode(&envelope, signer, &mut out)
+    /// Takes one received byte; returns a message when it completed one that the
+    /// framing and the session accept. Everything else is dropped and counted in
+    /// [`LinkCore::stats`]; only a bad text header is an error, and from then on every
+    /// call is.
+    pub fn push(&mut self, byte: u8) -> Result<Option<Received<In>>, LinkFault> {
+        match &mut self.decoder {
+            Decoder::Binary(frames) => {
+                let (sessions, verifier) = (&mut self.sessions, self.verifier.as_ref());
+                Ok(frames
+                    .push_with(byte, |frame| sessions.admit(frame, verifier))
+                    .map(|e| Received {
+                        origin: Some((e.sender, e.seq)),
+                        message: e.message,
+                    }))
             }
-            Decoder::Text(_) => text::encode(message, &mut out),
+            Decoder::Text { decoder, failed } => {
+                if *failed {
+                    return Err(LinkFault::BadTextHeader);
+                }
+                let bad_headers = decoder.stats().count(DropReason::BadHeader);
+                let message = decoder.push(byte);
+                if decoder.stats().count(DropReason::BadHeader) > bad_headers {
+                    *failed = true;
+                    return Err(LinkFault::BadTextHeader);
+                }
+                Ok(message.map(|message| Received {
+                    origin: None,
+                    message,
+                }))
+            }
         }
-        .map_err(LinkError::Encode)?;
-        self.transport
-            .send_frame(&out[..n])
-            .map_err(LinkError::Transport)?;
-        self.seq = self.seq.wrapping_add(1);
+    }
+
+    /// Takes a chunk of received bytes and hands every message in it to `on_message`.
+    pub fn feed(
+        &mut self,
+        bytes: &[u8],
+        mut on_message: impl FnMut(Received<In>),
+    ) -> Result<(), LinkFault> {
+        for &b in bytes {
+            if let Some(m) = self.push(b)? {
+                on_message(m);
+            }
+        }
         Ok(())
     }
 
-    /// Returns the next message that has arrived whole, or `None` when there is none
-    /// yet. Bad frames are dropped and counted in [`Link::stats`].
-    ///
-    /// One call decodes at most [`POLL_BUDGET`] received bytes, so a peer that streams
-    /// without pause (or sends nothing but garbage) cannot keep the caller inside
-    /// `poll`: `None` then means "nothing whole yet", and the rest is decoded by the
-    /// next calls. A transport that reports more bytes than the buffer it was given is
-    /// broken; that is [`LinkError::RecvOverrun`], and those bytes are discarded.
-    pub fn poll(&mut self) -> Result<Option<Received<In>>, LinkError<T::Error>> {
-        let mut budget = POLL_BUDGET;
-        while budget > 0 {
-            if self.inbox_pos == self.inbox_len && !self.refill()? {
-                return Ok(None);
-            }
-            let end = self.inbox_len.min(self.inbox_pos + budget);
-            while self.inbox_pos < end {
-                let byte = self.inbox[self.inbox_pos];
-                self.inbox_pos += 1;
-                budget -= 1;
-                if let Some(received) = self.decode(byte) {
-                    return Ok(Some(received));
+    /// Encodes one message as a whole frame into `out` (at least [`MAX_ENCODED`]
+    /// bytes for any message); returns the bytes written. On a signed link it is
+    /// signed in the open session, and fails with [`EncodeError::NoSession`] before one
+    /// is open.
+    pub fn encode(&mut self, message: &Out, out: &mut [u8]) -> Result<usize, EncodeError> {
+        if matches!(self.decoder, Decoder::Text { .. }) {
+            return text::encode(message, out);
+        }
+        let signing = match &self.signer {
+            None => None,
+            Some(signer) => {
+                if message.handshake() != Handshake::None {
+                    return Err(EncodeError::Handshake);
                 }
+                let session = self.sessions.open.as_mut().ok_or(EncodeError::NoSession)?;
+                Some(Signing {
+                    signer,
+                    session: session.id(),
+                    counter: session.next_counter(),
+                })
             }
-        }
-        Ok(None)
-    }
-
-    /// Reads the next bytes from the transport into the inbox; false when none came.
-    fn refill(&mut self) -> Result<bool, LinkError<T::Error>> {
-        self.inbox_pos = 0;
-        self.inbox_len = 0;
-        let n = self
-            .transport
-            .recv(&mut self.inbox)
-            .map_err(LinkError::Transport)?;
-        if n > self.inbox.len() {
-            return Err(LinkError::RecvOverrun {
-                reported: n,
-                capacity: self.inbox.len(),
-            });
-        }
-        self.inbox_len = n;
-        Ok(n > 0)
-    }
-
-    /// Feeds one received byte to the framing's decoder.
-    fn decode(&mut self, byte: u8) -> Option<Received<In>> {
-        match &mut self.decoder {
-            Decoder::Binary(d) => d.push(byte).map(|e| Received {
-                origin: Some((e.sender, e.seq)),
-                message: e.message,
-            }),
-            Decoder::Text(d) => d.push(byte).map(|message| Received {
-                origin: None,
-                message,
-            }),
-        }
+        };
+        encode_next(&self.id, &mut self.seq, message, signing, out)
     }
 
     /// Drop counters of the receiving side.
     pub fn stats(&self) -> DropStats {
         match &self.decoder {
             Decoder::Binary(d) => d.stats(),
-            Decoder::Text(d) => d.stats(),
+            Decoder::Text { decoder, .. } => decoder.stats(),
         }
     }
 
-    /// Gives the transport back.
-    pub fn release(self) -> T {
-        self.transport
+    /// Whether this end signs its frames (a key was configured).
+    pub fn is_signed(&self) -> bool {
+        self.signer.is_some()
+    }
+
+    /// The session frames are signed in, once one is open.
+    pub fn session(&self) -> Option<SessionId> {
+        self.sessions.open.as_ref().map(Session::id)
+    }
+
+    /// How many sessions have opened on this link: on the agent's end, at each
+    /// Welcome it accepted; on the executive's, at the first frame of the agent in a
+    /// session it answered.
+    pub fn sessions_opened(&self) -> u32 {
+        self.sessions.opened
+    }
+
+    /// The executive's end: whether a Welcome it sent still waits for the agent's
+    /// first frame in that session.
+    pub fn awaits_first_frame(&self) -> bool {
+        self.sessions.answered.is_some()
+    }
+}
+
+/// Encodes `message` as the next frame from `id`, moving the sequence number on only
+/// when it was encoded.
+fn encode_next<M: Serialize>(
+    id: &Name,
+    seq: &mut u32,
+    message: &M,
+    signing: Option<Signing<'_>>,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
+    let n = frame::encode(&Envelope::new(id.clone(), *seq, message), signing, out)?;
+    *seq = seq.wrapping_add(1);
+    Ok(n)
+}
+
+impl LinkCore<ToExecutive, ToAgent> {
+    /// The agent's end: encodes its Hello. On a signed link the Hello carries `nonce`
+    /// (fresh from the OS generator for every Hello) and starts a new session: the old
+    /// one is over, and only a Welcome carrying this nonce opens the next. On an
+    /// unsigned link the nonce is left out and no Welcome comes.
+    pub fn hello(
+        &mut self,
+        hello: &Hello,
+        nonce: Nonce,
+        out: &mut [u8],
+    ) -> Result<usize, EncodeError> {
+        let mut hello = hello.clone();
+        let signed = self.is_signed() && self.framing() == Framing::Binary;
+        hello.nonce = signed.then_some(nonce);
+        let message = ToExecutive::Hello(hello);
+        let Some(signer) = self.signer.as_ref().filter(|_| signed) else {
+            return self.encode(&message, out);
+        };
+        let signing = Signing {
+            signer,
+            session: SessionId::opening(nonce),
+            counter: 0,
+        };
+        let n = encode_next(&self.id, &mut self.seq, &message, Some(signing), out)?;
+        self.sessions.open = None;
+        self.sessions.hello = Some(nonce);
+        Ok(n)
+    }
+}
+
+impl LinkCore<ToAgent, ToExecutive> {
+    /// The executive's end: answers the last verified Hello with a Welcome carrying
+    /// `nonce` (fresh from the OS generator), signed in the session it names. Frames
+    /// go on in the session open before, if any, until the agent's first frame in
+    /// the new one arrives. [`EncodeError::NoSession`] when no signed Hello waits for
+    /// an answer.
+    pub fn welcome(&mut self, nonce: Nonce, out: &mut [u8]) -> Result<usize, EncodeError> {
+        let na = self.sessions.hello.ok_or(EncodeError::NoSession)?;
+        let signer = self.signer.as_ref().ok_or(EncodeError::NoSession)?;
+        let mut session = Session::new(SessionId {
+            agent: na,
+            executive: nonce,
+        });
+        let signing = Signing {
+            signer,
+            session: session.id(),
+            counter: session.next_counter(),
+        };
+        let message = ToAgent::Welcome {
+            agent_nonce: na,
+            executive_nonce: nonce,
+        };
+        let n = encode_next(&self.id, &mut self.seq, &message, Some(signing), out)?;
+        self.sessions.hello = None;
+        self.sessions.answered = Some(session);
+        Ok(n)
     }
 }

@@ -8,6 +8,8 @@
 use heapless::{String, Vec};
 use serde::{Deserialize, Serialize};
 
+use crate::session::{Handshake, Nonce, SessionId, SessionMessage};
+
 /// Longest agent, task-type, competence or help-type name carried on the link.
 pub const NAME_LEN: usize = 24;
 /// Most competences one agent can announce in its `Hello`.
@@ -59,6 +61,14 @@ pub enum ToAgent {
     Heartbeat {
         /// Executive time since mission start, ms.
         time_ms: u64,
+    },
+    /// The answer to a signed `Hello`: the session the agent's frames are signed in
+    /// from now on (`spec/protocol.md`, "Sessions"). Binary framing only.
+    Welcome {
+        /// The nonce of the Hello being answered.
+        agent_nonce: Nonce,
+        /// The executive's fresh nonce.
+        executive_nonce: Nonce,
     },
 }
 
@@ -163,6 +173,8 @@ pub struct Hello {
     pub competences: Vec<Name, MAX_COMPETENCES>,
     /// The protocol version the agent speaks.
     pub protocol_version: u8,
+    /// The agent's fresh nonce on a signed link; `None` on an unsigned one.
+    pub nonce: Option<Nonce>,
 }
 
 /// One chunk of an image in transfer.
@@ -268,7 +280,8 @@ impl FiniteValues for ToAgent {
             Self::Execute { .. }
             | Self::Stop
             | Self::ApprovalRequest { .. }
-            | Self::Heartbeat { .. } => true,
+            | Self::Heartbeat { .. }
+            | Self::Welcome { .. } => true,
         }
     }
 }
@@ -281,6 +294,30 @@ impl FiniteValues for ToExecutive {
             Self::TaskCompletion { .. } | Self::Image(_) | Self::Answer { .. } | Self::Hello(_) => {
                 true
             }
+        }
+    }
+}
+
+impl SessionMessage for ToAgent {
+    fn handshake(&self) -> Handshake {
+        match self {
+            Self::Welcome {
+                agent_nonce,
+                executive_nonce,
+            } => Handshake::Welcome(SessionId {
+                agent: *agent_nonce,
+                executive: *executive_nonce,
+            }),
+            _ => Handshake::None,
+        }
+    }
+}
+
+impl SessionMessage for ToExecutive {
+    fn handshake(&self) -> Handshake {
+        match self {
+            Self::Hello(h) => Handshake::Hello(h.nonce),
+            _ => Handshake::None,
         }
     }
 }

@@ -14,12 +14,13 @@
 //! | to agent | 04 | ApprovalRequest | `task image` |
 //! | to agent | 05 | Schedule | per action `KIND task\|- x y start end` |
 //! | to agent | 06 | Heartbeat | `time_ms` |
+//! | to agent | 07 | Welcome | reserved: sessions need signatures, so never sent |
 //! | to executive | 00 | Update | `x y heading speed energy` [+ `disabled require_help HELP`] |
 //! | to executive | 01 | TaskCompletion | `TYPE task 1`, or `TYPE task 0 reason...` |
 //! | to executive | 02 | Arrived | `x y` |
 //! | to executive | 04 | Image | `image index count total_len hex\|-` |
 //! | to executive | 05 | Answer | `task 1\|0` |
-//! | to executive | 06 | Hello | `name KIND version COMPETENCE...` |
+//! | to executive | 06 | Hello | `name KIND version COMPETENCE...` (never with a nonce) |
 //!
 //! `HELP` is `EMERGENCY`, a competence name, or `NONE` when no help type is set.
 

@@ -1,5 +1,6 @@
 //! Golden bytes: the wire format of every message kind in both framings is frozen
-//! here. A change that alters any of these bytes is a protocol version change.
+//! here. A change that alters any of these bytes is a protocol version change (version
+//! 2 added the Hello nonce, the Welcome and session-bound signatures).
 
 use std::path::Path;
 
@@ -112,28 +113,29 @@ fn to_executive_samples() -> std::vec::Vec<ToExecutive> {
             kind: AgentKind::Rover,
             competences: Vec::from_slice(&[n("DRILLING"), n("CAMERA")]).unwrap(),
             protocol_version: 1,
+            nonce: None,
         }),
     ]
 }
 
 const BINARY_TO_AGENT: [&str; 6] = [
-    "0f010b6261736573746174696f6e07010103c03f010710c041c5519800",
-    "22010b6261736573746174696f6e07010c54414b455f5049435455524503605afe1900",
-    "14010b6261736573746174696f6e070202dc61e400",
-    "16010b6261736573746174696f6e07030311e513d5bc00",
-    "11010b6261736573746174696f6e07040201010103803f01010240010101010106403f0101030103803f010102400103403f01077040f55b90e600",
-    "17010b6261736573746174696f6e0705c0c40755ff77d600",
+    "0f020b6261736573746174696f6e07010103c03f010710c07cfcb4ee00",
+    "22020b6261736573746174696f6e07010c54414b455f50494354555245030c31f6bc00",
+    "14020b6261736573746174696f6e07027bb61cf500",
+    "16020b6261736573746174696f6e0703031161484fef00",
+    "11020b6261736573746174696f6e07040201010103803f01010240010101010106403f0101030103803f010102400103403f01077040368bf96500",
+    "17020b6261736573746174696f6e0705c0c4073722f13c00",
 ];
 
 const BINARY_TO_EXECUTIVE: [&str; 8] = [
-    "0a0106726f766572312a0101034041010b50408716c93f0ad7a33d04a06d440519d66a6e00",
-    "0a0106726f766572312a01010101010101010101010101010101010104c843010301010501024dcc00",
-    "170106726f766572312a010a4452494c4c5f524f434b0705a63d2a8600",
-    "2a0106726f766572312a010a4452494c4c5f524f434b07010d6472696c6c207374616c6c65642a27396a00",
-    "0b0106726f766572312a02010380400107c0bff44a07e100",
-    "0c0106726f766572312a030206010303dead050db0c96000",
-    "0c0106726f766572312a0403057f2912f300",
-    "120106726f766572312a0506726f766572311702084452494c4c494e470643414d45524101124572ad00",
+    "0a0206726f766572312a0101034041010b50408716c93f0ad7a33d04a06d44056aef427d00",
+    "0a0206726f766572312a01010101010101010101010101010101010104c8430103010105183c9e4700",
+    "170206726f766572312a010a4452494c4c5f524f434b07059b04cff000",
+    "2a0206726f766572312a010a4452494c4c5f524f434b07010d6472696c6c207374616c6c65644a18583000",
+    "0b0206726f766572312a02010380400107c0bf9697810b00",
+    "0c0206726f766572312a030206010303dead056f6d4f8a00",
+    "0c0206726f766572312a0403058ffb8c8400",
+    "120206726f766572312a0506726f766572311302084452494c4c494e470643414d4552410105e0d3777b00",
 ];
 
 const TEXT_TO_AGENT: [&str; 6] = [
@@ -186,30 +188,109 @@ fn text_frames_to_the_executive_keep_their_bytes() {
     assert_eq!(got, TEXT_TO_EXECUTIVE);
 }
 
+const KEY: Key = Key::new([0x5a; 32]);
+/// A Hello of protocol version 2 with its nonce, signed as frame 0 of its opening
+/// session.
+const SIGNED_HELLO: &str = "090206726f76657231090506726f766572311b010643414d4552410201a1a1a1a1a1a1a1a1a1a1a1a1a1a1a1a10101010101010115db5b23cf340d2c54d10b5d3250b7f4c62e5fbf5100";
+/// Its Welcome, signed as the executive's frame 1 of the session it opens.
+const SIGNED_WELCOME: &str = "0e020b6261736573746174696f6e2306a1a1a1a1a1a1a1a1a1a1a1a1a1a1a1a1b2b2b2b2b2b2b2b2b2b2b2b2b2b2b2b201010101010101158f1324f4b24b0c24abaef5b8e12f6839c915b6d100";
+const AGENT_NONCE: Nonce = [0xa1; NONCE_LEN];
+const EXECUTIVE_NONCE: Nonce = [0xb2; NONCE_LEN];
+
+fn signed<M: Serialize>(sender: &str, seq: u32, m: M, session: SessionId, counter: u64) -> String {
+    let signer = Signer::new(KEY);
+    let mut out = [0u8; frame::MAX_FRAME];
+    let signing = frame::Signing {
+        signer: &signer,
+        session,
+        counter,
+    };
+    let len = frame::encode(&Envelope::new(n(sender), seq, m), Some(signing), &mut out).unwrap();
+    hex(&out[..len])
+}
+
+fn session() -> SessionId {
+    SessionId {
+        agent: AGENT_NONCE,
+        executive: EXECUTIVE_NONCE,
+    }
+}
+
 #[test]
 fn a_signed_frame_keeps_its_bytes() {
-    let mut signer = Signer::new(Key::new([0x5a; 32]));
-    let mut out = [0u8; frame::MAX_FRAME];
-    let envelope = Envelope::new(
-        n("rover1"),
-        42,
-        ToExecutive::Answer {
-            task: 3,
-            yes: false,
-        },
-    );
-    let len = frame::encode(&envelope, Some((&mut signer, 1_000_000)), &mut out).unwrap();
+    let answer = ToExecutive::Answer {
+        task: 3,
+        yes: false,
+    };
     assert_eq!(
-        hex(&out[..len]),
-        "0c0106726f766572312a04030440420f0101010115d1b6cbbe1fb255ce48a10624bfb2d548fec03a6800"
+        signed("rover1", 42, answer, session(), 5),
+        "0c0206726f766572312a040302050101010101011589b5e54314fe031a38f466f5b77b7a73be4a3af500"
     );
+}
+
+#[test]
+fn a_hello_with_its_nonce_signed_in_its_opening_session_keeps_its_bytes() {
+    let hello = ToExecutive::Hello(Hello {
+        name: n("rover1"),
+        kind: AgentKind::Rover,
+        competences: Vec::from_slice(&[n("CAMERA")]).unwrap(),
+        protocol_version: PROTOCOL_VERSION,
+        nonce: Some(AGENT_NONCE),
+    });
+    assert_eq!(
+        signed("rover1", 0, hello, SessionId::opening(AGENT_NONCE), 0),
+        SIGNED_HELLO
+    );
+}
+
+#[test]
+fn a_welcome_signed_in_the_session_it_opens_keeps_its_bytes() {
+    let welcome = ToAgent::Welcome {
+        agent_nonce: AGENT_NONCE,
+        executive_nonce: EXECUTIVE_NONCE,
+    };
+    assert_eq!(
+        binary("basestation", 0, welcome.clone()),
+        "0e020b6261736573746174696f6e2206a1a1a1a1a1a1a1a1a1a1a1a1a1a1a1a1b2b2b2b2b2b2b2b2b2b2b2b2b2b2b2b204282da800"
+    );
+    assert_eq!(
+        signed("basestation", 0, welcome, session(), 1),
+        SIGNED_WELCOME
+    );
+}
+
+#[test]
+fn the_link_ends_produce_the_golden_hello_and_welcome() {
+    // What the two ends of a link write is exactly the frozen frames above.
+    let mut agent: LinkCore<ToExecutive, ToAgent> = LinkCore::binary(
+        n("rover1"),
+        Some(Signer::new(KEY)),
+        Some(Verifier::new(KEY, true)),
+    );
+    let mut exec: LinkCore<ToAgent, ToExecutive> = LinkCore::binary(
+        n("basestation"),
+        Some(Signer::new(KEY)),
+        Some(Verifier::new(KEY, true)),
+    );
+    let hello = Hello {
+        name: n("rover1"),
+        kind: AgentKind::Rover,
+        competences: Vec::from_slice(&[n("CAMERA")]).unwrap(),
+        protocol_version: PROTOCOL_VERSION,
+        nonce: None,
+    };
+    let mut out = [0u8; frame::MAX_FRAME];
+    let len = agent.hello(&hello, AGENT_NONCE, &mut out).unwrap();
+    assert_eq!(hex(&out[..len]), SIGNED_HELLO);
+    exec.feed(&out[..len], |_| {}).unwrap();
+    let len = exec.welcome(EXECUTIVE_NONCE, &mut out).unwrap();
+    assert_eq!(hex(&out[..len]), SIGNED_WELCOME);
 }
 
 // The shared vectors were computed from the spec independently of this crate.
 
 fn legacy_vectors() -> serde_json::Value {
-    let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../spec/vectors/legacy_framing.json");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../spec/vectors/legacy_framing.json");
     let text = std::fs::read_to_string(&path)
         .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
     serde_json::from_str(&text).unwrap()

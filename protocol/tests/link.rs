@@ -18,14 +18,25 @@ fn hello() -> ToExecutive {
         kind: AgentKind::Rover,
         competences: heapless::Vec::from_slice(&[n("CAMERA")]).unwrap(),
         protocol_version: PROTOCOL_VERSION,
+        nonce: None,
     })
+}
+
+fn hello_of(m: ToExecutive) -> Hello {
+    match m {
+        ToExecutive::Hello(h) => h,
+        other => panic!("not a Hello: {other:?}"),
+    }
 }
 
 fn drain<T: Transport, O, I>(link: &mut Link<T, O, I>) -> Vec<Received<I>>
 where
     T::Error: core::fmt::Debug,
-    O: serde::Serialize + text::TextMessage,
-    I: serde::de::DeserializeOwned + text::TextMessage + protocol::FiniteValues,
+    O: serde::Serialize + text::TextMessage + session::SessionMessage,
+    I: serde::de::DeserializeOwned
+        + text::TextMessage
+        + protocol::FiniteValues
+        + session::SessionMessage,
 {
     let mut out = vec![];
     while let Some(r) = link.poll().unwrap() {
@@ -51,35 +62,53 @@ fn a_goto_and_its_completion_travel_over_a_signed_binary_link() {
         Some(Verifier::new(key, true)),
     );
 
-    rover.send(&hello(), 1).unwrap();
+    rover.hello(&hello_of(hello()), [1; NONCE_LEN]).unwrap();
     let got = drain(&mut exec);
     assert_eq!(got.len(), 1);
-    assert_eq!(got[0].message, hello());
+    let ToExecutive::Hello(said) = &got[0].message else {
+        panic!("not a Hello: {got:?}")
+    };
+    assert_eq!(
+        said.nonce,
+        Some([1; NONCE_LEN]),
+        "a signed Hello carries its nonce"
+    );
     assert_eq!(got[0].origin, Some((n("rover1"), 0)));
+    exec.welcome([2; NONCE_LEN]).unwrap();
+    assert!(matches!(
+        drain(&mut rover)[..],
+        [Received {
+            message: ToAgent::Welcome { .. },
+            ..
+        }]
+    ));
 
-    exec.send(&ToAgent::Goto { x: 3.0, y: -1.0 }, 10).unwrap();
+    // The agent's first frame in the session opens it at the executive too.
+    rover
+        .send(&ToExecutive::Arrived { x: 0.0, y: 0.0 })
+        .unwrap();
+    assert_eq!(drain(&mut exec).len(), 1);
+    exec.send(&ToAgent::Goto { x: 3.0, y: -1.0 }).unwrap();
     let got = drain(&mut rover);
     assert_eq!(got[0].message, ToAgent::Goto { x: 3.0, y: -1.0 });
 
     rover
-        .send(&ToExecutive::Arrived { x: 3.0, y: -1.0 }, 20)
+        .send(&ToExecutive::Arrived { x: 3.0, y: -1.0 })
         .unwrap();
     rover
-        .send(
-            &ToExecutive::TaskCompletion {
-                task_type: n("TAKE_PICTURE"),
-                task: 4,
-                outcome: Outcome::Success,
-            },
-            30,
-        )
+        .send(&ToExecutive::TaskCompletion {
+            task_type: n("TAKE_PICTURE"),
+            task: 4,
+            outcome: Outcome::Success,
+        })
         .unwrap();
     let got: Vec<_> = drain(&mut exec)
         .into_iter()
         .map(|r| r.origin.unwrap().1)
         .collect();
-    assert_eq!(got, [1, 2], "sequence numbers count each frame");
+    assert_eq!(got, [2, 3], "sequence numbers count each frame");
     assert_eq!(exec.stats().total(), 0);
+    assert_eq!(rover.stats().total(), 0);
 }
 
 #[test]
@@ -93,7 +122,7 @@ fn frames_signed_with_another_key_are_dropped_and_the_link_goes_on() {
     );
     let mut intruder: AgentLink<_> =
         Link::binary(b, n("rover1"), Some(Signer::new(Key::new([2; 32]))), None);
-    intruder.send(&hello(), 1).unwrap();
+    intruder.hello(&hello_of(hello()), [3; NONCE_LEN]).unwrap();
     assert!(drain(&mut exec).is_empty());
     assert_eq!(exec.stats().count(DropReason::BadSignature), 1);
 }
@@ -115,12 +144,12 @@ fn a_legacy_text_agent_talks_to_the_executive() {
             help: Some(HelpType::Emergency),
         }),
     });
-    astronaut.send(&help, 0).unwrap();
+    astronaut.send(&help).unwrap();
     let got = drain(&mut exec);
     assert_eq!(got.len(), 1);
     assert_eq!(got[0].message, help);
     assert_eq!(got[0].origin, None);
-    exec.send(&ToAgent::Stop, 0).unwrap();
+    exec.send(&ToAgent::Stop).unwrap();
     assert_eq!(drain(&mut astronaut)[0].message, ToAgent::Stop);
 }
 
@@ -131,7 +160,7 @@ fn an_image_crosses_the_link_in_chunks_and_is_reassembled() {
     let mut rover: AgentLink<_> = Link::binary(b, n("rover1"), None, None);
     let image: Vec<u8> = (0..5000u32).map(|i| (i % 253) as u8).collect();
     for chunk in split(1, &image).unwrap() {
-        rover.send(&ToExecutive::Image(chunk), 0).unwrap();
+        rover.send(&ToExecutive::Image(chunk)).unwrap();
     }
     let mut r = Reassembler::new(1 << 20, 2000, 2);
     let mut whole = None;
@@ -150,7 +179,7 @@ fn a_dropped_peer_is_reported_not_hung_on() {
     drop(b);
     assert!(matches!(exec.poll(), Err(LinkError::Transport(_))));
     assert!(matches!(
-        exec.send(&ToAgent::Stop, 0),
+        exec.send(&ToAgent::Stop),
         Err(LinkError::Transport(_))
     ));
 }

@@ -6,6 +6,7 @@ mod common;
 use common::*;
 use proptest::prelude::*;
 use protocol::frame::{self, Envelope, FrameDecoder};
+use protocol::link::MAX_ENCODED;
 use protocol::text::{self, TextDecoder};
 use protocol::*;
 
@@ -13,11 +14,71 @@ fn key() -> Key {
     Key::new([0x42; 32])
 }
 
-fn binary_frame<M: serde::Serialize>(m: M, signer: Option<&mut Signer>, now: u64) -> Vec<u8> {
+fn binary_frame<M: serde::Serialize>(m: M) -> Vec<u8> {
     let mut out = [0u8; frame::MAX_FRAME];
     let envelope = Envelope::new(name("rover1").unwrap(), 9, m);
-    let n = frame::encode(&envelope, signer.map(|s| (s, now)), &mut out).unwrap();
+    let n = frame::encode(&envelope, None, &mut out).unwrap();
     out[..n].to_vec()
+}
+
+type AgentEnd = LinkCore<ToExecutive, ToAgent>;
+type ExecutiveEnd = LinkCore<ToAgent, ToExecutive>;
+
+/// Both ends of a signed link after Hello and Welcome; the executive's session opens
+/// with the agent's first frame.
+fn signed_ends() -> (AgentEnd, ExecutiveEnd) {
+    let end = |id: &str| {
+        (
+            name(id).unwrap(),
+            Some(Signer::new(key())),
+            Some(Verifier::new(key(), true)),
+        )
+    };
+    let (id, s, v) = end("rover1");
+    let mut agent = AgentEnd::binary(id, s, v);
+    let (id, s, v) = end("basestation");
+    let mut exec = ExecutiveEnd::binary(id, s, v);
+    let hello = Hello {
+        name: name("rover1").unwrap(),
+        kind: AgentKind::Rover,
+        competences: Default::default(),
+        protocol_version: PROTOCOL_VERSION,
+        nonce: None,
+    };
+    let mut out = [0u8; MAX_ENCODED];
+    let n = agent.hello(&hello, [1; NONCE_LEN], &mut out).unwrap();
+    exec.feed(&out[..n], |_| {}).unwrap();
+    let n = exec.welcome([2; NONCE_LEN], &mut out).unwrap();
+    agent.feed(&out[..n], |_| {}).unwrap();
+    assert!(
+        agent.session().is_some(),
+        "the Welcome opened the agent's session"
+    );
+    (agent, exec)
+}
+
+fn encoded<O, I>(end: &mut LinkCore<O, I>, m: &O) -> Vec<u8>
+where
+    O: serde::Serialize + text::TextMessage + session::SessionMessage,
+    I: serde::de::DeserializeOwned + text::TextMessage + FiniteValues + session::SessionMessage,
+{
+    let mut out = [0u8; MAX_ENCODED];
+    let n = end.encode(m, &mut out).unwrap();
+    out[..n].to_vec()
+}
+
+fn decoded<O, I>(end: &mut LinkCore<O, I>, bytes: &[u8]) -> Vec<I>
+where
+    O: serde::Serialize + text::TextMessage + session::SessionMessage,
+    I: serde::de::DeserializeOwned + text::TextMessage + FiniteValues + session::SessionMessage,
+{
+    let mut got = vec![];
+    end.feed(bytes, |r| got.push(r.message)).unwrap();
+    got
+}
+
+fn is_handshake<M: session::SessionMessage>(m: &M) -> bool {
+    m.handshake() != session::Handshake::None
 }
 
 fn text_frame<M: text::TextMessage>(m: &M) -> Vec<u8> {
@@ -63,8 +124,8 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 
     #[test]
-    fn every_message_to_agents_survives_the_binary_framing(m in to_agent()) {
-        let bytes = binary_frame(m.clone(), None, 0);
+    fn every_message_to_agents_survives_the_binary_framing(m in to_agent_binary()) {
+        let bytes = binary_frame(m.clone());
         let mut d = FrameDecoder::<ToAgent>::default();
         let mut got = vec![];
         d.feed(&bytes, |e| got.push(e));
@@ -75,8 +136,8 @@ proptest! {
     }
 
     #[test]
-    fn every_message_to_the_executive_survives_the_binary_framing(m in to_executive()) {
-        let bytes = binary_frame(m.clone(), None, 0);
+    fn every_message_to_the_executive_survives_the_binary_framing(m in to_executive_binary()) {
+        let bytes = binary_frame(m.clone());
         let mut d = FrameDecoder::<ToExecutive>::default();
         let mut got = vec![];
         d.feed(&bytes, |e| got.push(e.message));
@@ -104,25 +165,19 @@ proptest! {
     }
 
     #[test]
-    fn every_message_survives_signing_and_verification(a in to_agent(), e in to_executive(), t in 1u64..u64::MAX / 2) {
-        let mut signer = Signer::new(key());
-        let frames = [binary_frame(e.clone(), Some(&mut signer), t), binary_frame(e.clone(), Some(&mut signer), t)];
-        let mut d = FrameDecoder::<ToExecutive>::new(Some(Verifier::new(key(), true)));
-        let mut got = vec![];
-        for f in &frames {
-            d.feed(f, |m| got.push(m.message));
-        }
+    fn every_message_survives_signing_and_verification(a in to_agent(), e in to_executive()) {
+        prop_assume!(!is_handshake(&e));
+        let (mut agent, mut exec) = signed_ends();
+        let frames = [encoded(&mut agent, &e), encoded(&mut agent, &e)];
+        let got: Vec<_> = frames.iter().flat_map(|f| decoded(&mut exec, f)).collect();
         prop_assert_eq!(got, vec![e.clone(), e]);
         // The same frame again is a replay.
-        d.feed(&frames[1], |_| {});
-        prop_assert_eq!(d.stats().count(DropReason::Replay), 1);
+        prop_assert!(decoded(&mut exec, &frames[1]).is_empty());
+        prop_assert_eq!(exec.stats().count(DropReason::Replay), 1);
 
-        let mut signer = Signer::new(key());
-        let bytes = binary_frame(a.clone(), Some(&mut signer), t);
-        let mut d = FrameDecoder::<ToAgent>::new(Some(Verifier::new(key(), true)));
-        let mut got = vec![];
-        d.feed(&bytes, |m| got.push(m.message));
-        prop_assert_eq!(got, vec![a]);
+        let bytes = encoded(&mut exec, &a);
+        prop_assert_eq!(decoded(&mut agent, &bytes), vec![a]);
+        prop_assert_eq!(agent.stats().total(), 0);
     }
 
     #[test]
@@ -130,7 +185,7 @@ proptest! {
         ms in proptest::collection::vec(to_executive(), 1..8),
         sizes in proptest::collection::vec(1usize..40, 1..10),
     ) {
-        let stream: Vec<u8> = ms.iter().flat_map(|m| binary_frame(m.clone(), None, 0)).collect();
+        let stream: Vec<u8> = ms.iter().flat_map(|m| binary_frame(m.clone())).collect();
         let mut d = FrameDecoder::<ToExecutive>::default();
         let mut got = vec![];
         feed_chunked(&stream, &sizes, |c| d.feed(c, |e| got.push(e.message)));
@@ -145,7 +200,7 @@ proptest! {
 
     #[test]
     fn binary_decoder_drops_garbage_and_decodes_the_next_frame(junk in garbage(), m in to_agent()) {
-        let mut d = FrameDecoder::<ToAgent>::new(Some(Verifier::new(key(), false)));
+        let mut d = FrameDecoder::<ToAgent>::new();
         let mut got = vec![];
         d.feed(&junk, |e| got.push(e.message));
         // A frame does not start with a delimiter, so garbage not ended by one joins the
@@ -158,7 +213,7 @@ proptest! {
         let garbage_frames = got.len();
         let drops = d.stats().total();
         prop_assert_eq!(garbage_frames as u64 + drops, runs as u64);
-        d.feed(&binary_frame(m.clone(), None, 0), |e| got.push(e.message));
+        d.feed(&binary_frame(m.clone()), |e| got.push(e.message));
         prop_assert_eq!(got.last(), Some(&m));
         prop_assert_eq!(got.len(), garbage_frames + 1);
         prop_assert_eq!(d.stats().total(), drops);
@@ -190,7 +245,7 @@ proptest! {
 
     #[test]
     fn a_truncated_frame_is_dropped_and_counted_and_the_next_one_decodes(m in to_executive(), cut in 1usize..200) {
-        let good = binary_frame(m.clone(), None, 0);
+        let good = binary_frame(m.clone());
         // At least one content byte is missing (the last byte is the delimiter).
         let cut = cut.min(good.len() - 2);
         let mut d = FrameDecoder::<ToExecutive>::default();
@@ -215,7 +270,7 @@ proptest! {
 
     #[test]
     fn a_flipped_bit_is_caught_and_the_next_frame_decodes(m in to_executive(), bit in 0usize..4096) {
-        let good = binary_frame(m.clone(), None, 0);
+        let good = binary_frame(m.clone());
         let mut bad = good.clone();
         let bit = bit % ((bad.len() - 1) * 8);
         bad[bit / 8] ^= 1 << (bit % 8);
@@ -243,8 +298,9 @@ proptest! {
 
     #[test]
     fn a_tampered_signed_frame_is_refused(m in to_executive(), byte in 0usize..600) {
-        let mut signer = Signer::new(key());
-        let good = binary_frame(m.clone(), Some(&mut signer), 5);
+        prop_assume!(!is_handshake(&m));
+        let (mut agent, mut exec) = signed_ends();
+        let good = encoded(&mut agent, &m);
         // Re-encode the body with a valid CRC but one byte changed, as an attacker would.
         let mut raw = good[..good.len() - 1].to_vec();
         let n = cobs_decode(&mut raw);
@@ -253,13 +309,9 @@ proptest! {
         let mut body = raw[..body_len].to_vec();
         body[i] ^= 0x01;
         let forged = reframe(&body);
-        let mut d = FrameDecoder::<ToExecutive>::new(Some(Verifier::new(key(), true)));
-        let mut got = vec![];
-        d.feed(&forged, |e| got.push(e.message));
-        prop_assert!(got.is_empty());
-        prop_assert_eq!(d.stats().total(), 1);
-        d.feed(&good, |e| got.push(e.message));
-        prop_assert_eq!(got, vec![m]);
+        prop_assert!(decoded(&mut exec, &forged).is_empty());
+        prop_assert_eq!(exec.stats().total(), 1);
+        prop_assert_eq!(decoded(&mut exec, &good), vec![m]);
     }
 }
 
@@ -304,12 +356,14 @@ fn reframe(body: &[u8]) -> Vec<u8> {
 
 #[test]
 fn an_unsigned_frame_is_refused_on_a_link_that_requires_signing() {
-    let bytes = binary_frame(ToAgent::Stop, None, 0);
-    let mut d = FrameDecoder::<ToAgent>::new(Some(Verifier::new(key(), true)));
-    let mut got = 0;
-    d.feed(&bytes, |_| got += 1);
-    assert_eq!(got, 0);
-    assert_eq!(d.stats().count(DropReason::Unsigned), 1);
+    let bytes = binary_frame(ToAgent::Stop);
+    let mut agent = AgentEnd::binary(
+        name("rover1").unwrap(),
+        None,
+        Some(Verifier::new(key(), true)),
+    );
+    assert!(decoded(&mut agent, &bytes).is_empty());
+    assert_eq!(agent.stats().count(DropReason::Unsigned), 1);
 }
 
 proptest! {
@@ -324,8 +378,8 @@ proptest! {
             any::<f32>(),
         ],
     ) {
-        let mut bytes = binary_frame(ToExecutive::Arrived { x, y: 1.0 }, None, 0);
-        bytes.extend(binary_frame(ToExecutive::Arrived { x: 2.0, y: 1.0 }, None, 0));
+        let mut bytes = binary_frame(ToExecutive::Arrived { x, y: 1.0 });
+        bytes.extend(binary_frame(ToExecutive::Arrived { x: 2.0, y: 1.0 }));
         let mut d = FrameDecoder::<ToExecutive>::default();
         let mut got = Vec::new();
         d.feed(&bytes, |e| got.push(e.message));
@@ -356,9 +410,7 @@ fn an_overlong_frame_is_counted_as_too_long_and_the_next_one_decodes() {
     d.feed(&long, |_| {});
     d.feed(&[frame::DELIMITER], |_| {});
     let mut got = vec![];
-    d.feed(&binary_frame(ToAgent::Stop, None, 0), |e| {
-        got.push(e.message)
-    });
+    d.feed(&binary_frame(ToAgent::Stop), |e| got.push(e.message));
     assert_eq!(got, [ToAgent::Stop]);
     assert_eq!(d.stats().count(DropReason::TooLong), 1);
 

@@ -25,6 +25,8 @@ impl TextMessage for ToAgent {
             Self::ApprovalRequest { .. } => 4,
             Self::Schedule { .. } => 5,
             Self::Heartbeat { .. } => 6,
+            // Never on a text link: the number is only reserved.
+            Self::Welcome { .. } => 7,
         }
     }
 
@@ -55,6 +57,7 @@ impl TextMessage for ToAgent {
                 out.real(a.end_s)
             }),
             Self::Heartbeat { time_ms } => out.int(*time_ms),
+            Self::Welcome { .. } => Err(EncodeError::BinaryOnly),
         }
     }
 
@@ -146,6 +149,7 @@ impl TextMessage for ToExecutive {
                 out.int(u64::from(*task))?;
                 out.flag(*yes)
             }
+            Self::Hello(h) if h.nonce.is_some() => Err(EncodeError::BinaryOnly),
             Self::Hello(h) => {
                 out.name(&h.name)?;
                 out.word(h.kind.name())?;
@@ -195,6 +199,7 @@ impl TextMessage for ToExecutive {
                     kind,
                     competences,
                     protocol_version,
+                    nonce: None,
                 })
             }
             _ => return None,

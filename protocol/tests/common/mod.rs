@@ -114,7 +114,6 @@ pub fn to_executive() -> impl Strategy<Value = ToExecutive> {
         Just(Outcome::Success),
         a_reason().prop_map(Outcome::Failure)
     ];
-    let kind = prop_oneof![Just(AgentKind::Rover), Just(AgentKind::Astronaut)];
     prop_oneof![
         an_update().prop_map(ToExecutive::Update),
         (a_name(), any::<u32>(), outcome).prop_map(|(task_type, task, outcome)| {
@@ -127,20 +126,48 @@ pub fn to_executive() -> impl Strategy<Value = ToExecutive> {
         (a_real(), a_real()).prop_map(|(x, y)| ToExecutive::Arrived { x, y }),
         a_chunk().prop_map(ToExecutive::Image),
         (any::<u32>(), any::<bool>()).prop_map(|(task, yes)| ToExecutive::Answer { task, yes }),
-        (
-            a_name(),
+        a_hello(Just(None)).prop_map(ToExecutive::Hello),
+    ]
+}
+
+/// Every message to the executive the binary framing carries: the text framing's and
+/// the Hello of a signed link, which carries a nonce.
+pub fn to_executive_binary() -> impl Strategy<Value = ToExecutive> {
+    prop_oneof![
+        to_executive(),
+        a_hello(any::<[u8; NONCE_LEN]>().prop_map(Some)).prop_map(ToExecutive::Hello),
+    ]
+}
+
+fn a_hello(nonce: impl Strategy<Value = Option<Nonce>>) -> impl Strategy<Value = Hello> {
+    let kind = prop_oneof![Just(AgentKind::Rover), Just(AgentKind::Astronaut)];
+    (
+        a_name(),
+        kind,
+        vec(a_name(), 0..=MAX_COMPETENCES),
+        any::<u8>(),
+        nonce,
+    )
+        .prop_map(|(name, kind, c, protocol_version, nonce)| Hello {
+            name,
             kind,
-            vec(a_name(), 0..=MAX_COMPETENCES),
-            any::<u8>()
-        )
-            .prop_map(
-                |(name, kind, c, protocol_version)| ToExecutive::Hello(Hello {
-                    name,
-                    kind,
-                    competences: Vec::from_slice(&c).unwrap(),
-                    protocol_version,
-                })
-            ),
+            competences: Vec::from_slice(&c).unwrap(),
+            protocol_version,
+            nonce,
+        })
+}
+
+/// Every message to an agent the binary framing carries: the text framing's and the
+/// Welcome.
+pub fn to_agent_binary() -> impl Strategy<Value = ToAgent> {
+    prop_oneof![
+        to_agent(),
+        (any::<[u8; NONCE_LEN]>(), any::<[u8; NONCE_LEN]>()).prop_map(|(a, e)| {
+            ToAgent::Welcome {
+                agent_nonce: a,
+                executive_nonce: e,
+            }
+        }),
     ]
 }
 
