@@ -73,13 +73,14 @@ async fn connect(
     let s = TcpStream::connect(addr).await?;
     s.set_nodelay(true)?;
     let name = protocol::name(id).ok_or_else(|| anyhow::anyhow!("bad id"))?;
-    let mut c = Connection::new(s, name.clone(), protocol::Framing::Binary, None, None);
-    c.write_message(&ToExecutive::Hello(protocol::Hello {
+    let mut c = Connection::open(s, name.clone(), protocol::Framing::Binary, None);
+    c.say_hello(&protocol::Hello {
         name,
         kind,
         competences: Default::default(),
         protocol_version: protocol::PROTOCOL_VERSION,
-    }))
+        nonce: None,
+    })
     .await?;
     c.write_message(&update(at, None)).await?;
     Ok(c)

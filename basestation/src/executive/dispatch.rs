@@ -404,5 +404,6 @@ pub fn describe(m: &ToAgent) -> String {
         ToAgent::ApprovalRequest { task, image } => format!("approve #{task} (image {image})"),
         ToAgent::Schedule { actions } => format!("schedule of {} actions", actions.len()),
         ToAgent::Heartbeat { time_ms } => format!("heartbeat {time_ms}"),
+        ToAgent::Welcome { .. } => "welcome".into(),
     }
 }

@@ -660,6 +660,7 @@ fn a_hello_on_a_live_link_resends_the_step_under_way() {
         kind: protocol::AgentKind::Rover,
         competences: heapless::Vec::new(),
         protocol_version: protocol::PROTOCOL_VERSION,
+        nonce: None,
     });
     let sent = sends(&msg(&mut e, 0.5, "rover1", hello));
     assert_eq!(sent.len(), 1, "{sent:?}");

@@ -1,34 +1,74 @@
-//! The first frame on a new link: which framing it speaks and which agent says Hello.
+//! The first frame on a new link: which framing it speaks and which agent it is from.
 //!
 //! The framing is told by the first two bytes: a text header starts with two ASCII
-//! digits, while a binary frame's second byte is always the protocol version (0x01,
+//! digits, while a binary frame's second byte is always the protocol version (0x02,
 //! the first envelope byte, after the COBS code byte), never a digit. Anything that
-//! is neither is refused (`spec/protocol.md`, "Framing").
+//! is neither is refused (`spec/protocol.md`, "Framing"). This only peeks: the frame
+//! is decoded again, and its signature checked, by the connection's link core once
+//! the agent's key is known.
 
 use std::time::Duration;
 
-use protocol::frame::{self, Envelope};
-use protocol::text::{HEADER_LEN, TextDecoder};
-use protocol::{DropReason, Framing, Hello, ToExecutive};
+use protocol::frame;
+use protocol::text::{HEADER_LEN, TextDecoder, parse_header};
+use protocol::{DropReason, Framing, Hello, PROTOCOL_VERSION, ToExecutive};
 use tokio::io::{AsyncRead, AsyncReadExt};
-
-use super::connection::SharedVerifier;
 
 /// Longest handshake accepted before the link is refused.
 pub const MAX_HANDSHAKE_BYTES: usize = 4096;
 
-/// A Hello as it arrived, with what came after it on the stream.
+/// Why a link was refused before its first frame named an agent.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum HandshakeError {
+    /// Nothing whole arrived in time.
+    #[error("no Hello within {:.1} s", .0.as_secs_f64())]
+    Timeout(Duration),
+    /// The peer sent this much without a first frame.
+    #[error("no Hello in the first {MAX_HANDSHAKE_BYTES} bytes")]
+    TooLong,
+    /// The peer closed the link first.
+    #[error("closed before saying Hello")]
+    Closed,
+    /// The stream failed.
+    #[error("read failed before Hello: {0}")]
+    Io(#[from] std::io::Error),
+    /// The first bytes are of no framing this base station speaks.
+    #[error(
+        "starts with neither a binary frame of protocol version {PROTOCOL_VERSION} nor a text header"
+    )]
+    UnknownStart,
+    /// The first binary frame does not decode.
+    #[error("first frame dropped ({0})")]
+    FirstFrameDropped(DropReason),
+    /// The first text frame has a bad header or does not parse.
+    #[error("bad text-framing header or undecodable first message")]
+    BadText,
+    /// The first message is something else.
+    #[error("the first message is not a Hello")]
+    NotHello,
+    /// The Hello speaks for another sender than the frame's.
+    #[error("Hello names \"{hello}\" but the frame is from \"{sender}\"")]
+    NameMismatch {
+        /// The name in the Hello.
+        hello: String,
+        /// The envelope's sender.
+        sender: String,
+    },
+}
+
+/// A link's first frame as it arrived.
 #[derive(Debug)]
 pub struct Greeting {
     /// The framing the agent speaks.
     pub framing: Framing,
-    /// The Hello.
+    /// The Hello, or the one the mission implies for a radio taken up mid-stream.
     pub hello: Hello,
-    /// The binary frame of the Hello (delimiter excluded), to verify once the agent's
-    /// key is known.
-    pub frame: Option<Vec<u8>>,
-    /// Bytes after the Hello frame, to feed to the connection.
-    pub rest: Vec<u8>,
+    /// Whether the first frame is that Hello (false for a radio taken up at another
+    /// message).
+    pub said_hello: bool,
+    /// The bytes from the start of the first frame on, to feed to the connection.
+    pub bytes: Vec<u8>,
 }
 
 /// The agent a serial radio belongs to, for a link re-opened while the agent goes on
@@ -45,7 +85,7 @@ pub struct Resume {
 pub async fn read_greeting<S: AsyncRead + Unpin>(
     stream: &mut S,
     timeout: Duration,
-) -> Result<Greeting, String> {
+) -> Result<Greeting, HandshakeError> {
     read_greeting_or_resume(stream, timeout, None).await
 }
 
@@ -56,7 +96,7 @@ pub async fn read_greeting_or_resume<S: AsyncRead + Unpin>(
     stream: &mut S,
     timeout: Duration,
     resume: Option<&Resume>,
-) -> Result<Greeting, String> {
+) -> Result<Greeting, HandshakeError> {
     let mut bytes = Vec::new();
     let work = async {
         let mut chunk = [0u8; 512];
@@ -71,148 +111,133 @@ pub async fn read_greeting_or_resume<S: AsyncRead + Unpin>(
                 return Ok(g);
             }
             if bytes.len() > MAX_HANDSHAKE_BYTES {
-                return Err(format!("no Hello in the first {MAX_HANDSHAKE_BYTES} bytes"));
+                return Err(HandshakeError::TooLong);
             }
-            let n = stream
-                .read(&mut chunk)
-                .await
-                .map_err(|e| format!("read failed before Hello: {e}"))?;
+            let n = stream.read(&mut chunk).await?;
             if n == 0 {
-                return Err("closed before saying Hello".into());
+                return Err(HandshakeError::Closed);
             }
             bytes.extend_from_slice(&chunk[..n]);
         }
     };
     match tokio::time::timeout(timeout, work).await {
         Ok(r) => r,
-        Err(_) => Err(format!("no Hello within {:.1} s", timeout.as_secs_f64())),
+        Err(_) => Err(HandshakeError::Timeout(timeout)),
     }
 }
 
 /// A greeting when `bytes` holds a whole first frame; `Ok(None)` while more is needed.
-pub fn parse_greeting(bytes: &[u8]) -> Result<Option<Greeting>, String> {
+pub fn parse_greeting(bytes: &[u8]) -> Result<Option<Greeting>, HandshakeError> {
     if bytes.len() < 2 {
         return Ok(None);
     }
     if bytes[0].is_ascii_digit() && bytes[1].is_ascii_digit() {
         return parse_text(bytes);
     }
-    if bytes[1] != protocol::PROTOCOL_VERSION && bytes[0] != frame::DELIMITER {
-        return Err(
-            "starts with neither a binary frame of this protocol version nor a text header".into(),
-        );
+    if bytes[1] != PROTOCOL_VERSION && bytes[0] != frame::DELIMITER {
+        return Err(HandshakeError::UnknownStart);
     }
     let Some(end) = bytes.iter().position(|&b| b == frame::DELIMITER) else {
         return Ok(None);
     };
     let mut frame_bytes = bytes[..end].to_vec();
-    let raw = frame_bytes.clone();
-    let envelope: Envelope<ToExecutive> =
-        frame::decode(&mut frame_bytes, None).map_err(|r| format!("first frame dropped ({r})"))?;
-    let ToExecutive::Hello(hello) = envelope.message else {
-        return Err("the first message is not a Hello".into());
+    let decoded = frame::decode::<ToExecutive>(&mut frame_bytes)
+        .map_err(HandshakeError::FirstFrameDropped)?;
+    let ToExecutive::Hello(hello) = decoded.envelope.message else {
+        return Err(HandshakeError::NotHello);
     };
-    if hello.name != envelope.sender {
-        return Err(format!(
-            "Hello names \"{}\" but the frame is from \"{}\"",
-            hello.name, envelope.sender
-        ));
+    if hello.name != decoded.envelope.sender {
+        return Err(HandshakeError::NameMismatch {
+            hello: hello.name.to_string(),
+            sender: decoded.envelope.sender.to_string(),
+        });
     }
     Ok(Some(Greeting {
         framing: Framing::Binary,
         hello,
-        frame: Some(raw),
-        rest: bytes[end + 1..].to_vec(),
+        said_hello: true,
+        bytes: bytes.to_vec(),
     }))
 }
 
 /// The first good frame from `r`'s agent in `bytes`, whatever came before it.
 fn parse_resume(bytes: &[u8], r: &Resume) -> Option<Greeting> {
-    match r.framing {
-        Framing::Binary => {
-            let mut start = 0;
-            for (end, _) in bytes
-                .iter()
-                .enumerate()
-                .filter(|&(_, &b)| b == frame::DELIMITER)
-            {
-                let raw = bytes[start..end].to_vec();
-                start = end + 1;
-                let mut frame_bytes = raw.clone();
-                let Ok(envelope) = frame::decode::<ToExecutive>(&mut frame_bytes, None) else {
-                    continue;
-                };
-                if envelope.sender != r.hello.name {
-                    continue;
-                }
-                let hello = match envelope.message {
-                    ToExecutive::Hello(h) => h,
-                    _ => r.hello.clone(),
-                };
-                return Some(Greeting {
-                    framing: Framing::Binary,
-                    hello,
-                    frame: Some(raw),
-                    rest: bytes[end + 1..].to_vec(),
-                });
-            }
-            None
-        }
-        Framing::Text => {
-            let mut decoder: TextDecoder<ToExecutive> = TextDecoder::new();
-            for (i, &b) in bytes.iter().enumerate() {
-                if let Some(m) = decoder.push(b) {
-                    let hello = match m {
-                        ToExecutive::Hello(h) => h,
-                        _ => r.hello.clone(),
-                    };
-                    return Some(Greeting {
-                        framing: Framing::Text,
-                        hello,
-                        frame: None,
-                        rest: bytes[i + 1..].to_vec(),
-                    });
-                }
-            }
-            None
-        }
-    }
+    let (start, message) = match r.framing {
+        Framing::Binary => first_binary_from(bytes, r)?,
+        Framing::Text => first_text(bytes)?,
+    };
+    let (hello, said_hello) = match message {
+        ToExecutive::Hello(h) => (h, true),
+        _ => (r.hello.clone(), false),
+    };
+    Some(Greeting {
+        framing: r.framing,
+        hello,
+        said_hello,
+        bytes: bytes[start..].to_vec(),
+    })
 }
 
-fn parse_text(bytes: &[u8]) -> Result<Option<Greeting>, String> {
+/// Where the first binary frame from `r`'s agent starts, and its message.
+fn first_binary_from(bytes: &[u8], r: &Resume) -> Option<(usize, ToExecutive)> {
+    let mut start = 0;
+    for (end, _) in bytes
+        .iter()
+        .enumerate()
+        .filter(|&(_, &b)| b == frame::DELIMITER)
+    {
+        let mut frame_bytes = bytes[start..end].to_vec();
+        let from = start;
+        start = end + 1;
+        match frame::decode::<ToExecutive>(&mut frame_bytes) {
+            Ok(d) if d.envelope.sender == r.hello.name => return Some((from, d.envelope.message)),
+            _ => continue,
+        }
+    }
+    None
+}
+
+/// Where the first whole text frame in `bytes` starts, and its message.
+fn first_text(bytes: &[u8]) -> Option<(usize, ToExecutive)> {
+    let mut decoder: TextDecoder<ToExecutive> = TextDecoder::new();
+    let (last, message) = bytes
+        .iter()
+        .enumerate()
+        .find_map(|(i, &b)| decoder.push(b).map(|m| (i, m)))?;
+    // The frame is the header whose stated length ends exactly at `last`.
+    let end = last + 1;
+    let start = (0..=end.checked_sub(HEADER_LEN)?).rev().find(|&p| {
+        parse_header(&bytes[p..p + HEADER_LEN]).is_ok_and(|(len, _)| p + HEADER_LEN + len == end)
+    })?;
+    Some((start, message))
+}
+
+fn parse_text(bytes: &[u8]) -> Result<Option<Greeting>, HandshakeError> {
     let mut decoder: TextDecoder<ToExecutive> = TextDecoder::new();
     for (i, &b) in bytes.iter().enumerate() {
         let got = decoder.push(b);
         if decoder.is_hunting() || (i + 1 >= HEADER_LEN && decoder.stats().total() > 0) {
-            return Err("bad text-framing header or undecodable first message".into());
+            return Err(HandshakeError::BadText);
         }
         if let Some(m) = got {
             let ToExecutive::Hello(hello) = m else {
-                return Err("the first message is not a Hello".into());
+                return Err(HandshakeError::NotHello);
             };
             return Ok(Some(Greeting {
                 framing: Framing::Text,
                 hello,
-                frame: None,
-                rest: bytes[i + 1..].to_vec(),
+                said_hello: true,
+                bytes: bytes.to_vec(),
             }));
         }
     }
     Ok(None)
 }
 
-/// Checks the Hello's binary frame with the agent's verifier.
-pub fn verify_hello(frame: &[u8], verifier: &SharedVerifier) -> Result<(), DropReason> {
-    let mut bytes = frame.to_vec();
-    let mut guard = verifier
-        .lock()
-        .unwrap_or_else(std::sync::PoisonError::into_inner);
-    frame::decode::<ToExecutive>(&mut bytes, Some(&mut guard)).map(|_| ())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use protocol::frame::Envelope;
     use protocol::{AgentKind, name};
 
     fn hello() -> ToExecutive {
@@ -221,11 +246,12 @@ mod tests {
             kind: AgentKind::Rover,
             competences: Default::default(),
             protocol_version: protocol::PROTOCOL_VERSION,
+            nonce: None,
         })
     }
 
     #[test]
-    fn a_binary_hello_is_recognised_and_the_rest_kept() {
+    fn a_binary_hello_is_recognised_and_every_byte_kept() {
         let mut out = [0u8; 600];
         let env = Envelope::new(name("rover1").unwrap(), 0, hello());
         let n = frame::encode(&env, None, &mut out).unwrap();
@@ -234,7 +260,8 @@ mod tests {
         let g = parse_greeting(&bytes).unwrap().unwrap();
         assert_eq!(g.framing, Framing::Binary);
         assert_eq!(g.hello.name.as_str(), "rover1");
-        assert_eq!(g.rest, b"xyz");
+        assert!(g.said_hello);
+        assert_eq!(g.bytes, bytes);
         assert!(parse_greeting(&out[..n - 1]).unwrap().is_none());
     }
 
@@ -244,13 +271,27 @@ mod tests {
         let n = protocol::text::encode(&hello(), &mut out).unwrap();
         let g = parse_greeting(&out[..n]).unwrap().unwrap();
         assert_eq!(g.framing, Framing::Text);
-        assert!(g.rest.is_empty());
+        assert_eq!(g.bytes, &out[..n]);
     }
 
     #[test]
-    fn http_or_garbage_is_refused_with_a_reason() {
-        assert!(parse_greeting(b"GET / HTTP/1.1\r\n").is_err());
-        assert!(parse_greeting(b"12x").is_err());
+    fn http_garbage_and_other_versions_are_refused_with_a_reason() {
+        assert!(matches!(
+            parse_greeting(b"GET / HTTP/1.1\r\n"),
+            Err(HandshakeError::UnknownStart)
+        ));
+        assert!(matches!(
+            parse_greeting(b"12x"),
+            Err(HandshakeError::BadText)
+        ));
+        let mut old = Envelope::new(name("rover1").unwrap(), 0, hello());
+        old.version = 1;
+        let mut out = [0u8; 600];
+        let n = frame::encode(&old, None, &mut out).unwrap();
+        assert!(matches!(
+            parse_greeting(&out[..n]),
+            Err(HandshakeError::UnknownStart)
+        ));
     }
 
     fn update_frame(from: &str, x: f32) -> Vec<u8> {
@@ -261,14 +302,11 @@ mod tests {
         out[..n].to_vec()
     }
 
-    fn resume() -> Resume {
+    fn resume(framing: Framing) -> Resume {
         let ToExecutive::Hello(hello) = hello() else {
             unreachable!()
         };
-        Resume {
-            hello,
-            framing: Framing::Binary,
-        }
+        Resume { hello, framing }
     }
 
     #[tokio::test]
@@ -277,30 +315,39 @@ mod tests {
         // the radio's own agent.
         let mut bytes = update_frame("rover1", 1.0)[5..].to_vec();
         bytes.extend(update_frame("rover2", 2.0));
-        bytes.extend(update_frame("rover1", 3.0));
+        let own = update_frame("rover1", 3.0);
+        bytes.extend(&own);
         bytes.extend_from_slice(b"next");
         assert!(
             parse_greeting(&bytes).is_err(),
             "no Hello: refused without resume"
         );
         let mut stream: &[u8] = &bytes;
-        let r = resume();
+        let r = resume(Framing::Binary);
         let g = read_greeting_or_resume(&mut stream, Duration::from_secs(1), Some(&r))
             .await
             .expect("taken up");
         assert_eq!(g.hello.name.as_str(), "rover1");
         assert_eq!(g.framing, Framing::Binary);
-        assert_eq!(g.rest, b"next");
-        let mut first = g.frame.expect("the frame, to verify when signed");
-        let env: Envelope<ToExecutive> = frame::decode(&mut first, None).unwrap();
-        assert_eq!(env.message, ToExecutive::Arrived { x: 3.0, y: 0.0 });
+        assert!(!g.said_hello);
+        assert_eq!(g.bytes, [own, b"next".to_vec()].concat());
+    }
+
+    #[tokio::test]
+    async fn a_text_radio_is_taken_up_from_the_header_of_its_first_whole_frame() {
+        let mut out = [0u8; 600];
+        let n = protocol::text::encode(&ToExecutive::Arrived { x: 1.0, y: 2.0 }, &mut out).unwrap();
+        let mut bytes = b"2.000 -1.5".to_vec();
+        bytes.extend_from_slice(&out[..n]);
+        let g = parse_resume(&bytes, &resume(Framing::Text)).expect("taken up");
+        assert_eq!(g.bytes, &out[..n]);
     }
 
     #[tokio::test]
     async fn a_radio_carrying_only_another_agent_is_not_taken_up() {
         let bytes = update_frame("rover2", 2.0);
         let mut stream: &[u8] = &bytes;
-        let r = resume();
+        let r = resume(Framing::Binary);
         let got = read_greeting_or_resume(&mut stream, Duration::from_secs(1), Some(&r)).await;
         assert!(got.is_err(), "{got:?}");
     }

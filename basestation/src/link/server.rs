@@ -6,6 +6,12 @@
 //! check, and a second connection for an agent whose link is alive. A returning agent
 //! replaces its silent old link. Nothing queued for an old link is ever sent on the
 //! new one: each connection has its own outbox, dropped with it.
+//!
+//! On a signed link the Hello is answered with a Welcome, and the agent takes its place
+//! in the mission only with its first frame signed in that session (`spec/protocol.md`,
+//! "Sessions"): a recorded Hello, replayed, gets its Welcome and nothing more. A Hello
+//! on a live signed link (a radio whose agent restarted) is answered the same way and
+//! handed to the executive only once the new session has carried a frame.
 
 use std::collections::HashMap;
 use std::future::Future;
@@ -13,14 +19,14 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
-use protocol::{Framing, Signer, ToAgent, ToExecutive, Verifier};
+use protocol::{DropStats, Framing, Hello, PROTOCOL_VERSION, Received, ToAgent, ToExecutive};
 use serde::Serialize;
 use tokio::io::{AsyncRead, AsyncWrite};
 use tokio::net::TcpListener;
 use tokio::sync::{mpsc, watch};
 
-use super::connection::{Connection, SharedVerifier};
-use super::handshake::{Greeting, Resume, read_greeting_or_resume, verify_hello};
+use super::connection::{Connection, LinkError};
+use super::handshake::{Greeting, HandshakeError, Resume, read_greeting_or_resume};
 use crate::mission::{Mission, TransportKind};
 use crate::mission_log::MissionLog;
 use crate::scenario;
@@ -84,12 +90,100 @@ struct Refusal<'a> {
     reason: &'a str,
 }
 
+/// Why a link was refused before its agent took a place in the mission.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Refused {
+    /// Its first frame named no agent.
+    #[error("{0}")]
+    Handshake(#[from] HandshakeError),
+    /// The mission does not name the agent.
+    #[error("unknown agent \"{0}\": not in this mission")]
+    UnknownAgent(String),
+    /// The agent is a rover in the mission and says astronaut, or the other way round.
+    #[error("agent \"{agent}\" announced the wrong kind ({kind:?})")]
+    WrongKind {
+        /// Agent id.
+        agent: String,
+        /// The kind its Hello says.
+        kind: protocol::AgentKind,
+    },
+    /// The agent speaks another protocol version.
+    #[error(
+        "agent \"{agent}\" speaks protocol version {theirs}, this base station {PROTOCOL_VERSION}"
+    )]
+    WrongVersion {
+        /// Agent id.
+        agent: String,
+        /// The version its Hello says.
+        theirs: u8,
+    },
+    /// The agent uses the other framing than the mission gives it.
+    #[error("agent \"{agent}\" uses {theirs:?} framing, the mission says {mission:?}")]
+    WrongFraming {
+        /// Agent id.
+        agent: String,
+        /// The framing it speaks.
+        theirs: Framing,
+        /// The framing the mission configures.
+        mission: Framing,
+    },
+    /// The Hello did not pass the link's checks (signature, signing required).
+    #[error("agent \"{agent}\": Hello refused ({drops})")]
+    HelloRefused {
+        /// Agent id.
+        agent: String,
+        /// What was dropped.
+        drops: DropStats,
+    },
+    /// A signed Hello was answered, but no frame signed in the new session followed:
+    /// a replayed Hello looks like this.
+    #[error(
+        "agent \"{agent}\": no frame signed in the new session within {:.1} s (dropped: {drops})",
+        .waited.as_secs_f64()
+    )]
+    NoSessionFrame {
+        /// Agent id.
+        agent: String,
+        /// How long the server waited.
+        waited: Duration,
+        /// What was dropped meanwhile.
+        drops: DropStats,
+    },
+    /// The link failed or closed before the agent's first frame in its session.
+    #[error("agent \"{agent}\": link ended before its first frame in the session: {reason}")]
+    EndedEarly {
+        /// Agent id.
+        agent: String,
+        /// What ended it.
+        reason: String,
+    },
+    /// The agent's link is alive: a second one is not taken.
+    #[error("duplicate agent \"{0}\": its link is alive")]
+    Duplicate(String),
+}
+
+/// An agent's live link in the registry.
+struct LiveLink {
+    conn: u64,
+    last_rx: Arc<AtomicU64>,
+    closer: watch::Sender<bool>,
+}
+
 struct AgentEntry {
     kind: scenario::AgentKind,
     framing: Framing,
     key: Option<protocol::Key>,
-    verifier: Option<SharedVerifier>,
-    live: Option<(u64, Arc<AtomicU64>, watch::Sender<bool>)>,
+    live: Option<LiveLink>,
+}
+
+/// A link that has taken its agent's place.
+struct Registration {
+    conn: u64,
+    /// When the agent was last heard, ms since the server started.
+    last_rx: Arc<AtomicU64>,
+    /// Turns true when a newer link replaces this one.
+    closed: watch::Receiver<bool>,
 }
 
 /// The mission's roster as the link server sees it.
@@ -104,6 +198,8 @@ pub struct LinkServer {
     /// Turns true when the mission is over: every link and radio loop ends.
     stop: watch::Sender<bool>,
 }
+
+type ExecutiveEnd<S> = Connection<S, ToAgent, ToExecutive>;
 
 impl LinkServer {
     /// A server for `mission` that reports to `events`.
@@ -120,12 +216,8 @@ impl LinkServer {
                 link.id.clone(),
                 AgentEntry {
                     kind,
-                    framing: link.framing.into(),
+                    framing: link.framing,
                     key: link.key.clone(),
-                    verifier: link
-                        .key
-                        .clone()
-                        .map(|k| Arc::new(Mutex::new(Verifier::new(k, true)))),
                     live: None,
                 },
             );
@@ -189,7 +281,7 @@ impl LinkServer {
             };
             let server = Arc::clone(self);
             let mut stop = self.stop.subscribe();
-            let resume = resume_for(mission, &link.id, link.framing.into());
+            let resume = resume_for(mission, &link.id, link.framing);
             tokio::spawn(async move {
                 let shown = device.display().to_string();
                 while !*stop.borrow_and_update() {
@@ -220,7 +312,9 @@ impl LinkServer {
     }
 
     /// As [`LinkServer::handle`]; with `resume` (a serial radio, which belongs to one
-    /// agent), a link that starts mid-stream is taken up without a new Hello.
+    /// agent), a link that starts mid-stream is taken up without a new Hello. On a
+    /// signed link that needs a new session all the same, which the agent opens with
+    /// its next Hello (it says one after its link timeout).
     pub async fn handle_resumable<S: AsyncRead + AsyncWrite + Unpin>(
         &self,
         mut stream: S,
@@ -230,26 +324,42 @@ impl LinkServer {
         let greeting = match read_greeting_or_resume(&mut stream, self.hello_timeout, resume).await
         {
             Ok(g) => g,
+            Err(e) => return self.refuse(&peer, &e.into()).await,
+        };
+        let key = match self.admit(&greeting) {
+            Ok(key) => key,
             Err(reason) => return self.refuse(&peer, &reason).await,
         };
-        let (conn, last_rx, mut closed, key, verifier) = match self.register(&greeting) {
-            Ok(r) => r,
-            Err(reason) => return self.refuse(&peer, &reason).await,
-        };
-        let agent = greeting.hello.name.as_str().to_string();
         let Some(me) = protocol::name(EXECUTIVE_ID) else {
             return;
         };
-        let signer = key.map(Signer::new);
-        let mut link: Connection<S, ToAgent, ToExecutive> =
-            Connection::new(stream, me, greeting.framing, signer, verifier);
+        let mut link: ExecutiveEnd<S> = Connection::open(stream, me, greeting.framing, key);
+        link.feed(&greeting.bytes);
+        let agent = greeting.hello.name.to_string();
+        let opened = match self.open_session(&mut link, &greeting).await {
+            Ok(o) => o,
+            Err(reason) => return self.refuse(&peer, &reason).await,
+        };
+        let Registration {
+            conn,
+            last_rx,
+            mut closed,
+        } = match self.register(&agent) {
+            Ok(r) => r,
+            Err(reason) => return self.refuse(&peer, &reason).await,
+        };
         let (outbox, mut rx) = mpsc::channel(OUTBOX_LEN);
         tracing::info!(
-            "{agent} connected from {peer} ({:?} framing)",
-            greeting.framing
+            "{agent} connected from {peer} ({:?} framing{})",
+            greeting.framing,
+            if link.core().is_signed() {
+                ", signed"
+            } else {
+                ""
+            }
         );
         self.log
-            .link_in(&agent, &ToExecutive::Hello(greeting.hello.clone()));
+            .link_in(&agent, &ToExecutive::Hello(opened.hello.clone()));
         let _ = self
             .events
             .send(LinkEvent::Connected {
@@ -260,20 +370,16 @@ impl LinkServer {
             })
             .await;
         let mut stop = self.stop.subscribe();
-        let mut reason = match link.feed(&greeting.rest) {
-            Ok(()) => String::new(),
-            Err(e) => e.to_string(),
-        };
+        let mut held_hello = None;
+        let mut reason = String::new();
+        if let Some(first) = opened.first {
+            reason = self.deliver(&agent, conn, &last_rx, first.message).await;
+        }
         while reason.is_empty() {
             tokio::select! {
                 got = link.read_message() => match got {
                     Ok(Some(m)) => {
-                        last_rx.store(self.now_ms(), Ordering::Relaxed);
-                        self.log.link_in(&agent, &m.message);
-                        let event = LinkEvent::Message { agent: agent.clone(), conn, message: m.message, at: Instant::now() };
-                        if self.events.send(event).await.is_err() {
-                            reason = "executive stopped".into();
-                        }
+                        reason = self.on_message(&mut link, &agent, conn, &last_rx, &mut held_hello, m).await;
                     }
                     Ok(None) => reason = "closed by the agent".into(),
                     Err(e) => reason = e.to_string(),
@@ -307,28 +413,159 @@ impl LinkServer {
             .await;
     }
 
+    /// One message on a registered link. A Hello on a signed link is answered with a
+    /// Welcome and held until its session carries a frame; the executive hears of it
+    /// then. Returns why the link ends, or an empty string.
+    async fn on_message<S: AsyncRead + AsyncWrite + Unpin>(
+        &self,
+        link: &mut ExecutiveEnd<S>,
+        agent: &str,
+        conn: u64,
+        last_rx: &AtomicU64,
+        held_hello: &mut Option<(Hello, u32)>,
+        m: Received<ToExecutive>,
+    ) -> String {
+        if let ToExecutive::Hello(hello) = &m.message
+            && link.core().is_signed()
+        {
+            if let Err(e) = self.answer(link, agent).await {
+                return e.to_string();
+            }
+            *held_hello = Some((hello.clone(), link.core().sessions_opened()));
+            return String::new();
+        }
+        let opened = link.core().sessions_opened();
+        if let Some((hello, _)) = held_hello.take_if(|(_, before)| opened > *before) {
+            // The restarted agent's first frame in its new session: now it counts.
+            let reason = self
+                .deliver(agent, conn, last_rx, ToExecutive::Hello(hello))
+                .await;
+            if !reason.is_empty() {
+                return reason;
+            }
+        }
+        self.deliver(agent, conn, last_rx, m.message).await
+    }
+
+    /// Hands one accepted message to the executive.
+    async fn deliver(
+        &self,
+        agent: &str,
+        conn: u64,
+        last_rx: &AtomicU64,
+        message: ToExecutive,
+    ) -> String {
+        last_rx.store(self.now_ms(), Ordering::Relaxed);
+        self.log.link_in(agent, &message);
+        let event = LinkEvent::Message {
+            agent: agent.into(),
+            conn,
+            message,
+            at: Instant::now(),
+        };
+        if self.events.send(event).await.is_err() {
+            return "executive stopped".into();
+        }
+        String::new()
+    }
+
+    /// Sends the Welcome that answers the Hello just received.
+    async fn answer<S: AsyncRead + AsyncWrite + Unpin>(
+        &self,
+        link: &mut ExecutiveEnd<S>,
+        agent: &str,
+    ) -> Result<(), LinkError> {
+        link.welcome().await?;
+        tracing::debug!("{agent}: Hello answered with a Welcome");
+        Ok(())
+    }
+
+    /// Decodes the greeting again with the agent's key and, on a signed link, runs the
+    /// Welcome exchange until the agent's first frame signed in the new session.
+    async fn open_session<S: AsyncRead + AsyncWrite + Unpin>(
+        &self,
+        link: &mut ExecutiveEnd<S>,
+        greeting: &Greeting,
+    ) -> Result<Opened, Refused> {
+        let agent = greeting.hello.name.to_string();
+        let ended = |e: LinkError| Refused::EndedEarly {
+            agent: agent.clone(),
+            reason: e.to_string(),
+        };
+        let first = link.next_buffered().map_err(ended)?;
+        let hello_refused = || Refused::HelloRefused {
+            agent: agent.clone(),
+            drops: link.drops(),
+        };
+        if !link.core().is_signed() {
+            // Unsigned: the first frame is the Hello, or the message a radio was taken
+            // up at, which goes on to the executive.
+            let first = first.ok_or_else(hello_refused)?;
+            let first = (!greeting.said_hello).then_some(first);
+            return Ok(Opened {
+                hello: greeting.hello.clone(),
+                first,
+            });
+        }
+        let mut hello = greeting.hello.clone();
+        match first {
+            Some(Received {
+                message: ToExecutive::Hello(h),
+                ..
+            }) => {
+                self.answer(link, &agent).await.map_err(ended)?;
+                hello = h;
+            }
+            // A signed Hello that did not verify, or an unsigned one: refused at once.
+            _ if greeting.said_hello => return Err(hello_refused()),
+            _ => {}
+        }
+        let waited = self.hello_timeout;
+        let exchange = async {
+            loop {
+                match link.read_message().await.map_err(ended)? {
+                    Some(Received {
+                        message: ToExecutive::Hello(h),
+                        ..
+                    }) => {
+                        self.answer(link, &agent).await.map_err(ended)?;
+                        hello = h;
+                    }
+                    Some(m) => {
+                        return Ok(Opened {
+                            hello: hello.clone(),
+                            first: Some(m),
+                        });
+                    }
+                    None => {
+                        return Err(Refused::EndedEarly {
+                            agent: agent.clone(),
+                            reason: "closed by the agent".into(),
+                        });
+                    }
+                }
+            }
+        };
+        match tokio::time::timeout(waited, exchange).await {
+            Ok(r) => r,
+            Err(_) => Err(Refused::NoSessionFrame {
+                agent: agent.clone(),
+                waited,
+                drops: link.drops(),
+            }),
+        }
+    }
+
     fn now_ms(&self) -> u64 {
         u64::try_from(self.started.elapsed().as_millis()).unwrap_or(u64::MAX)
     }
 
-    #[allow(clippy::type_complexity)]
-    fn register(
-        &self,
-        g: &Greeting,
-    ) -> Result<
-        (
-            u64,
-            Arc<AtomicU64>,
-            watch::Receiver<bool>,
-            Option<protocol::Key>,
-            Option<SharedVerifier>,
-        ),
-        String,
-    > {
-        let id = g.hello.name.as_str();
-        let mut agents = self.agents.lock().unwrap_or_else(PoisonError::into_inner);
-        let Some(entry) = agents.get_mut(id) else {
-            return Err(format!("unknown agent \"{id}\": not in this mission"));
+    /// Checks a greeting against the mission's roster; gives the agent's key.
+    fn admit(&self, g: &Greeting) -> Result<Option<protocol::Key>, Refused> {
+        let agent = g.hello.name.to_string();
+        let agents = self.agents.lock().unwrap_or_else(PoisonError::into_inner);
+        let Some(entry) = agents.get(&agent) else {
+            return Err(Refused::UnknownAgent(agent));
         };
         let kind_ok = matches!(
             (entry.kind, g.hello.kind),
@@ -339,76 +576,93 @@ impl LinkServer {
                 )
         );
         if !kind_ok {
-            return Err(format!(
-                "agent \"{id}\" announced the wrong kind ({:?})",
-                g.hello.kind
-            ));
+            return Err(Refused::WrongKind {
+                agent,
+                kind: g.hello.kind,
+            });
         }
-        if g.hello.protocol_version != protocol::PROTOCOL_VERSION {
-            return Err(format!(
-                "agent \"{id}\" speaks protocol version {}, this base station {}",
-                g.hello.protocol_version,
-                protocol::PROTOCOL_VERSION
-            ));
+        if g.hello.protocol_version != PROTOCOL_VERSION {
+            return Err(Refused::WrongVersion {
+                agent,
+                theirs: g.hello.protocol_version,
+            });
         }
         if entry.framing != g.framing {
-            return Err(format!(
-                "agent \"{id}\" uses {:?} framing, the mission says {:?}",
-                g.framing, entry.framing
-            ));
+            return Err(Refused::WrongFraming {
+                agent,
+                theirs: g.framing,
+                mission: entry.framing,
+            });
         }
-        if let (Some(v), Some(frame)) = (&entry.verifier, &g.frame) {
-            verify_hello(frame, v).map_err(|r| format!("agent \"{id}\": Hello refused ({r})"))?;
-        }
-        if let Some((_, last_rx, closer)) = &entry.live {
+        Ok(entry.key.clone())
+    }
+
+    /// Gives `agent` its place in the mission on this link, replacing a silent one.
+    fn register(&self, agent: &str) -> Result<Registration, Refused> {
+        let mut agents = self.agents.lock().unwrap_or_else(PoisonError::into_inner);
+        let Some(entry) = agents.get_mut(agent) else {
+            return Err(Refused::UnknownAgent(agent.into()));
+        };
+        if let Some(live) = &entry.live {
             let silent_ms = self
                 .now_ms()
-                .saturating_sub(last_rx.load(Ordering::Relaxed));
+                .saturating_sub(live.last_rx.load(Ordering::Relaxed));
             if Duration::from_millis(silent_ms) < self.agent_timeout {
-                return Err(format!("duplicate agent \"{id}\": its link is alive"));
+                return Err(Refused::Duplicate(agent.into()));
             }
-            let _ = closer.send(true);
+            let _ = live.closer.send(true);
         }
         let conn = self.next_conn.fetch_add(1, Ordering::Relaxed);
         let last_rx = Arc::new(AtomicU64::new(self.now_ms()));
         let (closer, closed) = watch::channel(false);
-        entry.live = Some((conn, Arc::clone(&last_rx), closer));
-        Ok((
+        entry.live = Some(LiveLink {
+            conn,
+            last_rx: Arc::clone(&last_rx),
+            closer,
+        });
+        Ok(Registration {
             conn,
             last_rx,
             closed,
-            entry.key.clone(),
-            entry.verifier.clone(),
-        ))
+        })
     }
 
     fn unregister(&self, agent: &str, conn: u64) {
         let mut agents = self.agents.lock().unwrap_or_else(PoisonError::into_inner);
         if let Some(entry) = agents.get_mut(agent)
-            && entry.live.as_ref().is_some_and(|(c, _, _)| *c == conn)
+            && entry.live.as_ref().is_some_and(|l| l.conn == conn)
         {
             entry.live = None;
         }
     }
 
-    async fn refuse(&self, peer: &str, reason: &str) {
+    async fn refuse(&self, peer: &str, reason: &Refused) {
+        let reason = reason.to_string();
         tracing::warn!("refused link from {peer}: {reason}");
         self.log.record(
             "/executive/event",
             &Refusal {
                 kind: "link_refused",
                 peer,
-                reason,
+                reason: &reason,
             },
         );
         let _ = self
             .events
             .send(LinkEvent::Refused {
                 peer: peer.into(),
-                reason: reason.into(),
+                reason,
             })
             .await;
     }
+}
+
+/// What a link's opening exchange gives: the agent's Hello, and the first message to
+/// hand on (the first frame of a signed session, or the message a radio was taken up
+/// at).
+struct Opened {
+    hello: Hello,
+    first: Option<Received<ToExecutive>>,
 }
 
 /// The Hello a serial radio's agent said when the mission began, from the mission
@@ -429,127 +683,12 @@ fn resume_for(mission: &Mission, id: &str, framing: Framing) -> Option<Resume> {
                 scenario::AgentKind::Astronaut => protocol::AgentKind::Astronaut,
             },
             competences,
-            protocol_version: protocol::PROTOCOL_VERSION,
+            protocol_version: PROTOCOL_VERSION,
+            nonce: None,
         },
         framing,
     })
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::link::Connection;
-    use protocol::{AgentKind, Hello};
-
-    fn hello(id: &str, kind: AgentKind) -> ToExecutive {
-        ToExecutive::Hello(Hello {
-            name: protocol::name(id).unwrap(),
-            kind,
-            competences: Default::default(),
-            protocol_version: protocol::PROTOCOL_VERSION,
-        })
-    }
-
-    /// Starts a link over an in-memory byte stream (what a serial radio is to the
-    /// server) and says `first` on it.
-    async fn link(
-        server: &Arc<LinkServer>,
-        id: &str,
-        first: ToExecutive,
-    ) -> Connection<tokio::io::DuplexStream, ToExecutive, ToAgent> {
-        let (agent, base) = tokio::io::duplex(4096);
-        let s = Arc::clone(server);
-        tokio::spawn(async move { s.handle(base, "radio".into()).await });
-        let mut c = Connection::new(
-            agent,
-            protocol::name(id).unwrap(),
-            Framing::Binary,
-            None,
-            None,
-        );
-        c.write_message(&first).await.unwrap();
-        c
-    }
-
-    #[tokio::test]
-    async fn registers_a_hello_and_refuses_unknown_wrong_kind_and_duplicate_agents() {
-        let mission = Mission::loopback(crate::builtin::scenario("thesis-base").unwrap(), 1.0);
-        let (tx, mut rx) = mpsc::channel(16);
-        let server = LinkServer::new(&mission, tx, MissionLog::disabled());
-        let mut next = async || {
-            tokio::time::timeout(Duration::from_secs(5), rx.recv())
-                .await
-                .unwrap()
-                .unwrap()
-        };
-
-        let mut rover = link(&server, "rover1", hello("rover1", AgentKind::Rover)).await;
-        let LinkEvent::Connected { agent, outbox, .. } = next().await else {
-            panic!("rover1 not registered")
-        };
-        assert_eq!(agent, "rover1");
-        outbox.send(ToAgent::Stop).await.unwrap();
-        assert_eq!(
-            rover.read_message().await.unwrap().unwrap().message,
-            ToAgent::Stop
-        );
-
-        for (id, kind, why) in [
-            ("rover1", AgentKind::Rover, "duplicate"),
-            ("rover9", AgentKind::Rover, "unknown agent"),
-            ("rover2", AgentKind::Astronaut, "wrong kind"),
-        ] {
-            let _c = link(&server, id, hello(id, kind)).await;
-            match next().await {
-                LinkEvent::Refused { reason, .. } => {
-                    assert!(reason.contains(why), "{id}: {reason}")
-                }
-                other => panic!("{id} should be refused, got {other:?}"),
-            }
-        }
-    }
-
-    #[tokio::test]
-    async fn a_serial_radio_reopened_under_a_talking_agent_is_taken_up_without_a_hello() {
-        let mission = Mission::loopback(crate::builtin::scenario("thesis-base").unwrap(), 1.0);
-        let (tx, mut rx) = mpsc::channel(16);
-        let server = LinkServer::new(&mission, tx, MissionLog::disabled());
-        let resume = resume_for(&mission, "rover1", Framing::Binary).expect("rover1 is in it");
-        let (agent, base) = tokio::io::duplex(4096);
-        let s = Arc::clone(&server);
-        tokio::spawn(async move {
-            s.handle_resumable(base, "serial radio".into(), Some(&resume))
-                .await
-        });
-        let mut c: Connection<_, ToExecutive, ToAgent> = Connection::new(
-            agent,
-            protocol::name("rover1").unwrap(),
-            Framing::Binary,
-            None,
-            None,
-        );
-        // The agent goes on with what it was doing: updates, no Hello.
-        let arrived = |x| ToExecutive::Arrived { x, y: 0.0 };
-        c.write_message(&arrived(1.0)).await.unwrap();
-        c.write_message(&arrived(2.0)).await.unwrap();
-        let mut next = async || {
-            tokio::time::timeout(Duration::from_secs(5), rx.recv())
-                .await
-                .unwrap()
-                .unwrap()
-        };
-        let LinkEvent::Connected { agent, outbox, .. } = next().await else {
-            panic!("rover1 not taken up")
-        };
-        assert_eq!(agent, "rover1");
-        let LinkEvent::Message { message, .. } = next().await else {
-            panic!("no message after the take-up")
-        };
-        assert_eq!(message, arrived(2.0));
-        outbox.send(ToAgent::Stop).await.unwrap();
-        assert_eq!(
-            c.read_message().await.unwrap().unwrap().message,
-            ToAgent::Stop
-        );
-    }
-}
+mod tests;

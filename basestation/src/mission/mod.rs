@@ -15,12 +15,13 @@ use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use protocol::Framing;
 use serde::Deserialize;
 
 use crate::builtin;
 use crate::scenario::Scenario;
 
-pub use keys::load_key;
+pub use keys::{KeyFileError, MAX_KEY_FILE_BYTES, load_key};
 pub use sim::{SimConfig, SimEvent, SimEventKind};
 
 /// Why a mission file cannot be used.
@@ -61,15 +62,16 @@ pub enum MissionError {
         /// Why the scenario failed.
         source: crate::scenario::ScenarioError,
     },
-    /// A key file is missing, malformed, or readable by others.
-    #[error("{path}: {key}: {message}")]
+    /// A key file is missing, not a regular file, too large, malformed, or readable
+    /// by others.
+    #[error("{path}: {key}: {source}")]
     Key {
         /// The mission file.
         path: String,
         /// The offending key, e.g. `agent[0].key_file`.
         key: String,
-        /// What is wrong and how to fix it.
-        message: String,
+        /// What is wrong with the file and how to fix it.
+        source: KeyFileError,
     },
 }
 
@@ -83,25 +85,6 @@ pub enum TransportKind {
     Serial,
 }
 
-/// Which framing an agent speaks (`spec/protocol.md`, "Framing").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum FramingKind {
-    /// postcard + CRC + COBS frames.
-    Binary,
-    /// The thesis's text framing (legacy agents).
-    Text,
-}
-
-impl From<FramingKind> for protocol::Framing {
-    fn from(f: FramingKind) -> Self {
-        match f {
-            FramingKind::Binary => protocol::Framing::Binary,
-            FramingKind::Text => protocol::Framing::Text,
-        }
-    }
-}
-
 /// One agent's link settings as the file states them.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -112,8 +95,8 @@ pub struct AgentLink {
     #[serde(default = "default_transport")]
     pub transport: TransportKind,
     /// Binary (default) or text.
-    #[serde(default = "default_framing")]
-    pub framing: FramingKind,
+    #[serde(default)]
+    pub framing: Framing,
     /// Shared signing key file (32 raw bytes or 64 hex digits, owner-only mode).
     #[serde(default)]
     pub key_file: Option<PathBuf>,
@@ -134,9 +117,6 @@ pub struct AgentLink {
 
 fn default_transport() -> TransportKind {
     TransportKind::Tcp
-}
-fn default_framing() -> FramingKind {
-    FramingKind::Binary
 }
 fn default_baud() -> u32 {
     57_600
@@ -469,7 +449,7 @@ fn resolve_agents(
                 "must be between 1200 and 4000000",
             ));
         }
-        if a.key_file.is_some() && a.framing == FramingKind::Text {
+        if a.key_file.is_some() && a.framing == Framing::Text {
             return Err(invalid(
                 format!("agent[{i}].key_file"),
                 "the text framing cannot carry signatures - use framing = \"binary\" or drop the key",
@@ -488,10 +468,10 @@ fn resolve_agents(
             link.agent_device = link.agent_device.map(|d| base.join(d));
             if let Some(file) = &link.key_file {
                 let file = base.join(file);
-                link.key = Some(load_key(&file).map_err(|message| MissionError::Key {
+                link.key = Some(load_key(&file).map_err(|source| MissionError::Key {
                     path: origin.into(),
                     key: format!("agent[{i}].key_file"),
-                    message,
+                    source,
                 })?);
                 link.key_file = Some(file);
             }
@@ -506,7 +486,7 @@ impl Mission {
         AgentLink {
             id: id.into(),
             transport: TransportKind::Tcp,
-            framing: FramingKind::Binary,
+            framing: Framing::Binary,
             key_file: None,
             device: None,
             baud: default_baud(),

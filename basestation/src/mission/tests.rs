@@ -11,7 +11,7 @@ fn a_minimal_mission_gets_every_default() {
     assert!(
         m.agents
             .iter()
-            .all(|a| a.transport == TransportKind::Tcp && a.framing == FramingKind::Binary)
+            .all(|a| a.transport == TransportKind::Tcp && a.framing == Framing::Binary)
     );
     assert_eq!(m.planner.emergency_s, 0.5);
     assert_eq!(m.monitor.agent_timeout_s, 2.0);
@@ -98,10 +98,29 @@ fn scripted_events_parse_by_kind() {
 fn the_documented_example_mission_loads() {
     let text = include_str!("../../examples/mission.toml");
     let m = load(text).unwrap();
-    assert_eq!(
-        m.agent("rover2").map(|a| a.framing),
-        Some(FramingKind::Text)
-    );
+    assert_eq!(m.agent("rover2").map(|a| a.framing), Some(Framing::Text));
     assert_eq!(m.sim.events.len(), 1);
     assert!(m.log.is_some());
+}
+
+#[test]
+fn a_mission_whose_key_file_is_a_fifo_fails_to_load_instead_of_hanging() {
+    let dir = std::env::temp_dir().join(format!("mission-fifo-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let fifo = dir.join("rover1.key");
+    nix::unistd::mkfifo(&fifo, nix::sys::stat::Mode::from_bits_truncate(0o600)).unwrap();
+    let text =
+        "scenario = \"thesis-base\"\n[[agent]]\nid = \"rover1\"\nkey_file = \"rover1.key\"\n";
+    let (tx, rx) = std::sync::mpsc::channel();
+    let base = dir.clone();
+    std::thread::spawn(move || {
+        let _ = tx.send(Mission::from_toml_str(text, "m.toml", &base).map(|_| ()));
+    });
+    let got = rx
+        .recv_timeout(std::time::Duration::from_secs(5))
+        .expect("the mission load returned instead of blocking on the FIFO");
+    let err = got.unwrap_err();
+    assert!(err.to_string().contains("agent[0].key_file"), "{err}");
+    assert!(err.to_string().contains("not a regular file"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

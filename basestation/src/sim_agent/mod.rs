@@ -3,14 +3,17 @@
 //! `basestation sim-agent --mission FILE --agent ID`.
 //!
 //! [`SimAgent`] is the behaviour as a plain `step(dt, inbox)` struct; [`run`] is the
-//! thin task that connects it (TCP, or the far end of a serial link), says Hello,
-//! steps it at the update rate and reconnects when the link drops.
+//! thin task that connects it (TCP, or the far end of a serial link), says Hello
+//! through protocol's link core (on a signed link: a fresh nonce, then the Welcome
+//! that opens the session), steps it at the update rate and reconnects when the link
+//! drops. A signed agent that hears nothing valid for its link timeout says Hello
+//! again, as a rover on a radio does (`spec/protocol.md`, "Sessions").
 
 mod model;
 
 use std::time::{Duration, Instant};
 
-use protocol::{Signer, ToAgent, ToExecutive, Verifier};
+use protocol::{ToAgent, ToExecutive};
 use tokio::io::{AsyncRead, AsyncWrite};
 use tokio::net::TcpStream;
 
@@ -51,8 +54,18 @@ struct Prepared {
     agent: SimAgent,
     link: crate::mission::AgentLink,
     me: protocol::Name,
+    timing: Timing,
+}
+
+/// The wall-clock pace of one simulated agent.
+#[derive(Debug, Clone, Copy)]
+struct Timing {
+    /// Mission seconds per wall second.
+    speedup: f64,
+    /// Between updates.
     period: Duration,
-    verifier: Option<crate::link::SharedVerifier>,
+    /// Silence after which a signed agent says Hello again.
+    link_timeout: Duration,
 }
 
 fn prepare(mission: &Mission, id: &str) -> Result<Prepared, SimError> {
@@ -68,16 +81,15 @@ fn prepare(mission: &Mission, id: &str) -> Result<Prepared, SimError> {
         .cloned()
         .ok_or_else(|| SimError::UnknownAgent(id.into()))?;
     let me = protocol::name(id).ok_or_else(|| SimError::BadName(id.into()))?;
-    let verifier = link
-        .key
-        .clone()
-        .map(|k| std::sync::Arc::new(std::sync::Mutex::new(Verifier::new(k, true))));
     Ok(Prepared {
         agent: SimAgent::new(spec, mission.scenario.tasks.clone(), mission.sim.clone()),
         link,
         me,
-        period: Duration::from_secs_f64(1.0 / mission.sim.update_hz),
-        verifier,
+        timing: Timing {
+            speedup: mission.speedup,
+            period: Duration::from_secs_f64(1.0 / mission.sim.update_hz),
+            link_timeout: Duration::from_secs_f64(mission.monitor.link_timeout_s),
+        },
     })
 }
 
@@ -93,8 +105,7 @@ pub async fn run(
         mut agent,
         link,
         me,
-        period,
-        verifier,
+        timing,
     } = prepare(mission, id)?;
     tokio::pin!(stop);
     loop {
@@ -102,16 +113,7 @@ pub async fn run(
             let Some(stream) = open_stream(&link, id, addr).await? else {
                 return Ok(None);
             };
-            let ended = session(
-                &mut agent,
-                stream,
-                me.clone(),
-                &link,
-                verifier.clone(),
-                mission.speedup,
-                period,
-            )
-            .await;
+            let ended = session(&mut agent, stream, me.clone(), &link, timing).await;
             Ok::<_, SimError>(Some(ended))
         };
         let outcome = tokio::select! {
@@ -178,12 +180,11 @@ pub async fn run_on<S: AsyncRead + AsyncWrite + Unpin>(
         mut agent,
         link,
         me,
-        period,
-        verifier,
+        timing,
     } = prepare(mission, id)?;
     let ended = tokio::select! {
         () = stop => None,
-        r = session(&mut agent, stream, me, &link, verifier, mission.speedup, period) => Some(r),
+        r = session(&mut agent, stream, me, &link, timing) => Some(r),
     };
     if let Some(r) = ended {
         r?;
@@ -195,29 +196,32 @@ pub async fn run_on<S: AsyncRead + AsyncWrite + Unpin>(
     })
 }
 
-/// One connected session: Hello, then updates at the update rate and the agent's
-/// own messages as they happen. Ends when the link fails or the agent dies.
+type AgentEnd<S> = Connection<S, ToExecutive, ToAgent>;
+
+/// One connected session: Hello (and on a signed link the Welcome), then updates at
+/// the update rate and the agent's own messages as they happen. Ends when the link
+/// fails or the agent dies.
 async fn session<S: AsyncRead + AsyncWrite + Unpin>(
     agent: &mut SimAgent,
     stream: S,
     me: protocol::Name,
     link: &crate::mission::AgentLink,
-    verifier: Option<crate::link::SharedVerifier>,
-    speedup: f64,
-    period: Duration,
+    timing: Timing,
 ) -> Result<(), LinkError> {
-    let signer = link.key.clone().map(Signer::new);
-    let mut conn: Connection<S, ToExecutive, ToAgent> =
-        Connection::new(stream, me, link.framing.into(), signer, verifier);
-    conn.write_message(&agent.hello()).await?;
-    let mut tick = tokio::time::interval(period);
+    let mut conn: AgentEnd<S> = Connection::open(stream, me, link.framing, link.key.clone());
+    if !say_hello(&mut conn, agent, timing.link_timeout).await? {
+        return Ok(());
+    }
+    let mut tick = tokio::time::interval(timing.period);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut last = Instant::now();
+    let mut heard = Instant::now();
     let mut inbox: Vec<ToAgent> = Vec::new();
     loop {
         tokio::select! {
             got = conn.read_message() => match got? {
                 Some(m) => {
+                    heard = Instant::now();
                     let urgent = matches!(m.message, ToAgent::Goto { .. } | ToAgent::Execute { .. } | ToAgent::Stop);
                     inbox.push(m.message);
                     if !urgent {
@@ -228,8 +232,19 @@ async fn session<S: AsyncRead + AsyncWrite + Unpin>(
             },
             _ = tick.tick() => {}
         }
+        if conn.core().is_signed() && heard.elapsed() > timing.link_timeout {
+            tracing::info!(
+                "{}: nothing valid heard for {:?} - saying Hello again",
+                agent.id(),
+                timing.link_timeout
+            );
+            if !say_hello(&mut conn, agent, timing.link_timeout).await? {
+                return Ok(());
+            }
+            heard = Instant::now();
+        }
         let now = Instant::now();
-        let dt = now.duration_since(last).as_secs_f64() * speedup;
+        let dt = now.duration_since(last).as_secs_f64() * timing.speedup;
         last = now;
         let out = agent.step(dt, &inbox);
         inbox.clear();
@@ -240,5 +255,31 @@ async fn session<S: AsyncRead + AsyncWrite + Unpin>(
             conn.write_message(m).await?;
         }
         conn.write_message(&agent.update()).await?;
+    }
+}
+
+/// Says Hello; on a signed link waits for the Welcome that opens the session, saying
+/// Hello again (with a new nonce) after each `link_timeout` without one. False when
+/// the executive closed the link first.
+async fn say_hello<S: AsyncRead + AsyncWrite + Unpin>(
+    conn: &mut AgentEnd<S>,
+    agent: &SimAgent,
+    link_timeout: Duration,
+) -> Result<bool, LinkError> {
+    conn.say_hello(&agent.hello()).await?;
+    if !conn.core().is_signed() {
+        return Ok(true);
+    }
+    let before = conn.core().sessions_opened();
+    loop {
+        match tokio::time::timeout(link_timeout, conn.read_message()).await {
+            Err(_) => conn.say_hello(&agent.hello()).await?,
+            Ok(Ok(None)) => return Ok(false),
+            Ok(Err(e)) => return Err(e),
+            Ok(Ok(Some(_))) if conn.core().sessions_opened() > before => return Ok(true),
+            // Nothing but the Welcome verifies before the session opens; whatever else
+            // the core lets through (an unsigned peer on an optional link) waits.
+            Ok(Ok(Some(_))) => {}
+        }
     }
 }

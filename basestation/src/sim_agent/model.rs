@@ -362,15 +362,15 @@ impl SimAgent {
         })
     }
 
-    /// The first message on a link.
-    pub fn hello(&self) -> ToExecutive {
+    /// The first message on a link (the link end adds the session nonce).
+    pub fn hello(&self) -> protocol::Hello {
         let mut competences = heapless::Vec::new();
         for c in &self.spec.competences {
             if let Some(n) = protocol::name(c) {
                 let _ = competences.push(n);
             }
         }
-        ToExecutive::Hello(protocol::Hello {
+        protocol::Hello {
             name: protocol::name(&self.spec.id).unwrap_or_default(),
             kind: match self.spec.kind {
                 AgentKind::Rover => protocol::AgentKind::Rover,
@@ -378,7 +378,8 @@ impl SimAgent {
             },
             competences,
             protocol_version: protocol::PROTOCOL_VERSION,
-        })
+            nonce: None,
+        }
     }
 }
 

@@ -1,13 +1,13 @@
 //! The link server in a running mission: legacy text-framed and binary agents side by
-//! side; a signed agent keeps flying while forged and replayed frames are refused.
+//! side; a signed agent keeps flying while a forged Hello is refused and a replayed one
+//! gets no further than its Welcome.
 
 use std::time::Duration;
 
 use basestation::demo::run_with_sim_agents_on;
 use basestation::executive::ExecEvent;
-use basestation::mission::FramingKind;
 use protocol::frame::{self, Envelope};
-use protocol::{AgentKind, Hello, Key, Signer, ToExecutive};
+use protocol::{AgentKind, Framing, Hello, Key, NONCE_LEN, SessionId, Signer, ToExecutive};
 use tokio::io::AsyncWriteExt;
 
 use super::executive_harness::{WALL_LIMIT, mission, run};
@@ -20,7 +20,7 @@ fn legacy_text_agents_and_framed_agents_fly_the_same_mission() {
             .iter_mut()
             .find(|a| a.id == id)
             .expect("agent")
-            .framing = FramingKind::Text;
+            .framing = Framing::Text;
     }
     let (summary, events) = run(&m, None);
     for id in ["rover1", "astronaut0", "rover2"] {
@@ -32,38 +32,51 @@ fn legacy_text_agents_and_framed_agents_fly_the_same_mission() {
     assert!(summary.tasks_done > 0);
 }
 
-fn signed_hello(key: &Key, now_us: u64) -> Vec<u8> {
+/// A Hello signed as an agent opens a session: over its nonce.
+fn signed_hello(key: &Key, nonce: u8) -> Vec<u8> {
+    let na = [nonce; NONCE_LEN];
     let hello = ToExecutive::Hello(Hello {
         name: protocol::name("rover1").expect("name"),
         kind: AgentKind::Rover,
         competences: Default::default(),
         protocol_version: protocol::PROTOCOL_VERSION,
+        nonce: Some(na),
     });
     let env = Envelope::new(protocol::name("rover1").expect("name"), 0, hello);
     let mut out = vec![0u8; frame::MAX_FRAME];
-    let mut signer = Signer::new(key.clone());
-    let n = frame::encode(&env, Some((&mut signer, now_us)), &mut out).expect("encode");
+    let signer = Signer::new(key.clone());
+    let signing = frame::Signing {
+        signer: &signer,
+        session: SessionId::opening(na),
+        counter: 0,
+    };
+    let n = frame::encode(&env, Some(signing), &mut out).expect("encode");
     out.truncate(n);
     out
 }
 
-/// Connects to the mission and sends one first frame, as an impostor would.
+/// Connects to the mission and sends one first frame, as an impostor would, then
+/// stays on the link (reading whatever it is answered) until the server closes it.
 async fn impostor(addr: std::net::SocketAddr, frame: &[u8]) {
     let mut s = tokio::net::TcpStream::connect(addr).await.expect("connect");
     s.write_all(frame).await.expect("write");
-    // The server closes a refused link; wait for that rather than for a fixed time.
-    let mut buf = [0u8; 64];
-    let _ = tokio::time::timeout(
-        Duration::from_secs(5),
-        tokio::io::AsyncReadExt::read(&mut s, &mut buf),
-    )
+    let mut buf = [0u8; 256];
+    let _ = tokio::time::timeout(Duration::from_secs(5), async {
+        while let Ok(n) = tokio::io::AsyncReadExt::read(&mut s, &mut buf).await {
+            if n == 0 {
+                break;
+            }
+        }
+    })
     .await;
 }
 
 #[test]
-fn forged_and_replayed_frames_of_a_signed_agent_are_refused_and_the_mission_goes_on() {
+fn forged_and_replayed_hellos_of_a_signed_agent_are_refused_and_the_mission_goes_on() {
     let key = Key::new([42; 32]);
     let mut m = mission("thesis-base", 20.0);
+    // A replayed Hello waits this long for a frame of its session before it is refused.
+    m.monitor.hello_timeout_s = 1.0;
     m.agents
         .iter_mut()
         .find(|a| a.id == "rover1")
@@ -82,15 +95,16 @@ fn forged_and_replayed_frames_of_a_signed_agent_are_refused_and_the_mission_goes
         let addr = listener.local_addr().expect("addr");
         let (seen_tx, mut seen_rx) = tokio::sync::mpsc::unbounded_channel();
         let attack = tokio::spawn(async move {
-            // Only once the real rover1 is registered does its replay window hold a
-            // newer timestamp than the recorded frame's.
+            // Once the real rover1 flies, someone tries to take its place: with a
+            // Hello signed with another key, then with a good Hello of an earlier
+            // session, which is what a recording of rover1's link holds.
             while let Some(id) = seen_rx.recv().await {
                 if id == "rover1" {
                     break;
                 }
             }
-            impostor(addr, &signed_hello(&Key::new([7; 32]), u64::MAX / 2)).await;
-            impostor(addr, &signed_hello(&key, 1)).await;
+            impostor(addr, &signed_hello(&Key::new([7; 32]), 1)).await;
+            impostor(addr, &signed_hello(&key, 2)).await;
         });
         let r = run_with_sim_agents_on(listener, &m, None, WALL_LIMIT, |e| {
             if let ExecEvent::AgentConnected { agent, .. } = &e.event {
@@ -115,9 +129,18 @@ fn forged_and_replayed_frames_of_a_signed_agent_are_refused_and_the_mission_goes
         "forged Hello refused: {refusals:?}"
     );
     assert!(
-        refusals.iter().any(|r| r.contains("replay")),
-        "replayed Hello refused: {refusals:?}"
+        refusals
+            .iter()
+            .any(|r| r.contains("no frame signed in the new session")),
+        "replayed Hello answered but refused: {refusals:?}"
     );
+    let rover1_links = events
+        .iter()
+        .filter(
+            |e| matches!(&e.event, ExecEvent::AgentConnected { agent, .. } if agent == "rover1"),
+        )
+        .count();
+    assert_eq!(rover1_links, 1, "no impostor took rover1's place");
     let rover1_worked = events
         .iter()
         .any(|e| matches!(&e.event, ExecEvent::TaskStarted { agents, .. } if agents.iter().any(|a| a == "rover1")));
