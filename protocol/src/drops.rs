@@ -20,9 +20,11 @@ pub enum DropReason {
     Undecodable,
     /// The frame names a protocol version this build does not speak.
     UnknownVersion,
-    /// A signed frame whose tag does not verify with the link's key.
+    /// A signed frame whose tag does not verify with the link's key in a session
+    /// the link knows: forged, or recorded in another session.
     BadSignature,
-    /// A signed frame whose timestamp is not newer than the last accepted one.
+    /// A signed frame whose counter is not newer than the last one accepted in its
+    /// session.
     Replay,
     /// An unsigned frame on a link that requires signatures.
     Unsigned,

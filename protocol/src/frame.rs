@@ -1,7 +1,7 @@
 //! The framed binary codec (`spec/protocol.md`, "Framing", 1).
 //!
 //! On the wire a frame is `COBS(body) 0x00` with
-//! `body = postcard(Envelope) [timestamp tag] crc32`:
+//! `body = postcard(Envelope) [counter tag] crc32`:
 //! - the envelope's first field is the protocol version, a single byte, so a frame of
 //!   an unknown version is recognised before its message is decoded;
 //! - the optional signature block ([`crate::signing`]: counter and tag) follows the

@@ -37,6 +37,16 @@ pub const MAX_ENCODED: usize = if MAX_FRAME > MAX_TEXT_FRAME {
     MAX_TEXT_FRAME
 };
 
+/// A message type one end of a link sends: either direction's enum.
+pub trait Sendable: Serialize + TextMessage + SessionMessage {}
+
+impl<M: Serialize + TextMessage + SessionMessage> Sendable for M {}
+
+/// A message type one end of a link receives: either direction's enum.
+pub trait Receivable: DeserializeOwned + TextMessage + FiniteValues + SessionMessage {}
+
+impl<M: DeserializeOwned + TextMessage + FiniteValues + SessionMessage> Receivable for M {}
+
 /// Which framing a link speaks (chosen per agent in the mission configuration, where
 /// it is spelled `"binary"` or `"text"`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -191,11 +201,7 @@ pub struct LinkCore<Out, In> {
     _out: core::marker::PhantomData<fn(Out)>,
 }
 
-impl<Out, In> LinkCore<Out, In>
-where
-    Out: Serialize + TextMessage + SessionMessage,
-    In: DeserializeOwned + TextMessage + FiniteValues + SessionMessage,
-{
+impl<Out: Sendable, In: Receivable> LinkCore<Out, In> {
     /// A binary-framed end speaking as `id`, signing with `signer` when given and
     /// checking received frames with `verifier` when given.
     pub fn binary(id: Name, signer: Option<Signer>, verifier: Option<Verifier>) -> Self {

@@ -57,26 +57,6 @@ fn signed_ends() -> (AgentEnd, ExecutiveEnd) {
     (agent, exec)
 }
 
-fn encoded<O, I>(end: &mut LinkCore<O, I>, m: &O) -> Vec<u8>
-where
-    O: serde::Serialize + text::TextMessage + session::SessionMessage,
-    I: serde::de::DeserializeOwned + text::TextMessage + FiniteValues + session::SessionMessage,
-{
-    let mut out = [0u8; MAX_ENCODED];
-    let n = end.encode(m, &mut out).unwrap();
-    out[..n].to_vec()
-}
-
-fn decoded<O, I>(end: &mut LinkCore<O, I>, bytes: &[u8]) -> Vec<I>
-where
-    O: serde::Serialize + text::TextMessage + session::SessionMessage,
-    I: serde::de::DeserializeOwned + text::TextMessage + FiniteValues + session::SessionMessage,
-{
-    let mut got = vec![];
-    end.feed(bytes, |r| got.push(r.message)).unwrap();
-    got
-}
-
 fn is_handshake<M: session::SessionMessage>(m: &M) -> bool {
     m.handshake() != session::Handshake::None
 }

@@ -2,6 +2,9 @@
 //! open a session, frames of any other session are dropped and counted, and a
 //! replayed Hello never takes an open session over.
 
+mod common;
+
+use common::{decoded as receive, encoded as send};
 use protocol::frame::EncodeError;
 use protocol::link::MAX_ENCODED;
 use protocol::*;
@@ -51,26 +54,6 @@ fn say_welcome(exec: &mut ExecutiveEnd, nonce: u8) -> Vec<u8> {
     let mut out = [0u8; MAX_ENCODED];
     let len = exec.welcome([nonce; NONCE_LEN], &mut out).unwrap();
     out[..len].to_vec()
-}
-
-fn send<O, I>(end: &mut LinkCore<O, I>, m: &O) -> Vec<u8>
-where
-    O: serde::Serialize + text::TextMessage + session::SessionMessage,
-    I: serde::de::DeserializeOwned + text::TextMessage + FiniteValues + session::SessionMessage,
-{
-    let mut out = [0u8; MAX_ENCODED];
-    let len = end.encode(m, &mut out).unwrap();
-    out[..len].to_vec()
-}
-
-fn receive<O, I>(end: &mut LinkCore<O, I>, bytes: &[u8]) -> Vec<I>
-where
-    O: serde::Serialize + text::TextMessage + session::SessionMessage,
-    I: serde::de::DeserializeOwned + text::TextMessage + FiniteValues + session::SessionMessage,
-{
-    let mut got = vec![];
-    end.feed(bytes, |r| got.push(r.message)).unwrap();
-    got
 }
 
 fn arrived(x: f32) -> ToExecutive {

@@ -8,15 +8,12 @@
 //! in answer to a message (a Welcome to a Hello) is in force for the bytes after it.
 
 use protocol::frame::EncodeError;
-use protocol::link::MAX_ENCODED;
-use protocol::session::{NonceError, SessionMessage, fresh_nonce};
-use protocol::text::TextMessage;
+use protocol::link::{MAX_ENCODED, Receivable, Sendable};
+use protocol::session::{NonceError, fresh_nonce};
 use protocol::{
-    DropStats, FiniteValues, Framing, Hello, Key, LinkCore, LinkFault, Name, Received, Signer,
-    ToAgent, ToExecutive, Verifier,
+    DropStats, Framing, Hello, Key, LinkCore, LinkFault, Name, Received, Signer, ToAgent,
+    ToExecutive, Verifier,
 };
-use serde::Serialize;
-use serde::de::DeserializeOwned;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 
 /// Bytes read from the stream per call.
@@ -43,11 +40,11 @@ pub enum LinkError {
 
 /// The link end for `id` in `framing`: with a key it signs, and requires signatures
 /// on what it receives (`spec/protocol.md`, "Link safety").
-pub fn link_core<Out, In>(id: Name, framing: Framing, key: Option<Key>) -> LinkCore<Out, In>
-where
-    Out: Serialize + TextMessage + SessionMessage,
-    In: DeserializeOwned + TextMessage + FiniteValues + SessionMessage,
-{
+pub fn link_core<Out: Sendable, In: Receivable>(
+    id: Name,
+    framing: Framing,
+    key: Option<Key>,
+) -> LinkCore<Out, In> {
     let verifier = key.clone().map(|k| Verifier::new(k, true));
     LinkCore::new(id, framing, key.map(Signer::new), verifier)
 }
@@ -63,21 +60,18 @@ pub struct Connection<S, Out, In> {
     out: Vec<u8>,
 }
 
-impl<S, Out, In> Connection<S, Out, In>
-where
-    S: AsyncRead + AsyncWrite + Unpin,
-    Out: Serialize + TextMessage + SessionMessage,
-    In: DeserializeOwned + TextMessage + FiniteValues + SessionMessage,
-{
+impl<S: AsyncRead + AsyncWrite + Unpin, Out: Sendable, In: Receivable> Connection<S, Out, In> {
     /// A connection with `core` as its end of the link.
     pub fn new(stream: S, core: LinkCore<Out, In>) -> Self {
+        let out = vec![0; MAX_ENCODED];
+        let buf = Box::new([0; READ_CHUNK]);
         Self {
             stream,
             core,
             inbox: Vec::new(),
             inbox_pos: 0,
-            buf: Box::new([0; READ_CHUNK]),
-            out: vec![0; MAX_ENCODED],
+            buf,
+            out,
         }
     }
 
@@ -132,24 +126,23 @@ where
 
     /// Encodes, signs when configured, and writes one message.
     pub async fn write_message(&mut self, message: &Out) -> Result<(), LinkError> {
-        let n = self
-            .core
-            .encode(message, &mut self.out)
-            .map_err(LinkError::Encode)?;
-        self.write_out(n).await
+        self.write_with(|core, out| core.encode(message, out)).await
     }
 
-    async fn write_out(&mut self, n: usize) -> Result<(), LinkError> {
+    /// Writes the frame `encode` makes with the core.
+    async fn write_with(
+        &mut self,
+        encode: impl FnOnce(&mut LinkCore<Out, In>, &mut [u8]) -> Result<usize, EncodeError>,
+    ) -> Result<(), LinkError> {
+        let n = encode(&mut self.core, &mut self.out).map_err(LinkError::Encode)?;
         self.stream.write_all(&self.out[..n]).await?;
-        self.stream.flush().await?;
-        Ok(())
+        Ok(self.stream.flush().await?)
     }
 
     /// Writes bytes as they are: for tests that tamper with or replay frames.
     pub async fn write_raw(&mut self, bytes: &[u8]) -> Result<(), LinkError> {
         self.stream.write_all(bytes).await?;
-        self.stream.flush().await?;
-        Ok(())
+        Ok(self.stream.flush().await?)
     }
 
     /// The drop counters of the receiving side.
@@ -168,11 +161,8 @@ impl<S: AsyncRead + AsyncWrite + Unpin> Connection<S, ToExecutive, ToAgent> {
     /// signed link (which starts a new session).
     pub async fn say_hello(&mut self, hello: &Hello) -> Result<(), LinkError> {
         let nonce = fresh_nonce()?;
-        let n = self
-            .core
-            .hello(hello, nonce, &mut self.out)
-            .map_err(LinkError::Encode)?;
-        self.write_out(n).await
+        self.write_with(|core, out| core.hello(hello, nonce, out))
+            .await
     }
 }
 
@@ -181,11 +171,7 @@ impl<S: AsyncRead + AsyncWrite + Unpin> Connection<S, ToAgent, ToExecutive> {
     /// fresh nonce from the OS generator.
     pub async fn welcome(&mut self) -> Result<(), LinkError> {
         let nonce = fresh_nonce()?;
-        let n = self
-            .core
-            .welcome(nonce, &mut self.out)
-            .map_err(LinkError::Encode)?;
-        self.write_out(n).await
+        self.write_with(|core, out| core.welcome(nonce, out)).await
     }
 }
 

@@ -1,15 +1,12 @@
 //! The blocking end of a link: a [`LinkCore`] over a [`Transport`] (the rover's side;
 //! the base station has an async loop around the same core).
 
-use serde::{Serialize, de::DeserializeOwned};
-
-use super::{Framing, LinkCore, LinkFault, MAX_ENCODED, Received};
+use super::{Framing, LinkCore, LinkFault, MAX_ENCODED, Receivable, Received, Sendable};
 use crate::drops::DropStats;
 use crate::frame::EncodeError;
-use crate::message::{FiniteValues, Hello, Name, ToAgent, ToExecutive};
-use crate::session::{Nonce, SessionMessage};
+use crate::message::{Hello, Name, ToAgent, ToExecutive};
+use crate::session::Nonce;
 use crate::signing::{Signer, Verifier};
-use crate::text::TextMessage;
 use crate::transport::Transport;
 
 /// Bytes read from the transport per call.
@@ -66,12 +63,7 @@ pub struct Link<T, Out, In> {
     inbox_len: usize,
 }
 
-impl<T, Out, In> Link<T, Out, In>
-where
-    T: Transport,
-    Out: Serialize + TextMessage + SessionMessage,
-    In: DeserializeOwned + TextMessage + FiniteValues + SessionMessage,
-{
+impl<T: Transport, Out: Sendable, In: Receivable> Link<T, Out, In> {
     /// A link over `transport` with `core` as its end.
     pub fn new(transport: T, core: LinkCore<Out, In>) -> Self {
         Self {
@@ -110,17 +102,18 @@ where
 
     /// Encodes and sends one message (signed in the open session on a signed link).
     pub fn send(&mut self, message: &Out) -> Result<(), LinkError<T::Error>> {
-        let mut out = [0u8; MAX_ENCODED];
-        let n = self
-            .core
-            .encode(message, &mut out)
-            .map_err(LinkError::Encode)?;
-        self.send_bytes(&out[..n])
+        self.send_with(|core, out| core.encode(message, out))
     }
 
-    fn send_bytes(&mut self, frame: &[u8]) -> Result<(), LinkError<T::Error>> {
+    /// Sends the frame `encode` writes with the core.
+    fn send_with(
+        &mut self,
+        encode: impl FnOnce(&mut LinkCore<Out, In>, &mut [u8]) -> Result<usize, EncodeError>,
+    ) -> Result<(), LinkError<T::Error>> {
+        let mut out = [0u8; MAX_ENCODED];
+        let n = encode(&mut self.core, &mut out).map_err(LinkError::Encode)?;
         self.transport
-            .send_frame(frame)
+            .send_frame(&out[..n])
             .map_err(LinkError::Transport)
     }
 
@@ -185,23 +178,13 @@ where
 impl<T: Transport> Link<T, ToExecutive, ToAgent> {
     /// The agent's end: sends its Hello (see [`LinkCore::hello`]).
     pub fn hello(&mut self, hello: &Hello, nonce: Nonce) -> Result<(), LinkError<T::Error>> {
-        let mut out = [0u8; MAX_ENCODED];
-        let n = self
-            .core
-            .hello(hello, nonce, &mut out)
-            .map_err(LinkError::Encode)?;
-        self.send_bytes(&out[..n])
+        self.send_with(|core, out| core.hello(hello, nonce, out))
     }
 }
 
 impl<T: Transport> Link<T, ToAgent, ToExecutive> {
     /// The executive's end: answers the last Hello (see [`LinkCore::welcome`]).
     pub fn welcome(&mut self, nonce: Nonce) -> Result<(), LinkError<T::Error>> {
-        let mut out = [0u8; MAX_ENCODED];
-        let n = self
-            .core
-            .welcome(nonce, &mut out)
-            .map_err(LinkError::Encode)?;
-        self.send_bytes(&out[..n])
+        self.send_with(|core, out| core.welcome(nonce, out))
     }
 }

@@ -4,8 +4,26 @@
 use heapless::{String, Vec};
 use proptest::collection::vec;
 use proptest::prelude::*;
+use protocol::link::{MAX_ENCODED, Receivable, Sendable};
 use protocol::message::{IMAGE_CHUNK_LEN, MAX_COMPETENCES, MAX_SCHEDULE, REASON_LEN};
 use protocol::*;
+
+/// What `end` writes for `m`.
+pub fn encoded<O: Sendable, I: Receivable>(end: &mut LinkCore<O, I>, m: &O) -> std::vec::Vec<u8> {
+    let mut out = [0u8; MAX_ENCODED];
+    let n = end.encode(m, &mut out).unwrap();
+    out[..n].to_vec()
+}
+
+/// The messages `end` takes from `bytes`.
+pub fn decoded<O: Sendable, I: Receivable>(
+    end: &mut LinkCore<O, I>,
+    bytes: &[u8],
+) -> std::vec::Vec<I> {
+    let mut got = vec![];
+    end.feed(bytes, |r| got.push(r.message)).unwrap();
+    got
+}
 
 /// Names as missions write them: upper-case words, never the text framing's reserved
 /// help words.

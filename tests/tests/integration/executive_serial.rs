@@ -1,6 +1,7 @@
 //! A mission with one agent behind a serial radio: the executive opens the slave side
 //! of a pty pair as that agent's radio, and the agent's simulator speaks over the
-//! master side, as it would over the far radio of a modem pair.
+//! master side, as it would over the far radio of a modem pair. Unsigned, and signed,
+//! where the radio carries the Hello/Welcome exchange that opens a session.
 
 use std::io;
 use std::os::fd::OwnedFd;
@@ -14,6 +15,7 @@ use basestation::mission::TransportKind;
 use basestation::sim_agent::{self, SimExit};
 use nix::fcntl::{FcntlArg, OFlag, fcntl};
 use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
+use protocol::Key;
 use tokio::io::unix::AsyncFd;
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 
@@ -83,6 +85,17 @@ impl AsyncWrite for PtyMaster {
 
 #[test]
 fn an_agent_on_a_serial_radio_link_registers_and_completes_its_tasks() {
+    fly_over_a_radio(None);
+}
+
+#[test]
+fn a_signed_agent_on_a_serial_radio_opens_a_session_and_completes_its_tasks() {
+    fly_over_a_radio(Some(Key::new([0x2d; 32])));
+}
+
+/// Flies a mission with [`AGENT`] behind a pty radio, signing with `key` when given,
+/// and checks that it registers over the radio and does all its tasks.
+fn fly_over_a_radio(key: Option<Key>) {
     let pty = nix::pty::openpty(None, None).expect("a pty pair");
     let mut raw = tcgetattr(&pty.slave).expect("the slave's terminal settings");
     cfmakeraw(&mut raw);
@@ -97,8 +110,13 @@ fn an_agent_on_a_serial_radio_link_registers_and_completes_its_tasks() {
         .expect("the agent is in the mission");
     link.transport = TransportKind::Serial;
     link.device = Some(radio.clone());
+    let variant = if key.is_some() { "signed" } else { "unsigned" };
+    link.key = key;
 
-    let log = std::env::temp_dir().join(format!("executive-serial-{}.mcap", std::process::id()));
+    let log = std::env::temp_dir().join(format!(
+        "executive-serial-{variant}-{}.mcap",
+        std::process::id()
+    ));
     let started = Instant::now();
     // On a thread of its own, so a mission that never lets go of its log (a radio
     // loop outliving the mission) fails the test instead of hanging it.

@@ -231,22 +231,35 @@ struct SignedRover {
     read: Arc<Mutex<Vec<u8>>>,
 }
 
-async fn signed_rover(base: &mut BaseStation) -> SignedRover {
-    let tap = Tap::new(TcpStream::connect(base.addr).await.unwrap());
-    let (written, read) = (Arc::clone(&tap.written), Arc::clone(&tap.read));
-    let mut link: AgentEnd<_> = Connection::open(
-        tap,
+/// rover1's signed end of a link over `stream`.
+fn signed_end<S: AsyncRead + AsyncWrite + Unpin>(stream: S) -> AgentEnd<S> {
+    Connection::open(
+        stream,
         protocol::name("rover1").unwrap(),
         Framing::Binary,
         Some(KEY),
-    );
-    link.say_hello(&rover1()).await.unwrap();
-    let welcome = link.read_message().await.unwrap().expect("a Welcome");
+    )
+}
+
+/// Says Hello, takes the Welcome and sends `first`, the new session's first frame.
+async fn open_session<S: AsyncRead + AsyncWrite + Unpin>(
+    rover: &mut AgentEnd<S>,
+    first: ToExecutive,
+) {
+    rover.say_hello(&rover1()).await.unwrap();
+    let welcome = rover.read_message().await.unwrap().expect("a Welcome");
     assert!(
         matches!(welcome.message, ToAgent::Welcome { .. }),
         "{welcome:?}"
     );
-    link.write_message(&arrived(0.0)).await.unwrap();
+    rover.write_message(&first).await.unwrap();
+}
+
+async fn signed_rover(base: &mut BaseStation) -> SignedRover {
+    let tap = Tap::new(TcpStream::connect(base.addr).await.unwrap());
+    let (written, read) = (Arc::clone(&tap.written), Arc::clone(&tap.read));
+    let mut link = signed_end(tap);
+    open_session(&mut link, arrived(0.0)).await;
     let LinkEvent::Connected {
         agent,
         outbox,
@@ -269,6 +282,23 @@ async fn signed_rover(base: &mut BaseStation) -> SignedRover {
         written,
         read,
     }
+}
+
+impl SignedRover {
+    /// The executive sends a Stop on this link, and the rover takes it.
+    async fn takes_a_stop(&mut self) {
+        self.outbox.send(ToAgent::Stop).await.unwrap();
+        let got = self.link.read_message().await.unwrap().expect("the Stop");
+        assert_eq!(got.message, ToAgent::Stop);
+    }
+}
+
+/// A fresh base station flying [`signed_mission`] with a short Welcome wait, and a
+/// signed rover1 in its place.
+async fn base_with_signed_rover() -> (BaseStation, SignedRover) {
+    let mut base = base_station(&signed_mission(0.5)).await;
+    let rover = signed_rover(&mut base).await;
+    (base, rover)
 }
 
 /// The reason of the next refusal, skipping nothing: any other event fails.
@@ -315,9 +345,7 @@ async fn a_signed_agents_traffic_replayed_to_a_fresh_base_station_is_refused_and
 
 #[tokio::test]
 async fn a_frame_the_executive_sent_in_one_session_is_refused_by_the_agent_in_the_next() {
-    let mission = signed_mission(0.5);
-    let mut base = base_station(&mission).await;
-    let mut rover = signed_rover(&mut base).await;
+    let (mut base, mut rover) = base_with_signed_rover().await;
     let goto = ToAgent::Goto { x: 9.0, y: 9.0 };
     rover.outbox.send(goto.clone()).await.unwrap();
     let got = rover.link.read_message().await.unwrap().expect("the Goto");
@@ -339,20 +367,13 @@ async fn a_frame_the_executive_sent_in_one_session_is_refused_by_the_agent_in_th
         "nothing of session 1 gets in"
     );
     assert_eq!(rover.link.drops().count(DropReason::BadSignature), 2);
-    rover.outbox.send(ToAgent::Stop).await.unwrap();
-    let got = rover.link.read_message().await.unwrap().unwrap();
-    assert_eq!(
-        got.message,
-        ToAgent::Stop,
-        "session 2's own frames still do"
-    );
+    // Session 2's own frames still do.
+    rover.takes_a_stop().await;
 }
 
 #[tokio::test]
 async fn an_agent_restarted_with_its_clock_set_back_is_accepted_at_once() {
-    let mission = signed_mission(0.5);
-    let mut base = base_station(&mission).await;
-    let mut rover = signed_rover(&mut base).await;
+    let (mut base, mut rover) = base_with_signed_rover().await;
     let first_conn = rover.conn;
     // Long enough a life that a timestamp-based counter would be far ahead of a
     // rebooted clock's.
@@ -380,9 +401,7 @@ async fn an_agent_restarted_with_its_clock_set_back_is_accepted_at_once() {
         "accepted at once, not after a timeout: {:?}",
         started.elapsed()
     );
-    rover.outbox.send(ToAgent::Stop).await.unwrap();
-    let got = rover.link.read_message().await.unwrap().unwrap();
-    assert_eq!(got.message, ToAgent::Stop);
+    rover.takes_a_stop().await;
     assert_eq!(rover.link.drops().total(), 0);
 }
 
@@ -426,9 +445,7 @@ async fn a_replayed_hello_gets_a_welcome_but_does_not_take_over_the_agents_place
         }
         other => panic!("expected rover1's message on its own link, got {other:?}"),
     }
-    rover.outbox.send(ToAgent::Stop).await.unwrap();
-    let got = rover.link.read_message().await.unwrap().unwrap();
-    assert_eq!(got.message, ToAgent::Stop);
+    rover.takes_a_stop().await;
 }
 
 #[tokio::test]
@@ -454,15 +471,8 @@ async fn a_hello_on_a_live_signed_radio_reaches_the_executive_with_its_sessions_
     let server = LinkServer::new(&mission, tx, MissionLog::disabled());
     let (agent, base) = tokio::io::duplex(4096);
     tokio::spawn(async move { server.handle(base, "serial radio".into()).await });
-    let mut rover: AgentEnd<_> = Connection::open(
-        agent,
-        protocol::name("rover1").unwrap(),
-        Framing::Binary,
-        Some(KEY),
-    );
-    rover.say_hello(&rover1()).await.unwrap();
-    rover.read_message().await.unwrap().expect("a Welcome");
-    rover.write_message(&arrived(0.0)).await.unwrap();
+    let mut rover = signed_end(agent);
+    open_session(&mut rover, arrived(0.0)).await;
     // The executive holds the outbox while the link lives.
     let LinkEvent::Connected {
         outbox: _outbox, ..
@@ -492,4 +502,59 @@ async fn a_hello_on_a_live_signed_radio_reaches_the_executive_with_its_sessions_
         panic!("then the frame")
     };
     assert_eq!(message, arrived(1.0));
+}
+
+#[tokio::test]
+async fn a_signed_radio_reopened_under_a_talking_agent_is_taken_up_at_its_next_hello() {
+    let mission = signed_mission(2.0);
+    let (tx, mut rx) = mpsc::channel(16);
+    let server = LinkServer::new(&mission, tx, MissionLog::disabled());
+    let resume = resume_for(&mission, "rover1", Framing::Binary).expect("rover1 is in it");
+    let radio = |server: &Arc<LinkServer>| {
+        let (agent, base) = tokio::io::duplex(4096);
+        let (s, r) = (Arc::clone(server), resume.clone());
+        tokio::spawn(async move {
+            s.handle_resumable(base, "serial radio".into(), Some(&r))
+                .await
+        });
+        agent
+    };
+    let tap = Tap::new(radio(&server));
+    let written = Arc::clone(&tap.written);
+    let mut rover = signed_end(tap);
+    open_session(&mut rover, arrived(0.0)).await;
+    let LinkEvent::Connected { outbox, .. } = next(&mut rx).await else {
+        panic!("rover1 did not take its place")
+    };
+    assert!(matches!(next(&mut rx).await, LinkEvent::Message { .. }));
+    let said = written.lock().unwrap_or_else(PoisonError::into_inner).len();
+    rover.write_message(&arrived(1.0)).await.unwrap();
+    let old_session = copy(&written)[said..].to_vec();
+    drop((rover, outbox));
+    assert!(matches!(next(&mut rx).await, LinkEvent::Message { .. }));
+    assert!(matches!(
+        next(&mut rx).await,
+        LinkEvent::Disconnected { .. }
+    ));
+
+    // The radio is opened again while the rover goes on in its old session: that is
+    // not taken up, as the new link has no session; the rover's next Hello is.
+    let mut again = signed_end(radio(&server));
+    again.write_raw(&old_session).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    assert!(
+        rx.try_recv().is_err(),
+        "an old session's frame takes no place"
+    );
+    open_session(&mut again, arrived(2.0)).await;
+    let LinkEvent::Connected {
+        outbox: _outbox, ..
+    } = next(&mut rx).await
+    else {
+        panic!("rover1 not taken up at its Hello")
+    };
+    let LinkEvent::Message { message, .. } = next(&mut rx).await else {
+        panic!("no message after the take-up")
+    };
+    assert_eq!(message, arrived(2.0));
 }
