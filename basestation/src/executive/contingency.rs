@@ -6,7 +6,7 @@ use protocol::HelpType;
 use super::core::Executive;
 use super::event::{ExecEvent, ReplanReason};
 use super::lateness::{Lateness, judge};
-use super::state::{LinkState, Step, StepKind, TaskStatus};
+use super::state::{LinkState, Step, StepKind, TaskStatus, distance};
 use crate::planner::scenario::{HelpRequest, Scenario};
 
 impl Executive {
@@ -159,7 +159,12 @@ impl Executive {
             // late start caused by a partner is not counted twice.
             let planned_end =
                 active.started_s + (active.step.planned_end_s - active.step.planned_start_s);
-            let verdict = judge(&self.agents[i].progress, planned_end, threshold);
+            let verdict = judge(
+                &self.agents[i].progress,
+                planned_end,
+                threshold,
+                self.agents[i].spec.speed,
+            );
             let id = self.agents[i].spec.id.clone();
             match verdict {
                 Lateness::OnTime => {
@@ -192,14 +197,54 @@ impl Executive {
                         self.agents[i].late_replan_at_s = now;
                         self.event(ExecEvent::Late {
                             agent: id,
-                            delay_s: d.min(1e9),
+                            delay_s: d,
                             action: "replan".into(),
                         });
                         self.request_plan(ReplanReason::Late);
                     }
                 }
+                Lateness::Stalled(d) => self.plan_around_stalled(i, d),
             }
         }
+    }
+
+    /// Agent `i` stands still on its traverse, `delay_s` late: its traverse ends, and
+    /// the team is re-planned without it (planning it in would give it the same
+    /// traverse again) until it moves. A rescue it was on goes to another rescuer at
+    /// the emergency's budget.
+    fn plan_around_stalled(&mut self, i: usize, delay_s: f64) {
+        let id = self.agents[i].spec.id.clone();
+        let rescuing = matches!(
+            self.agents[i].current.as_ref().map(|c| &c.step.kind),
+            Some(StepKind::Rescue { target })
+                if self.agent_index(target).is_some_and(|t| self.agents[t].in_emergency())
+        );
+        self.event(ExecEvent::Stalled { agent: id, delay_s });
+        self.abort_current(i);
+        self.agents[i].queue.clear();
+        self.agents[i].delay_s = 0.0;
+        self.agents[i].stalled_at = Some(self.agents[i].pos);
+        self.request_plan(if rescuing {
+            ReplanReason::Emergency
+        } else {
+            ReplanReason::Late
+        });
+    }
+
+    /// A stalled agent `i` that has moved clearly away from where it stood is planned
+    /// in again.
+    pub(super) fn check_moving_again(&mut self, i: usize) {
+        let Some(at) = self.agents[i].stalled_at else {
+            return;
+        };
+        let moved_m = (2.0 * self.cfg.monitor.arrival_tolerance_m).max(1.0);
+        if distance(at, self.agents[i].pos) <= moved_m {
+            return;
+        }
+        self.agents[i].stalled_at = None;
+        let id = self.agents[i].spec.id.clone();
+        self.event(ExecEvent::MovingAgain { agent: id });
+        self.request_plan(ReplanReason::AgentBack);
     }
 
     /// The scenario as the mission stands: current positions and energies, tasks done

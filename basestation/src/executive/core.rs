@@ -6,10 +6,12 @@
 use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 
 use protocol::image::Reassembler;
-use protocol::{HelpType, Outcome, ToAgent, ToExecutive};
+use protocol::{FiniteValues, HelpType, Outcome, ToAgent, ToExecutive};
 
 use super::approval::{Approval, StoredImage};
+use super::dispatch::describe;
 use super::event::{ExecEvent, MissionSummary, ReplanReason, TimedEvent};
+use super::outgoing::MAX_COORD_M;
 use super::state::{AgentState, LinkState, TaskState, TaskStatus};
 use crate::mission::{MonitorConfig, PlannerConfig};
 use crate::planner::plan::Plan;
@@ -238,7 +240,17 @@ impl Executive {
         self.effects.push(Effect::Event(timed));
     }
 
+    /// Sends `message` to `agent`. The constructors in [`super::outgoing`] make every
+    /// message finite; one that is not anyway is withheld and logged, never sent: a
+    /// text-framed agent would lose its link over it.
     pub(super) fn send(&mut self, agent: &str, message: ToAgent) {
+        if !message.is_finite() {
+            self.event(ExecEvent::NotSent {
+                agent: agent.into(),
+                reason: format!("{} holds a value that is not finite", describe(&message)),
+            });
+            return;
+        }
         self.effects.push(Effect::Send {
             agent: agent.to_string(),
             message,
@@ -312,15 +324,11 @@ impl Executive {
         let Some(i) = self.agent_index(agent) else {
             return;
         };
-        if let ToExecutive::Update(u) = &message
-            && ![u.x, u.y, u.heading, u.speed, u.energy]
-                .iter()
-                .all(|v| v.is_finite())
-        {
+        if let Some(reason) = unusable(&message) {
             // Counted by the event; the agent's last good state stands.
             self.event(ExecEvent::MessageDropped {
                 agent: agent.into(),
-                reason: "update with a non-finite value".into(),
+                reason: reason.into(),
             });
             return;
         }
@@ -391,6 +399,7 @@ impl Executive {
         a.pos = [f64::from(u.x), f64::from(u.y)];
         a.energy = f64::from(u.energy);
         a.reported = true;
+        self.check_moving_again(i);
         if let Some(status) = &u.astronaut {
             let help = if status.require_help {
                 status.help.clone()
@@ -671,9 +680,27 @@ impl Executive {
         self.agents
             .iter()
             .filter(|a| {
-                matches!(a.link, LinkState::Lost | LinkState::Absent) || a.left || a.holding
+                matches!(a.link, LinkState::Lost | LinkState::Absent)
+                    || a.left
+                    || a.holding
+                    || a.stalled_at.is_some()
             })
             .map(|a| a.spec.id.clone())
             .collect()
     }
+}
+
+/// Why a message from an agent cannot be used, if it cannot: a value that is not
+/// finite, or a position off any map a mission has.
+fn unusable(message: &ToExecutive) -> Option<&'static str> {
+    let (x, y) = match message {
+        ToExecutive::Update(u) => (u.x, u.y),
+        ToExecutive::Arrived { x, y } => (*x, *y),
+        _ => return None,
+    };
+    if !message.is_finite() {
+        return Some("a value is not finite");
+    }
+    let far = |v: f32| f64::from(v).abs() > MAX_COORD_M;
+    (far(x) || far(y)).then_some("a position beyond 1000 km of the mission origin")
 }

@@ -4,10 +4,11 @@
 
 use std::collections::BTreeSet;
 
-use protocol::{ActionKind, ScheduledAction, ToAgent};
+use protocol::{ActionKind, ToAgent};
 
 use super::core::{Effect, Executive};
 use super::event::{ExecEvent, ReplanReason};
+use super::outgoing;
 use super::state::{Active, LinkState, Step, StepKind, TaskStatus, distance, steps_of};
 use crate::planner::PlanOutcome;
 
@@ -107,13 +108,22 @@ impl Executive {
             step,
             started_s: self.mission_s(),
         });
-        if let Some(message) = message {
-            self.event(ExecEvent::Dispatched {
-                agent: id.clone(),
-                command: describe(&message),
-                planned_start_s,
-            });
-            self.send(&id, message);
+        match message {
+            Some(message) => {
+                self.event(ExecEvent::Dispatched {
+                    agent: id.clone(),
+                    command: describe(&message),
+                    planned_start_s,
+                });
+                self.send(&id, message);
+            }
+            // The agent never moves on it: the stall check plans around it.
+            None => self.event(ExecEvent::NotSent {
+                agent: id,
+                reason: "its next step has no command the link can carry (a goal off the map \
+                         or a task type too long for a name)"
+                    .into(),
+            }),
         }
     }
 
@@ -126,10 +136,10 @@ impl Executive {
 
     fn command_for(&self, step: &Step) -> Option<ToAgent> {
         match &step.kind {
-            StepKind::Goto { to } => Some(goto(*to)),
+            StepKind::Goto { to } => outgoing::goto(*to),
             StepKind::Rescue { target } => {
                 let t = self.agent_index(target)?;
-                Some(goto(self.agents[t].pos))
+                outgoing::goto(self.agents[t].pos)
             }
             StepKind::Task { task, .. } => {
                 let spec = &self.scenario.tasks[*task];
@@ -371,27 +381,19 @@ impl Executive {
                     (ActionKind::Rescue, None, at)
                 }
             };
-            let entry = ScheduledAction {
+            let entry = outgoing::scheduled(
                 kind,
                 task,
-                x: at[0] as f32,
-                y: at[1] as f32,
-                start_s: (s.planned_start_s + start_shift) as f32,
-                end_s: (s.planned_end_s + end_shift) as f32,
-            };
+                at,
+                s.planned_start_s + start_shift,
+                s.planned_end_s + end_shift,
+            );
             if actions.push(entry).is_err() {
                 break;
             }
         }
         let id = a.spec.id.clone();
         self.send(&id, ToAgent::Schedule { actions });
-    }
-}
-
-fn goto(to: [f64; 2]) -> ToAgent {
-    ToAgent::Goto {
-        x: to[0] as f32,
-        y: to[1] as f32,
     }
 }
 

@@ -228,6 +228,27 @@ pub enum ExecEvent {
         /// `shift` (dependent actions wait) or `replan`.
         action: String,
     },
+    /// An agent stood still on its traverse until it was later than the re-plan
+    /// threshold: the team is re-planned without it until it moves again.
+    Stalled {
+        /// Agent id.
+        agent: String,
+        /// Its predicted delay when it was planned around, mission s.
+        delay_s: f64,
+    },
+    /// A stalled agent moved again and is planned back in.
+    MovingAgain {
+        /// Agent id.
+        agent: String,
+    },
+    /// A command could not be sent: a value in it is no usable number (a goal that
+    /// is not a point of the map), or it does not fit the link.
+    NotSent {
+        /// Agent id.
+        agent: String,
+        /// What could not be sent, and why.
+        reason: String,
+    },
     /// A message to an agent found its link too far behind: the link was closed, and
     /// the agent is sent its step afresh when it reconnects.
     OutboxFull {

@@ -52,17 +52,39 @@ impl ProgressWindow {
         Some((d0 - d1) / (t1 - t0))
     }
 
-    /// Predicted arrival, mission s, from the averaged progress; `None` until known,
-    /// infinity when the agent makes no progress.
-    pub fn predicted_arrival_s(&self) -> Option<f64> {
+    /// Predicted arrival, mission s, from the averaged progress of an agent planned to
+    /// move at `nominal_mps`; `None` until known. Always finite: an agent closing at
+    /// less than [`STALL_FRACTION`] of its planned speed is stalled, and is predicted
+    /// to arrive as if it set off again now at that speed, so its delay grows with
+    /// every second it stands instead of being infinite.
+    pub fn predicted_arrival_s(&self, nominal_mps: f64) -> Option<f64> {
         let v = self.closing_speed()?;
         let (t1, d1) = *self.samples.back()?;
-        if v <= 1e-6 {
-            return Some(f64::INFINITY);
-        }
-        Some(t1 + d1 / v)
+        let nominal = nominal_mps.max(MIN_SPEED_MPS);
+        let speed = if v < nominal * STALL_FRACTION {
+            nominal
+        } else {
+            v
+        };
+        Some(t1 + d1 / speed)
+    }
+
+    /// Whether the agent, planned at `nominal_mps`, has closed on its goal at less
+    /// than [`STALL_FRACTION`] of that speed over the window (false until known).
+    pub fn is_stalled(&self, nominal_mps: f64) -> bool {
+        let nominal = nominal_mps.max(MIN_SPEED_MPS);
+        self.closing_speed()
+            .is_some_and(|v| v < nominal * STALL_FRACTION)
     }
 }
+
+/// Below this share of its planned speed, averaged over the window, an agent counts
+/// as stalled rather than slow.
+pub const STALL_FRACTION: f64 = 0.05;
+
+/// The slowest planned speed the prediction divides by, m/s (the scenario's lower
+/// bound on `speed`).
+const MIN_SPEED_MPS: f64 = 1e-3;
 
 /// What to do about a predicted delay.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,16 +95,29 @@ pub enum Lateness {
     Shift(f64),
     /// So late that the team is re-planned.
     Replan(f64),
+    /// Standing still and so late that the team is re-planned without the agent until
+    /// it moves again (planning it in would only give it the same traverse).
+    Stalled(f64),
 }
 
-/// Classifies the predicted delay of a step that should end at `planned_end_s`.
-pub fn judge(window: &ProgressWindow, planned_end_s: f64, replan_above_s: f64) -> Lateness {
-    let Some(arrival) = window.predicted_arrival_s() else {
+/// Classifies the predicted delay of a traverse that should end at `planned_end_s`,
+/// by an agent planned to move at `nominal_mps`.
+pub fn judge(
+    window: &ProgressWindow,
+    planned_end_s: f64,
+    replan_above_s: f64,
+    nominal_mps: f64,
+) -> Lateness {
+    let Some(arrival) = window.predicted_arrival_s(nominal_mps) else {
         return Lateness::OnTime;
     };
     let delay = arrival - planned_end_s;
     if delay > replan_above_s {
-        Lateness::Replan(delay)
+        if window.is_stalled(nominal_mps) {
+            Lateness::Stalled(delay)
+        } else {
+            Lateness::Replan(delay)
+        }
     } else if delay > 1.0 {
         Lateness::Shift(delay)
     } else {
@@ -111,18 +146,18 @@ mod tests {
             };
             w.record(t, 20.0 - covered);
         }
-        assert_eq!(judge(&w, 20.0, 10.0), Lateness::OnTime);
+        assert_eq!(judge(&w, 20.0, 10.0, 1.0), Lateness::OnTime);
 
         let mut slow = ProgressWindow::new(4.0);
         for i in 0..=40 {
             let t = f64::from(i) * 0.1;
             slow.record(t, 20.0 - 0.5 * t);
         }
-        match judge(&slow, 20.0, 10.0) {
+        match judge(&slow, 20.0, 10.0, 1.0) {
             Lateness::Replan(d) => assert!((d - 20.0).abs() < 0.5, "delay {d}"),
             other => panic!("expected a re-plan, got {other:?}"),
         }
-        assert!(matches!(judge(&slow, 20.0, 30.0), Lateness::Shift(_)));
+        assert!(matches!(judge(&slow, 20.0, 30.0, 1.0), Lateness::Shift(_)));
     }
 
     #[test]
@@ -130,8 +165,37 @@ mod tests {
         let mut w = ProgressWindow::new(4.0);
         w.record(0.0, 10.0);
         w.record(1.0, 10.0);
-        assert_eq!(w.predicted_arrival_s(), None);
+        assert_eq!(w.predicted_arrival_s(1.0), None);
         w.record(2.5, 10.0);
-        assert_eq!(w.predicted_arrival_s(), Some(f64::INFINITY));
+        assert!(w.predicted_arrival_s(1.0).is_some());
+    }
+
+    #[test]
+    fn an_agent_standing_still_is_stalled_with_a_finite_delay_that_grows() {
+        // 2 m/s planned, 10 m to go, arriving at t = 5 s; it never moves.
+        let mut w = ProgressWindow::new(4.0);
+        let mut last = f64::NEG_INFINITY;
+        for i in 0..=100 {
+            let t = f64::from(i) * 0.1;
+            w.record(t, 10.0);
+            let Some(arrival) = w.predicted_arrival_s(2.0) else {
+                continue;
+            };
+            // As if it set off now at its planned speed.
+            assert!((arrival - (t + 5.0)).abs() < 1e-9, "{arrival} at {t}");
+            assert!(arrival > last);
+            last = arrival;
+            assert!(w.is_stalled(2.0));
+        }
+        assert_eq!(judge(&w, 5.0, 30.0, 2.0), Lateness::Shift(last - 5.0));
+        assert!(matches!(judge(&w, 5.0, 3.0, 2.0), Lateness::Stalled(d) if d.is_finite()));
+        // Creeping at a tenth of its speed is slow, not stalled.
+        let mut slow = ProgressWindow::new(4.0);
+        for i in 0..=40 {
+            let t = f64::from(i) * 0.1;
+            slow.record(t, 10.0 - 0.2 * t);
+        }
+        assert!(!slow.is_stalled(2.0));
+        assert!(matches!(judge(&slow, 5.0, 3.0, 2.0), Lateness::Replan(_)));
     }
 }

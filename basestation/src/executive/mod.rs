@@ -7,6 +7,7 @@
 //!   requests, lateness, the re-plan scenario.
 //! - [`runner`]: the tokio tasks around it ([`run_mission`]).
 //! - [`approval`]: results an astronaut must accept.
+//! - [`outgoing`]: every message to an agent, finite by construction.
 //! - [`event`] and [`snapshot`]: what the log, the terminal and the UI see.
 
 pub mod approval;
@@ -16,6 +17,7 @@ pub mod dispatch;
 pub mod energy;
 pub mod event;
 pub mod lateness;
+pub mod outgoing;
 pub mod runner;
 pub mod shift;
 pub mod snapshot;

@@ -105,6 +105,9 @@ pub struct AgentState {
     pub delay_s: f64,
     /// Mission time of the last lateness re-plan caused by this agent.
     pub late_replan_at_s: f64,
+    /// Where it stood when it was found stalled and planned around; it is planned in
+    /// again once it moves away from there.
+    pub stalled_at: Option<[f64; 2]>,
     /// Goal of a Goto taken back while under way: an arrival report for it may
     /// still be on the link and must not end the Goto sent since.
     pub superseded_goal: Option<[f64; 2]>,
@@ -133,6 +136,7 @@ impl AgentState {
             progress: super::lateness::ProgressWindow::new(window_s),
             delay_s: 0.0,
             late_replan_at_s: f64::NEG_INFINITY,
+            stalled_at: None,
             superseded_goal: None,
             last_image: None,
             conn: None,
@@ -145,6 +149,7 @@ impl AgentState {
             && !self.left
             && !self.holding
             && !self.in_emergency()
+            && self.stalled_at.is_none()
     }
 
     /// Whether this astronaut has an open emergency.

@@ -9,6 +9,7 @@ mod executive_harness;
 mod executive_links;
 mod executive_missions;
 mod executive_serial;
+mod executive_stall;
 mod executive_tool_help;
 mod hal_sim_serialport;
 mod nav_drive;

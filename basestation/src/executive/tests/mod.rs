@@ -930,3 +930,5 @@ fn replan_after_tool_request(e: &mut Executive, t: f64, actions: Vec<Action>) ->
         },
     )
 }
+
+mod stalled;
