@@ -4,3 +4,4 @@ pub mod config;
 pub mod drivers;
 pub mod nav;
 pub mod perception;
+pub mod path;

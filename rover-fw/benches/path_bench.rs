@@ -1,0 +1,362 @@
+//! Navigation timing figures, printed: re-planning on a 20 m x 20 m map at 5 cm
+//! cells with scattered obstacles, side by side with the `pathfinding` crate's A* on
+//! the same occupancy grid; obstacle detection per 640x480 frame; map update per
+//! frame. Times are the thread's CPU time (the machine may be shared), in
+//! milliseconds. Run with `cargo bench -p rover-fw --bench path_bench`.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use nix::time::{ClockId, clock_gettime};
+use pathfinding::prelude::astar;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use rover_fw::nav::{Point, Pose};
+use rover_fw::path::{Occupancy, PlanGrid, PlanRequest, PlannerConfig, plan};
+use rover_fw::perception::{
+    CellIndex, CellSize, GridMap, MapConfig, MappingConfig, ObstacleDetector, PanTilt, RgbImage,
+    Sample, StereoRig, TrainConfig, extract_features, integrate_frame, train,
+};
+
+const RES: f64 = 0.05;
+const SIDE: usize = 400;
+const MARGIN: u32 = 4;
+const TRIALS: usize = 200;
+
+/// CPU time of this thread: what a figure costs on one core, whatever else runs.
+fn cpu_now() -> Duration {
+    let t =
+        clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID).expect("the thread CPU clock is readable");
+    Duration::new(t.tv_sec() as u64, t.tv_nsec() as u32)
+}
+
+/// Runs `f`, returning its result and the CPU milliseconds it took.
+fn cpu_ms<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let t = cpu_now();
+    let out = black_box(f());
+    (out, (cpu_now() - t).as_secs_f64() * 1e3)
+}
+
+/// Sorted durations' percentile, milliseconds.
+fn pct(sorted: &[f64], p: f64) -> f64 {
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i]
+}
+
+fn summary(name: &str, mut ms: Vec<f64>) -> (f64, f64) {
+    ms.sort_by(f64::total_cmp);
+    let (p50, p99) = (pct(&ms, 0.5), pct(&ms, 0.99));
+    println!(
+        "{name:<36} p50 {p50:8.3} ms   p99 {p99:8.3} ms   max {:8.3} ms   (n = {})",
+        ms[ms.len() - 1],
+        ms.len()
+    );
+    (p50, p99)
+}
+
+/// A 20 m x 20 m room at 5 cm with scattered boxes and a few short walls.
+fn scattered_room(rng: &mut ChaCha8Rng) -> Vec<Occupancy> {
+    let mut occ = vec![Occupancy::Free; SIDE * SIDE];
+    let mut fill = |x0: usize, y0: usize, w: usize, h: usize| {
+        for y in y0..(y0 + h).min(SIDE) {
+            for x in x0..(x0 + w).min(SIDE) {
+                occ[y * SIDE + x] = Occupancy::Obstacle;
+            }
+        }
+    };
+    for _ in 0..160 {
+        let (x, y) = (rng.random_range(0..SIDE), rng.random_range(0..SIDE));
+        fill(x, y, rng.random_range(2..12), rng.random_range(2..12));
+    }
+    for _ in 0..12 {
+        let (x, y) = (rng.random_range(0..SIDE), rng.random_range(0..SIDE));
+        if rng.random_bool(0.5) {
+            fill(x, y, rng.random_range(20..60), 2);
+        } else {
+            fill(x, y, 2, rng.random_range(20..60));
+        }
+    }
+    occ
+}
+
+/// The `pathfinding` crate's A* on the same blocked cells: 8-connected, no corner
+/// cutting, octile heuristic; returns the path length in metres and the direction
+/// from the start to the path's cell 10 cells on.
+fn grid_astar(grid: &PlanGrid, from: Point, to: Point) -> Option<(f64, f64)> {
+    let start = grid.cell_of(from)?;
+    let goal = grid.cell_of(to)?;
+    let free = |x: i64, y: i64| x >= 0 && y >= 0 && !grid.is_blocked(x as usize, y as usize);
+    let (cells, cost) = astar(
+        &start,
+        |&(x, y)| {
+            let (x, y) = (x as i64, y as i64);
+            let mut next = Vec::with_capacity(8);
+            for (dx, dy) in [
+                (1, 0),
+                (-1, 0),
+                (0, 1),
+                (0, -1),
+                (1, 1),
+                (1, -1),
+                (-1, 1),
+                (-1, -1),
+            ] {
+                let (nx, ny) = (x + dx, y + dy);
+                let diagonal = dx != 0 && dy != 0;
+                if free(nx, ny) && (!diagonal || (free(x + dx, y) && free(x, y + dy))) {
+                    next.push((
+                        (nx as usize, ny as usize),
+                        if diagonal { 1414u32 } else { 1000 },
+                    ));
+                }
+            }
+            next
+        },
+        |&(x, y)| {
+            let (dx, dy) = (x.abs_diff(goal.0) as u32, y.abs_diff(goal.1) as u32);
+            1000 * dx.max(dy) + 414 * dx.min(dy)
+        },
+        |&c| c == goal,
+    )?;
+    let ahead = cells[cells.len().min(11) - 1];
+    let direction = (ahead.1 as f64 - start.1 as f64).atan2(ahead.0 as f64 - start.0 as f64);
+    Some((f64::from(cost) / 1000.0 * RES, direction))
+}
+
+fn random_free(grid: &PlanGrid, rng: &mut ChaCha8Rng) -> Point {
+    loop {
+        let (x, y) = (
+            rng.random_range(10..SIDE - 10),
+            rng.random_range(10..SIDE - 10),
+        );
+        if !grid.is_blocked(x, y) {
+            return grid.cell_centre(x, y);
+        }
+    }
+}
+
+/// One planning comparison: start/goal pairs at least 8 m apart on the same grid.
+struct Trials {
+    ours: Vec<f64>,
+    theirs: Vec<f64>,
+    length_ratio: Vec<f64>,
+    expansions: Vec<f64>,
+    partial: usize,
+    failed: usize,
+}
+
+fn run_trials(grid: &PlanGrid, rng: &mut ChaCha8Rng, aligned: bool) -> Trials {
+    let config = PlannerConfig::default();
+    let mut t = Trials {
+        ours: Vec::new(),
+        theirs: Vec::new(),
+        length_ratio: Vec::new(),
+        expansions: Vec::new(),
+        partial: 0,
+        failed: 0,
+    };
+    while t.ours.len() < TRIALS {
+        let start = random_free(grid, rng);
+        let goal = random_free(grid, rng);
+        if start.distance_to(goal) < 8.0 {
+            continue;
+        }
+        let (reference, their_ms) = cpu_ms(|| grid_astar(grid, start, goal));
+        let Some((reference, direction)) = reference else {
+            continue;
+        };
+        let heading = if aligned {
+            direction
+        } else {
+            rng.random_range(-std::f64::consts::PI..std::f64::consts::PI)
+        };
+        let request = PlanRequest {
+            start: Pose {
+                x: start.x,
+                y: start.y,
+                heading,
+            },
+            goal,
+            budget: Duration::from_millis(200),
+        };
+        // The planner's budget runs on the same CPU clock.
+        let (result, our_ms) = cpu_ms(|| plan(grid, &request, &config, &cpu_now));
+        t.ours.push(our_ms);
+        t.theirs.push(their_ms);
+        match result {
+            Ok(p) if p.partial => t.partial += 1,
+            Ok(p) => {
+                t.length_ratio.push(p.length_m / reference);
+                t.expansions.push(p.expansions as f64);
+            }
+            Err(_) => t.failed += 1,
+        }
+    }
+    t
+}
+
+fn report(title: &str, mut t: Trials) {
+    println!("{title}");
+    let (a50, a99) = summary("  this planner (A* + Hermite)", t.ours);
+    let (b50, b99) = summary("  pathfinding::astar 8-connected", t.theirs);
+    println!(
+        "  time ratio ours/pathfinding      p50 {:.2}   p99 {:.2}",
+        a50 / b50,
+        a99 / b99
+    );
+    t.length_ratio.sort_by(f64::total_cmp);
+    t.expansions.sort_by(f64::total_cmp);
+    if !t.length_ratio.is_empty() {
+        println!(
+            "  length ratio ours/grid A*        p50 {:.3}   max {:.3}   min {:.3}",
+            pct(&t.length_ratio, 0.5),
+            t.length_ratio[t.length_ratio.len() - 1],
+            t.length_ratio[0]
+        );
+        println!(
+            "  expansions                       p50 {:.0}   p99 {:.0}",
+            pct(&t.expansions, 0.5),
+            pct(&t.expansions, 0.99)
+        );
+    }
+    println!(
+        "  full paths {}, partial (200 ms budget) {}, no path {}",
+        t.length_ratio.len(),
+        t.partial,
+        t.failed
+    );
+}
+
+fn bench_planning() {
+    let mut rng = ChaCha8Rng::seed_from_u64(2024);
+    let occ = scattered_room(&mut rng);
+    let mut grid = None;
+    let mut times = Vec::new();
+    for _ in 0..20 {
+        let (g, ms) = cpu_ms(|| {
+            PlanGrid::from_occupancy(SIDE, SIDE, RES, Point::new(0.0, 0.0), &occ, MARGIN)
+        });
+        grid = Some(g.unwrap());
+        times.push(ms);
+    }
+    summary("planning grid 400x400 (margin, EDT)", times);
+    let grid = grid.unwrap();
+    let aligned = run_trials(&grid, &mut rng, true);
+    report(
+        &format!(
+            "re-planning, {TRIALS} start/goal pairs >= 8 m apart, heading along the free way:"
+        ),
+        aligned,
+    );
+    let random = run_trials(&grid, &mut rng, false);
+    report(
+        &format!("the same with {TRIALS} random start headings:"),
+        random,
+    );
+}
+
+/// A lab scene: grey-brown noisy floor, red cups in some cells.
+fn lab_scene(width: usize, height: usize, cell: usize, seed: u64) -> (Vec<u8>, Vec<bool>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (cols, rows) = (width / cell, height / cell);
+    let labels: Vec<bool> = (0..cols * rows).map(|_| rng.random_bool(0.2)).collect();
+    let mut data = vec![0u8; width * height * 3];
+    for y in 0..height {
+        for x in 0..width {
+            let cup = labels
+                .get((y / cell) * cols + x / cell)
+                .copied()
+                .unwrap_or(false);
+            let base = if cup { [200, 40, 35] } else { [120, 105, 90] };
+            for c in 0..3 {
+                let v: i32 = base[c] + rng.random_range(-20..20);
+                data[(y * width + x) * 3 + c] = v.clamp(0, 255) as u8;
+            }
+        }
+    }
+    (data, labels)
+}
+
+fn bench_perception() {
+    let cell = CellSize::square(16);
+    let (data, labels) = lab_scene(640, 480, 16, 1);
+    let image = RgbImage::new(640, 480, &data).unwrap();
+    let features = extract_features(&image, cell).unwrap();
+    let samples: Vec<Sample> = features
+        .features
+        .iter()
+        .zip(&labels)
+        .map(|(&features, &obstacle)| Sample { features, obstacle })
+        .collect();
+    let (outcome, train_ms) = cpu_ms(|| train(&samples, &TrainConfig::default()));
+    let outcome = outcome.unwrap();
+    println!(
+        "training on 1200 cells (60 epochs): {train_ms:.1} ms, validation accuracy {:.3} precision {:.3} recall {:.3}",
+        outcome.accuracy, outcome.precision, outcome.recall
+    );
+    let mut detector = ObstacleDetector::new(outcome.net, cell).unwrap();
+    let frames: Vec<Vec<u8>> = (0..4).map(|s| lab_scene(640, 480, 16, 10 + s).0).collect();
+    let mut times = Vec::new();
+    let mut last = None;
+    for i in 0..300 {
+        let image = RgbImage::new(640, 480, &frames[i % frames.len()]).unwrap();
+        let (cells, ms) = cpu_ms(|| detector.detect(&image));
+        last = Some(cells.unwrap());
+        times.push(ms);
+    }
+    summary("detection 640x480, 16 px cells", times);
+    let mut fine = ObstacleDetector::new(detector.net().clone(), CellSize::square(8)).unwrap();
+    let mut times = Vec::new();
+    for i in 0..300 {
+        let image = RgbImage::new(640, 480, &frames[i % frames.len()]).unwrap();
+        let (cells, ms) = cpu_ms(|| fine.detect(&image));
+        cells.unwrap();
+        times.push(ms);
+    }
+    summary("detection 640x480, 8 px cells", times);
+
+    let cells = last.unwrap();
+    let rig = StereoRig::default();
+    let pan_tilt = PanTilt {
+        pan_rad: 0.0,
+        tilt_from_vertical_rad: 1.0,
+    };
+    let mut map = GridMap::new(MapConfig::default()).unwrap();
+    let mut times = Vec::new();
+    let mut updated = 0;
+    for i in 0..300 {
+        let pose = Pose {
+            x: 0.02 * i as f64,
+            y: 0.01 * i as f64,
+            heading: 0.003 * i as f64,
+        };
+        let (n, ms) = cpu_ms(|| {
+            integrate_frame(
+                &mut map,
+                &rig,
+                pose,
+                pan_tilt,
+                [&cells, &cells],
+                &MappingConfig::default(),
+            )
+        });
+        updated = n.unwrap();
+        times.push(ms);
+    }
+    summary("map update, both cameras", times);
+    println!(
+        "  ({updated} map cells updated per frame, {} tiles allocated)",
+        map.tile_count()
+    );
+    let (grid, ms) = cpu_ms(|| PlanGrid::from_map(&map, CellIndex::new(-200, -200), 400, 400));
+    println!(
+        "planning window 20 m x 20 m from the map: {ms:.3} ms CPU ({} cells)",
+        grid.unwrap().width() * 400
+    );
+}
+
+fn main() {
+    bench_planning();
+    bench_perception();
+}
