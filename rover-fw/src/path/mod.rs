@@ -90,7 +90,8 @@ impl Default for PlannerConfig {
             cruise_speed_mps: 0.08,
             slow_speed_mps: 0.04,
             slow_clearance_m: 0.35,
-            max_nodes: 500_000,
+            // About 90 bytes a node: 18 MB at most.
+            max_nodes: 200_000,
         }
     }
 }
@@ -319,6 +320,19 @@ pub fn plan(
         Some(CellClass::Free) => {}
         Some(CellClass::Unknown) if config.unknown_traversable => {}
         Some(_) => return Err(PlanError::GoalBlocked),
+    }
+    let to_goal = start.position().distance_to(request.goal);
+    if to_goal < 0.5 * grid.resolution_m() {
+        // Already there: nothing to drive.
+        return Ok(PlannedPath {
+            waypoints: Vec::new(),
+            length_m: 0.0,
+            partial: false,
+            closest_approach_m: grid.clearance_at(start.position()),
+            elapsed_ms: deadline.elapsed().as_secs_f64() * 1000.0,
+            min_turn_radius_m: None,
+            expansions: 0,
+        });
     }
     search::search(grid, start, request.goal, config, &deadline)
 }

@@ -489,6 +489,14 @@ fn blocked_outside_and_unreachable_ends_are_errors_that_say_so() {
         let err = plan(&grid, &request(start, goal), &cfg, &frozen()).unwrap_err();
         assert!(err.to_string().contains(text), "{text:?} not in {err}");
     }
+    let here = plan(
+        &grid,
+        &request(start, Point::new(1.01, 2.0)),
+        &cfg,
+        &frozen(),
+    )
+    .unwrap();
+    assert!(!here.partial && here.waypoints.is_empty() && here.length_m == 0.0);
     let bad = PlannerConfig {
         min_turn_radius_m: 0.0,
         ..cfg
