@@ -22,7 +22,7 @@ use rover_fw::perception::{
 const RES: f64 = 0.05;
 const SIDE: usize = 400;
 const MARGIN: u32 = 4;
-const TRIALS: usize = 200;
+const TRIALS: usize = 500;
 
 /// CPU time of this thread: what a figure costs on one core, whatever else runs.
 fn cpu_now() -> Duration {

@@ -343,7 +343,22 @@ impl PlanGrid {
         step_m: f64,
         unknown_ok: bool,
     ) -> f64 {
+        self.trace_padded(at, speed_bound_m, step_m, 0.0, unknown_ok)
+    }
+
+    /// As [`PlanGrid::trace`], and where the free radius is under `pad_m`, the four
+    /// points `pad_m` away along the axes must be passable too: a curve so checked
+    /// keeps about `pad_m` from blocked cells between its samples.
+    pub fn trace_padded(
+        &self,
+        at: impl Fn(f64) -> Point,
+        speed_bound_m: f64,
+        step_m: f64,
+        pad_m: f64,
+        unknown_ok: bool,
+    ) -> f64 {
         let step_cells = step_m * self.inv_resolution;
+        let pad_cells = pad_m * self.inv_resolution;
         let dt_per_cell = if speed_bound_m > 0.0 {
             self.resolution_m / speed_bound_m
         } else {
@@ -352,9 +367,20 @@ impl PlanGrid {
         let mut t = 0.0;
         let mut verified = 0.0;
         loop {
-            let Some(free) = self.probe(at(t), unknown_ok) else {
+            let p = at(t);
+            let Some(free) = self.probe(p, unknown_ok) else {
                 return verified;
             };
+            if free < pad_cells {
+                let around = [(pad_m, 0.0), (-pad_m, 0.0), (0.0, pad_m), (0.0, -pad_m)];
+                let padded = around.iter().all(|&(dx, dy)| {
+                    self.probe(Point::new(p.x + dx, p.y + dy), unknown_ok)
+                        .is_some()
+                });
+                if !padded {
+                    return verified;
+                }
+            }
             if t >= 1.0 {
                 return 1.0;
             }
@@ -388,33 +414,41 @@ impl PlanGrid {
 }
 
 /// Squared distance in cells from each cell to the nearest obstacle cell (infinite
-/// when there is none): exact, two passes of the 1-D lower envelope of parabolas.
+/// when there is none): exact. Along rows the nearest obstacle is found by a sweep
+/// each way; down the columns by the lower envelope of parabolas.
 fn distance_transform(width: usize, height: usize, occupancy: &[Occupancy]) -> Vec<f64> {
-    let mut d: Vec<f64> = occupancy
-        .iter()
-        .map(|o| {
-            if *o == Occupancy::Obstacle {
-                0.0
-            } else {
-                f64::INFINITY
+    let mut d = vec![f64::INFINITY; width * height];
+    for (row, cells) in d.chunks_exact_mut(width).zip(occupancy.chunks_exact(width)) {
+        let mut last: Option<usize> = None;
+        for x in 0..width {
+            if cells[x] == Occupancy::Obstacle {
+                last = Some(x);
             }
-        })
-        .collect();
+            if let Some(o) = last {
+                row[x] = ((x - o) * (x - o)) as f64;
+            }
+        }
+        last = None;
+        for x in (0..width).rev() {
+            if cells[x] == Occupancy::Obstacle {
+                last = Some(x);
+            }
+            if let Some(o) = last {
+                row[x] = row[x].min(((o - x) * (o - x)) as f64);
+            }
+        }
+    }
     let mut scratch = Envelope::default();
     let mut column = vec![0.0; height];
-    let mut out = vec![0.0; height.max(width)];
+    let mut out = vec![0.0; height];
     for x in 0..width {
         for y in 0..height {
             column[y] = d[y * width + x];
         }
-        scratch.transform(&column, &mut out[..height]);
+        scratch.transform(&column, &mut out);
         for y in 0..height {
             d[y * width + x] = out[y];
         }
-    }
-    for row in d.chunks_exact_mut(width) {
-        scratch.transform(row, &mut out[..width]);
-        row.copy_from_slice(&out[..width]);
     }
     d
 }

@@ -46,6 +46,10 @@ const MIN_TURN_COS: f64 = -0.5;
 /// the curve pass the returned-path check too.
 const RADIUS_CHECK_FACTOR: f64 = 1.05;
 
+/// Clearance the curve check keeps from blocked cells where it is close to them,
+/// metres (at most a quarter cell).
+const CURVE_PAD_M: f64 = 0.01;
+
 /// Values of t where a segment's turning radius is checked.
 const RADIUS_SAMPLES: usize = 24;
 
@@ -170,6 +174,7 @@ struct Search<'a> {
     min_step_m: f64,
     line_step_m: f64,
     curve_step_m: f64,
+    curve_pad_m: f64,
     radius_m: f64,
     block_cells: usize,
     weight: f64,
@@ -205,6 +210,9 @@ pub(crate) fn search(
         min_step_m: f64::from(config.min_step_cells) * r,
         line_step_m: r / 2.0,
         curve_step_m: r / 3.0,
+        // The returned waypoints are chords of the curve, up to about 6 mm off it
+        // on the tightest turn: keep the curve that far from blocked cells.
+        curve_pad_m: CURVE_PAD_M.min(0.25 * r),
         radius_m: config.min_turn_radius_m * RADIUS_CHECK_FACTOR,
         block_cells: config.state_block_cells as usize,
         weight: config.heuristic_weight,
@@ -332,10 +340,11 @@ impl Search<'_> {
     /// minimum and points along the curve are free.
     fn curve_clear(&self, seg: &HermiteSegment) -> bool {
         seg.radius_at_least(self.radius_m, RADIUS_SAMPLES)
-            && self.grid.trace(
+            && self.grid.trace_padded(
                 |t| seg.point(t),
                 seg.speed_bound(),
                 self.curve_step_m,
+                self.curve_pad_m,
                 self.config.unknown_traversable,
             ) >= 1.0
     }
