@@ -66,10 +66,10 @@ const GOAL_DISTANCE_AFTER: usize = 100;
 /// Expansions after which the heuristic weight is raised by `ESCALATE_FACTOR`: a
 /// search this long is in heavy clutter, and a quick path matters more there than
 /// the last few per cent of length.
-const ESCALATE_AFTER: usize = 400;
+const ESCALATE_AFTER: usize = 200;
 
 /// Factor on the heuristic weight past `ESCALATE_AFTER` expansions.
-const ESCALATE_FACTOR: f64 = 2.0;
+const ESCALATE_FACTOR: f64 = 2.5;
 
 /// Key of the goal node (never closed).
 const GOAL_KEY: u64 = u64::MAX;
