@@ -211,6 +211,36 @@ fn control_socket_answers_truth_stats_faults_camera_and_errors() {
 }
 
 #[test]
+fn the_control_socket_truth_reports_a_collision_as_a_fact() {
+    // A cup half a millimetre ahead of the rover's front (0.18 m axle spacing plus
+    // a 44.5 mm wheel radius): the first physics step finds it touching.
+    let mut world = World::empty();
+    world.objects = World::builtin_objects();
+    world.objects.truncate(1);
+    world.objects[0].x = 0.2245 + 0.045 + 0.0005;
+    world.objects[0].y = 0.0;
+    let sim = Simulator::start(StartOptions {
+        dir: temp_dir("control-collision"),
+        world,
+        seed: 3,
+    })
+    .expect("simulator starts");
+    let mut c = BufReader::new(UnixStream::connect(&sim.paths().control).expect("connect"));
+    let mut truth = control(&mut c, "truth");
+    wait_until("the first physics step", || {
+        truth = control(&mut c, "truth");
+        truth["t_s"].as_f64().is_some_and(|t| t > 0.0)
+    });
+    assert_eq!(truth["collisions"], 1, "{truth}");
+    assert_eq!(truth["objects"][0]["collisions"], 1, "{truth}");
+    assert_eq!(truth["touching"], serde_json::json!([0]), "{truth}");
+    assert_eq!(
+        truth["blocked"], false,
+        "standing still pushes nothing: {truth}"
+    );
+}
+
+#[test]
 fn an_endless_control_line_gets_an_error_and_the_connection_is_closed() {
     let sim = start("control-long");
     let mut s = UnixStream::connect(&sim.paths().control).expect("connect");

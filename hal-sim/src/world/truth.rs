@@ -31,9 +31,12 @@ pub struct ObjectTruth {
     pub radius_m: f64,
     /// RGB colour.
     pub color: [u8; 3],
+    /// Collisions of the rover with this object since start.
+    pub collisions: u64,
 }
 
 impl From<&ObstacleObject> for ObjectTruth {
+    /// The object as placed, with no collisions counted.
     fn from(o: &ObstacleObject) -> Self {
         let kind = match o.kind {
             ObjectKind::Cup => "cup",
@@ -45,6 +48,7 @@ impl From<&ObstacleObject> for ObjectTruth {
             y: o.y,
             radius_m: o.radius_m,
             color: o.color,
+            collisions: 0,
         }
     }
 }
@@ -74,8 +78,13 @@ pub struct GroundTruth {
     pub tilt_position: f64,
     /// Objects on the ground.
     pub objects: Vec<ObjectTruth>,
-    /// Indices into `objects` of those the rover's footprint overlaps now.
+    /// Indices into `objects` of those the rover's footprint touches now (within
+    /// 1 mm; a touch ends when the gap opens beyond 5 mm).
     pub touching: Vec<usize>,
-    /// Contacts with objects since start (a contact that lasts counts once).
+    /// Collisions with objects since start: a touch that begins is one collision,
+    /// however long it lasts.
     pub collisions: u64,
+    /// Whether an object stopped the rover during the last physics step (the rover
+    /// is pushing against it; its wheels slip).
+    pub blocked: bool,
 }

@@ -6,7 +6,9 @@
 //! The body velocity is the weighted least-squares fit of the six wheel contact
 //! constraints (roll along the wheel at its rim speed; no sideways motion), with
 //! lateral constraints much stiffer than longitudinal ones, so inconsistent wheel
-//! commands make the wheels slip as they would on the real rover.
+//! commands make the wheels slip as they would on the real rover. Objects are solid
+//! (`contact`): the rover stops against them, its wheels slipping, and each
+//! collision is counted.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -14,6 +16,10 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::world::config::{EncoderConfig, ObstacleObject, RoverGeometry, SlipConfig, World};
 use crate::world::truth::{GroundTruth, ObjectTruth, WheelTruth};
+
+mod contact;
+
+use contact::{Contacts, Footprint, Pose, free_share};
 
 /// Neutral servo position.
 const NEUTRAL: f64 = 128.0;
@@ -93,8 +99,9 @@ pub struct RoverWorld {
     slip_state: f64,
     yaw_state: f64,
     rng: ChaCha8Rng,
-    touching: Vec<usize>,
-    collisions: u64,
+    contacts: Contacts,
+    /// Whether an object cut the last step's motion short.
+    blocked: bool,
 }
 
 impl RoverWorld {
@@ -118,8 +125,8 @@ impl RoverWorld {
             slip_state: 0.0,
             yaw_state: 0.0,
             rng: ChaCha8Rng::seed_from_u64(seed),
-            touching: Vec::new(),
-            collisions: 0,
+            contacts: Contacts::new(world.objects.len()),
+            blocked: false,
         }
     }
 
@@ -184,29 +191,54 @@ impl RoverWorld {
         }
         let (vx, vy, w) = self.fit_body_velocity();
         let (vx, vy, w) = self.apply_slip(dt, vx, vy, w);
-        self.integrate(dt, vx, vy, w);
-        self.detect_contacts();
+        // Objects are solid: only the share of the motion before the footprint
+        // touches one is travelled; the wheels turn on regardless (they slip).
+        let share = self.free_share(dt, vx, vy, w);
+        self.blocked = share < 1.0;
+        self.integrate(dt, share * vx, share * vy, share * w);
+        let (footprint, pose) = (self.footprint(), self.pose());
+        self.contacts
+            .update(self.objects.iter().map(|o| footprint.gap(pose, o)));
         self.count_encoders(dt)
     }
 
-    /// Objects the rover's footprint overlaps; the rover does not push them or stop
-    /// (cups are light), but each new contact is counted so tests can check avoidance.
-    fn detect_contacts(&mut self) {
-        let half_len = self.geom.axle_spacing_m + FOOTPRINT_MARGIN_M.0;
-        let half_wid = self.geom.track_m / 2.0 + FOOTPRINT_MARGIN_M.1;
-        let (s, c) = self.kin.heading.sin_cos();
-        let mut now = Vec::new();
-        for (i, o) in self.objects.iter().enumerate() {
-            let (dx, dy) = (o.x - self.kin.x, o.y - self.kin.y);
-            // The object's centre in the rover frame, then the nearest footprint point.
-            let (fx, fy) = (c * dx + s * dy, -s * dx + c * dy);
-            let (nx, ny) = (fx.clamp(-half_len, half_len), fy.clamp(-half_wid, half_wid));
-            if (fx - nx).hypot(fy - ny) < o.radius_m {
-                now.push(i);
-            }
+    /// The rover's footprint: the wheel rectangle plus the tyres around it.
+    fn footprint(&self) -> Footprint {
+        Footprint {
+            half_len: self.geom.axle_spacing_m + FOOTPRINT_MARGIN_M.0,
+            half_wid: self.geom.track_m / 2.0 + FOOTPRINT_MARGIN_M.1,
         }
-        self.collisions += now.iter().filter(|i| !self.touching.contains(i)).count() as u64;
-        self.touching = now;
+    }
+
+    fn pose(&self) -> Pose {
+        Pose {
+            x: self.kin.x,
+            y: self.kin.y,
+            heading: self.kin.heading,
+        }
+    }
+
+    /// The pose after `dt` at body velocity (`vx`, `vy`, `w`), midpoint heading.
+    fn pose_after(&self, dt: f64, vx: f64, vy: f64, w: f64) -> Pose {
+        let (s, c) = (self.kin.heading + 0.5 * w * dt).sin_cos();
+        Pose {
+            x: self.kin.x + (vx * c - vy * s) * dt,
+            y: self.kin.y + (vx * s + vy * c) * dt,
+            heading: self.kin.heading + w * dt,
+        }
+    }
+
+    /// The share (0-1) of this step's motion the rover can travel before an object
+    /// stops it.
+    fn free_share(&self, dt: f64, vx: f64, vy: f64, w: f64) -> f64 {
+        if self.objects.is_empty() {
+            return 1.0;
+        }
+        let (footprint, from) = (self.footprint(), self.pose());
+        free_share(|k| {
+            let to = self.pose_after(dt, k * vx, k * vy, k * w);
+            footprint.may_move(from, to, &self.objects)
+        })
     }
 
     fn slew_servos(&mut self, dt: f64, targets: &ServoTargets) {
@@ -276,11 +308,8 @@ impl RoverWorld {
     }
 
     fn integrate(&mut self, dt: f64, vx: f64, vy: f64, w: f64) {
-        let mid = self.kin.heading + 0.5 * w * dt;
-        let (s, c) = mid.sin_cos();
-        self.kin.x += (vx * c - vy * s) * dt;
-        self.kin.y += (vx * s + vy * c) * dt;
-        self.kin.heading += w * dt;
+        let to = self.pose_after(dt, vx, vy, w);
+        (self.kin.x, self.kin.y, self.kin.heading) = (to.x, to.y, to.heading);
         self.kin.accel_fwd_mps2 = if dt > 0.0 {
             (vx - self.kin.speed_mps) / dt
         } else {
@@ -327,9 +356,18 @@ impl RoverWorld {
             wheels,
             pan_position: self.servo[DRIVE_BOARD][6],
             tilt_position: self.servo[DRIVE_BOARD][7],
-            objects: self.objects.iter().map(ObjectTruth::from).collect(),
-            touching: self.touching.clone(),
-            collisions: self.collisions,
+            objects: self
+                .objects
+                .iter()
+                .enumerate()
+                .map(|(i, o)| ObjectTruth {
+                    collisions: self.contacts.of(i),
+                    ..ObjectTruth::from(o)
+                })
+                .collect(),
+            touching: self.contacts.touching(),
+            collisions: self.contacts.total(),
+            blocked: self.blocked,
         }
     }
 

@@ -1,5 +1,5 @@
 use super::*;
-use crate::world::config::ImuConfig;
+use crate::world::config::{ImuConfig, ObjectKind};
 use crate::world::imu::ImuModel;
 
 const DT: f64 = 1.0 / 200.0;
@@ -65,26 +65,76 @@ fn reverse_drive_moves_backwards_and_encoders_still_count_up() {
     assert!(pulses.iter().all(|p| *p > 180));
 }
 
+const MAPPING_VECTORS: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../spec/vectors/drive_mapping.json"
+);
+
+fn mapping_vectors() -> serde_json::Value {
+    let text = std::fs::read_to_string(MAPPING_VECTORS)
+        .unwrap_or_else(|e| panic!("cannot read {MAPPING_VECTORS}: {e}"));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{MAPPING_VECTORS} is not JSON: {e}"))
+}
+
 #[test]
-fn the_speed_level_mapping_matches_the_spec() {
+fn every_drive_position_turns_the_wheel_at_the_rim_speed_of_its_vector_row() {
     let rover = RoverWorld::new(&ideal_world(), 1);
-    for (p, v) in [
-        (128.0, 0.0),
-        (138.0, 0.0),
-        (139.0, 0.02),
-        (142.0, 0.02),
-        (143.0, 0.04),
-        (154.0, 0.08),
-        (255.0, 0.2),
-        (118.0, 0.0),
-        (117.0, -0.02),
-        (0.0, 0.0),
-    ] {
+    let json = mapping_vectors();
+    let rows = json["drive"].as_array().expect("a drive array");
+    assert_eq!(rows.len(), 256);
+    for (i, row) in rows.iter().enumerate() {
+        let p = row["p"].as_f64().expect("p");
+        assert_eq!(p, i as f64, "rows are in position order");
+        if p == 0.0 {
+            // M0 switches the pulses off (devices.md §1); the vectors' p = 0 row
+            // extends the speed formula to it. The wheel stops: checked below.
+            continue;
+        }
+        let level = row["level"].as_f64().expect("level");
+        let direction = row["direction"].as_f64().expect("direction");
+        let expected = row["rim_speed_mps"].as_f64().expect("rim_speed_mps");
+        assert!((level * 0.02 * direction - expected).abs() < 1e-12, "{row}");
         assert!(
-            (rover.rim_speed(p) - v).abs() < 1e-12,
-            "p = {p}: {}",
+            (rover.rim_speed(p) - expected).abs() < 1e-12,
+            "p = {p}: {} m/s, the vectors say {expected}",
             rover.rim_speed(p)
         );
+    }
+}
+
+#[test]
+fn m0_switches_a_drive_servos_pulses_off_and_its_wheel_stops() {
+    let mut rover = RoverWorld::new(&ideal_world(), 1);
+    let mut t = ServoTargets::default();
+    t.positions[0][..6].fill(drive_position(5));
+    run(&mut rover, &t, 2.0);
+    assert!(rover.truth().speed_mps > 0.09, "{:?}", rover.truth());
+    t.positions[0][..6].fill(0);
+    run(&mut rover, &t, 0.1);
+    let x = rover.truth().x;
+    run(&mut rover, &t, 2.0);
+    assert_eq!(rover.truth().x, x);
+    assert_eq!(rover.truth().speed_mps, 0.0);
+}
+
+#[test]
+fn every_steering_position_of_the_vectors_steers_to_its_angle() {
+    let rover = RoverWorld::new(&ideal_world(), 1);
+    let json = mapping_vectors();
+    let rows = json["steering"].as_array().expect("a steering array");
+    assert!(rows.len() >= 10, "{} steering rows", rows.len());
+    for row in rows {
+        let p = row["p"].as_f64().expect("p");
+        let expected = row["angle_of_p_deg"].as_f64().expect("angle_of_p_deg");
+        let angle = rover.steer_angle(p).to_degrees();
+        // The vectors give six decimals.
+        assert!(
+            (angle - expected).abs() < 1e-6,
+            "p = {p}: {angle} degrees, the vectors say {expected}"
+        );
+        // The row's angle is what a driver asked for: p is its nearest count.
+        let asked = row["angle_deg"].as_f64().expect("angle_deg");
+        assert!((angle - asked).abs() <= 0.5 / 1.411 + 1e-9, "{row}");
     }
 }
 
@@ -260,6 +310,9 @@ fn same_seed_gives_the_same_trajectory() {
     assert_ne!(traj(5), traj(6));
 }
 
+/// Largest believed-vs-true error of the U-turn dead reckoning below, metres.
+const DEAD_RECKONING_ERROR_M: f64 = 0.55;
+
 #[test]
 fn dead_reckoning_from_encoders_and_gyro_drifts_after_u_turns() {
     // Indoors-style dead reckoning (thesis §6.3): heading from the integrated gyro,
@@ -300,36 +353,126 @@ fn dead_reckoning_from_encoders_and_gyro_drifts_after_u_turns() {
         error > 0.05,
         "dead reckoning is too good to be true: {error} m"
     );
+    // This seed gives 0.36 m; the bound is 1.5 times that. A gyro whose bias
+    // walks five times faster (0.001 rad/s per root second) gives 1.3 m.
     assert!(
-        error < 3.0,
-        "dead reckoning error {error} m is beyond what the thesis saw"
+        error < DEAD_RECKONING_ERROR_M,
+        "dead reckoning error {error} m, more than 1.5 times the 0.36 m this seed gives"
     );
 }
 
-#[test]
-fn driving_through_a_cup_counts_one_collision_and_driving_past_counts_none() {
-    let world = |y: f64| World {
+/// A world with one `kind` object of radius `radius_m` at (1, `y`).
+fn one_object(
+    world: World,
+    kind: crate::world::config::ObjectKind,
+    y: f64,
+    radius_m: f64,
+) -> World {
+    World {
         objects: vec![crate::world::config::ObstacleObject {
-            kind: crate::world::config::ObjectKind::Cup,
+            kind,
             x: 1.0,
             y,
+            radius_m,
+            height_m: 0.11,
+            color: [200, 20, 25],
+        }],
+        ..world
+    }
+}
+
+/// Half the footprint's length: axle spacing plus a wheel radius.
+const HALF_LENGTH_M: f64 = 0.18 + 0.0445;
+
+#[test]
+fn driving_straight_into_an_object_stops_the_rover_at_its_face_and_counts_one_collision() {
+    use crate::world::config::ObjectKind;
+    let mut t = ServoTargets::default();
+    t.positions[0][..6].fill(drive_position(5));
+    for (kind, radius) in [(ObjectKind::Cup, 0.045), (ObjectKind::Ball, 0.1)] {
+        let mut rover = RoverWorld::new(&one_object(ideal_world(), kind, 0.0, radius), 1);
+        // 0.1 m/s for 15 s would carry the rover 1.5 m, through the object.
+        run(&mut rover, &t, 15.0);
+        let truth = rover.truth();
+        let face = 1.0 - radius - HALF_LENGTH_M;
+        assert!(
+            (truth.x - face).abs() < 1e-4 && truth.y.abs() < 1e-9,
+            "{kind:?}: stopped at x = {}, the face is at {face}",
+            truth.x
+        );
+        assert_eq!(
+            (
+                truth.collisions,
+                truth.objects[0].collisions,
+                truth.touching.clone()
+            ),
+            (1, 1, vec![0]),
+            "{kind:?}"
+        );
+        assert!(truth.blocked && truth.speed_mps.abs() < 1e-6, "{truth:?}");
+        // The wheels kept turning: they rolled 1.5 m of rim for the ground travelled.
+        assert!(truth.wheels[0].distance_m > 1.49, "{truth:?}");
+    }
+}
+
+#[test]
+fn driving_past_an_object_counts_no_collision() {
+    let mut t = ServoTargets::default();
+    t.positions[0][..6].fill(drive_position(5));
+    // 0.18 m half width + 0.045 m cup radius: a cup 0.3 m aside is missed.
+    let world = one_object(ideal_world(), ObjectKind::Cup, 0.3, 0.045);
+    let mut rover = RoverWorld::new(&world, 1);
+    run(&mut rover, &t, 15.0);
+    let truth = rover.truth();
+    assert!(truth.x > 1.45, "the rover was held up at {}", truth.x);
+    assert_eq!((truth.collisions, truth.touching.len()), (0, 0));
+    assert!(!truth.blocked);
+}
+
+#[test]
+fn pressing_on_rough_ground_is_one_collision_and_backing_off_and_returning_is_another() {
+    // Rough ground (the default slip): the speed jitters while the rover pushes.
+    let world = one_object(World::empty(), ObjectKind::Cup, 0.0, 0.045);
+    let mut rover = RoverWorld::new(&world, 3);
+    let (mut forward, mut back) = (ServoTargets::default(), ServoTargets::default());
+    forward.positions[0][..6].fill(drive_position(5));
+    back.positions[0][..6].fill(128 - (drive_position(5) - 128));
+    run(&mut rover, &forward, 15.0);
+    assert_eq!(rover.truth().collisions, 1);
+    run(&mut rover, &back, 2.0);
+    let truth = rover.truth();
+    assert!(
+        truth.touching.is_empty() && truth.x < 1.0 - 0.045 - HALF_LENGTH_M - 0.1,
+        "{truth:?}"
+    );
+    run(&mut rover, &forward, 5.0);
+    assert_eq!(rover.truth().collisions, 2);
+}
+
+#[test]
+fn an_object_beside_a_turning_rover_stops_the_swing_of_its_corner() {
+    // A cup just off the front left corner: a tight left turn swings that corner
+    // into it.
+    let world = World {
+        objects: vec![crate::world::config::ObstacleObject {
+            kind: ObjectKind::Cup,
+            x: HALF_LENGTH_M - 0.05,
+            y: 0.18 + 0.045 + 0.002,
             radius_m: 0.045,
             height_m: 0.11,
             color: [200, 20, 25],
         }],
         ..ideal_world()
     };
+    let mut rover = RoverWorld::new(&world, 1);
     let mut t = ServoTargets::default();
-    t.positions[0][..6].fill(drive_position(5));
-    // 0.1 m/s for 15 s: the rover centre passes x = 1 m.
-    let mut through = RoverWorld::new(&world(0.1), 1);
-    run(&mut through, &t, 15.0);
-    assert_eq!(
-        (through.truth().collisions, through.truth().touching.len()),
-        (1, 0)
+    t.positions[0][..6].fill(drive_position(4));
+    t.positions[1][..4].copy_from_slice(&ackermann_positions(0.45));
+    run(&mut rover, &t, 5.0);
+    let truth = rover.truth();
+    assert_eq!(truth.collisions, 1, "{truth:?}");
+    assert!(
+        truth.heading.abs() < 0.5,
+        "it turned through the cup: {truth:?}"
     );
-    // 0.18 m half width + 0.045 m cup radius: a cup 0.3 m aside is missed.
-    let mut past = RoverWorld::new(&world(0.3), 1);
-    run(&mut past, &t, 15.0);
-    assert_eq!(past.truth().collisions, 0);
 }
