@@ -389,6 +389,7 @@ impl Executive {
     fn on_update(&mut self, i: usize, u: &protocol::Update, at_s: f64) {
         let a = &mut self.agents[i];
         a.pos = [f64::from(u.x), f64::from(u.y)];
+        a.heading = f64::from(u.heading);
         a.energy = f64::from(u.energy);
         a.reported = true;
         if let Some(status) = &u.astronaut {
@@ -411,6 +412,13 @@ impl Executive {
             self.abort_current(i);
             self.agents[i].queue.clear();
             self.request_plan(ReplanReason::AstronautLeft);
+        }
+        if !left && self.agents[i].left {
+            // Back in the plan (thesis 7.1, "Leave plan" undone): planned in again.
+            self.agents[i].left = false;
+            let id = self.agents[i].spec.id.clone();
+            self.event(ExecEvent::AstronautRejoined { astronaut: id });
+            self.request_plan(ReplanReason::AstronautRejoined);
         }
         if help == self.agents[i].last_help {
             return;

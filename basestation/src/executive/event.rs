@@ -16,6 +16,8 @@ pub enum ReplanReason {
     HelpCancelled,
     /// An astronaut left the plan.
     AstronautLeft,
+    /// An astronaut who had left the plan is back in it.
+    AstronautRejoined,
     /// A task failed.
     TaskFailed,
     /// An agent went silent.
@@ -206,6 +208,11 @@ pub enum ExecEvent {
     },
     /// An astronaut left the plan.
     AstronautLeft {
+        /// Astronaut id.
+        astronaut: String,
+    },
+    /// An astronaut who had left the plan is back in it.
+    AstronautRejoined {
         /// Astronaut id.
         astronaut: String,
     },

@@ -8,6 +8,7 @@
 //! - [`runner`]: the tokio tasks around it ([`run_mission`]).
 //! - [`approval`]: results an astronaut must accept.
 //! - [`event`] and [`snapshot`]: what the log, the terminal and the UI see.
+//! - [`interface`]: astronaut interfaces beside the links (the web panel).
 
 pub mod approval;
 pub mod contingency;
@@ -15,6 +16,7 @@ pub mod core;
 pub mod dispatch;
 pub mod energy;
 pub mod event;
+pub mod interface;
 pub mod lateness;
 pub mod runner;
 pub mod shift;
@@ -24,6 +26,7 @@ pub mod state;
 pub use self::core::{Effect, ExecConfig, Executive, Input, PlanRequest};
 pub use approval::Approval;
 pub use event::{ExecEvent, MissionSummary, ReplanReason, TimedEvent};
+pub use interface::{InterfaceError, InterfaceFlags, Interfaces};
 pub use runner::{Observers, RunError, run_mission};
 pub use snapshot::Snapshot;
 

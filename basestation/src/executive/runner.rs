@@ -12,6 +12,7 @@ use tokio::sync::{broadcast, mpsc, watch};
 
 use super::core::{Effect, ExecConfig, Executive, Input, PlanRequest};
 use super::event::{ExecEvent, MissionSummary, TimedEvent};
+use super::interface::{InterfaceMerge, Interfaces};
 use super::snapshot::Snapshot;
 use crate::link::{LinkEvent, LinkServer};
 use crate::mission::Mission;
@@ -29,6 +30,8 @@ pub struct Observers {
     pub snapshot: watch::Receiver<Snapshot>,
     /// Every event as it happens.
     pub events: broadcast::Sender<TimedEvent>,
+    /// Astronaut interfaces beside the links (the web panel) speak through this.
+    pub interfaces: Interfaces,
 }
 
 /// Why a mission could not run.
@@ -67,11 +70,26 @@ pub async fn run_mission(
     let exec = Executive::new(mission.scenario.clone(), cfg);
     let (snap_tx, snap_rx) = watch::channel(exec.snapshot());
     let (events_tx, _) = broadcast::channel(1024);
+    let (interfaces, merge) = Interfaces::new();
+    // Poses, paths and tasks for Foxglove's 3D panel, beside the raw topics.
+    let scene = log.is_enabled().then(|| {
+        let record = crate::mission_log::foxglove::record(
+            log.clone(),
+            snap_rx.clone(),
+            mission.scenario.clone(),
+        );
+        tokio::spawn(record)
+    });
     ready(Observers {
         snapshot: snap_rx,
         events: events_tx.clone(),
+        interfaces,
     });
-    let summary = drive(exec, link_rx, &log, &snap_tx, &events_tx, shutdown).await;
+    let summary = drive(exec, (link_rx, merge), &log, &snap_tx, &events_tx, shutdown).await;
+    drop(snap_tx);
+    if let Some(scene) = scene {
+        let _ = scene.await;
+    }
     let _ = stop_tx.send(true);
     drop(stop_rx);
     let _ = tcp.await;
@@ -94,7 +112,7 @@ struct Shell<'a> {
 
 async fn drive(
     mut exec: Executive,
-    mut link_rx: mpsc::Receiver<LinkEvent>,
+    (mut link_rx, mut interface): (mpsc::Receiver<LinkEvent>, InterfaceMerge),
     log: &MissionLog,
     snap_tx: &watch::Sender<Snapshot>,
     events: &broadcast::Sender<TimedEvent>,
@@ -118,7 +136,8 @@ async fn drive(
     loop {
         let input = tokio::select! {
             () = &mut shutdown => break,
-            Some(ev) = link_rx.recv() => shell.link_input(ev),
+            Some(ev) = link_rx.recv() => shell.link_input(ev).map(|i| interface.on_link(i)),
+            Some(m) = interface.recv() => interface.on_interface(m, shell.started.elapsed().as_secs_f64()),
             Some(planned) = plan_rx.recv() => Some(planned),
             _ = tick.tick() => {
                 snap_tx.send_replace(exec.snapshot());

@@ -18,6 +18,8 @@ pub struct AgentView {
     pub link: LinkState,
     /// Last reported position, m.
     pub position: [f64; 2],
+    /// Last reported heading, rad from +x, counter-clockwise.
+    pub heading: f64,
     /// Reported energy.
     pub energy: f64,
     /// Energy the plan expects it to have left at its end.
@@ -28,7 +30,7 @@ pub struct AgentView {
     pub queue: Vec<Step>,
     /// Predicted delay of the step under way, mission s; later steps shift by it.
     pub delay_s: f64,
-    /// Open help request, if any.
+    /// Open help request, if any: `emergency` or the competence asked for.
     pub help: Option<String>,
     /// Left the plan.
     pub left: bool,
@@ -79,6 +81,7 @@ impl Executive {
                     id: a.spec.id.clone(),
                     link: a.link,
                     position: a.pos,
+                    heading: a.heading,
                     energy: a.energy,
                     energy_planned_end: planned_end,
                     current: a.current.as_ref().map(|c| (c.step.clone(), c.started_s)),
@@ -93,7 +96,10 @@ impl Executive {
                         })
                         .collect(),
                     delay_s: a.delay_s,
-                    help: a.help_open.as_ref().map(|(h, _)| format!("{h:?}")),
+                    help: a.help_open.as_ref().map(|(h, _)| match h {
+                        protocol::HelpType::Emergency => "emergency".to_string(),
+                        protocol::HelpType::Competence(c) => c.to_string(),
+                    }),
                     left: a.left,
                     holding: a.holding,
                 }

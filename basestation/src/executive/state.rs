@@ -83,6 +83,8 @@ pub struct AgentState {
     pub last_heard_s: f64,
     /// Last reported position, m.
     pub pos: [f64; 2],
+    /// Last reported heading, rad from +x, counter-clockwise.
+    pub heading: f64,
     /// Last reported energy.
     pub energy: f64,
     /// Whether a first update has arrived.
@@ -119,6 +121,7 @@ impl AgentState {
     pub fn new(spec: AgentSpec, window_s: f64) -> Self {
         Self {
             pos: spec.position,
+            heading: 0.0,
             energy: spec.energy,
             spec,
             link: LinkState::Absent,

@@ -6,6 +6,11 @@ use std::path::Path;
 /// Reads a 32-byte key: the raw bytes, or 64 hex digits (surrounding whitespace
 /// ignored). The file must not be readable by group or others.
 pub fn load_key(path: &Path) -> Result<protocol::Key, String> {
+    load_key_bytes(path).map(protocol::Key::new)
+}
+
+/// [`load_key`]'s bytes, for what else a key keys (the astronaut panel's token).
+pub fn load_key_bytes(path: &Path) -> Result<[u8; 32], String> {
     let shown = path.display();
     let meta = std::fs::metadata(path).map_err(|e| format!("cannot read key file {shown}: {e}"))?;
     check_mode(&meta).map_err(|m| format!("key file {shown} {m}"))?;
@@ -34,11 +39,11 @@ fn check_mode(_meta: &std::fs::Metadata) -> Result<(), String> {
 }
 
 /// The key in `bytes`: exactly 32 raw bytes, or 64 hex digits.
-pub fn parse_key(bytes: &[u8]) -> Option<protocol::Key> {
+pub fn parse_key(bytes: &[u8]) -> Option<[u8; 32]> {
     let mut key = [0u8; 32];
     if bytes.len() == 32 {
         key.copy_from_slice(bytes);
-        return Some(protocol::Key::new(key));
+        return Some(key);
     }
     let text = std::str::from_utf8(bytes).ok()?.trim();
     if text.len() != 64 {
@@ -47,5 +52,5 @@ pub fn parse_key(bytes: &[u8]) -> Option<protocol::Key> {
     for (i, k) in key.iter_mut().enumerate() {
         *k = u8::from_str_radix(text.get(2 * i..2 * i + 2)?, 16).ok()?;
     }
-    Some(protocol::Key::new(key))
+    Some(key)
 }

@@ -20,7 +20,7 @@ use serde::Deserialize;
 use crate::planner::builtin;
 use crate::planner::scenario::Scenario;
 
-pub use keys::load_key;
+pub use keys::{load_key, load_key_bytes};
 pub use sim::{SimConfig, SimEvent, SimEventKind};
 
 /// Why a mission file cannot be used.
@@ -255,7 +255,7 @@ pub struct Mission {
     pub scenario: Scenario,
     /// Address of the agents' TCP listener.
     pub listen: SocketAddr,
-    /// Address the web UI will serve on (the UI itself is not part of this crate yet).
+    /// Address the web UI serves on unless `--ui` says otherwise.
     pub ui: Option<SocketAddr>,
     /// Mission log file (MCAP); `None` disables the log.
     pub log: Option<PathBuf>,
