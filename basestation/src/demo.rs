@@ -9,7 +9,7 @@ use std::time::Duration;
 use tokio::net::TcpListener;
 use tokio::sync::broadcast;
 
-use crate::executive::{ExecEvent, MissionSummary, TimedEvent, run_mission};
+use crate::executive::{ExecEvent, MissionSummary, Observers, TimedEvent, run_mission};
 use crate::mission::{Mission, SimEvent, SimEventKind};
 use crate::mission_log::MissionLog;
 use crate::planner::builtin;
@@ -112,9 +112,23 @@ pub fn demo_mission(opts: &DemoOptions, scenario: Scenario) -> Mission {
 /// Runs the demo; progress goes to `out` line by line.
 pub async fn run_demo(
     opts: &DemoOptions,
-    mut out: impl FnMut(&str),
+    out: impl FnMut(&str),
 ) -> Result<MissionSummary, DemoError> {
     let mission = demo_mission(opts, load_scenario(&opts.scenario)?);
+    run_demo_mission(opts, &mission, |_| {}, out).await
+}
+
+/// [`run_demo`] of a mission the caller prepared from [`demo_mission`] (the web UI
+/// adds keys); `on_ready` receives the observers as soon as the mission is up.
+pub async fn run_demo_mission(
+    opts: &DemoOptions,
+    mission: &Mission,
+    on_ready: impl FnOnce(Observers),
+    mut out: impl FnMut(&str),
+) -> Result<MissionSummary, DemoError> {
+    let listener = TcpListener::bind(("127.0.0.1", 0))
+        .await
+        .map_err(DemoError::Listen)?;
     out(&format!(
         "demo: scenario {} ({} agents, {} tasks), speed-up {}x, seed {}",
         mission.scenario.name,
@@ -123,7 +137,8 @@ pub async fn run_demo(
         opts.speedup,
         opts.seed
     ));
-    run_with_sim_agents(&mission, opts.log.as_deref(), opts.wall_limit, |e| {
+    let log = opts.log.as_deref();
+    run_with_sim_agents_observed(listener, mission, log, opts.wall_limit, on_ready, |e| {
         if opts.verbose
             || !matches!(
                 e.event,
@@ -156,6 +171,19 @@ pub async fn run_with_sim_agents_on(
     mission: &Mission,
     log_path: Option<&std::path::Path>,
     wall_limit: Duration,
+    on_event: impl FnMut(&TimedEvent),
+) -> Result<MissionSummary, DemoError> {
+    run_with_sim_agents_observed(listener, mission, log_path, wall_limit, |_| {}, on_event).await
+}
+
+/// [`run_with_sim_agents_on`], handing the mission's observers to `on_ready` as
+/// soon as the mission is up (the web UI serves them).
+pub async fn run_with_sim_agents_observed(
+    listener: TcpListener,
+    mission: &Mission,
+    log_path: Option<&std::path::Path>,
+    wall_limit: Duration,
+    on_ready: impl FnOnce(Observers),
     mut on_event: impl FnMut(&TimedEvent),
 ) -> Result<MissionSummary, DemoError> {
     let addr = listener.local_addr().map_err(DemoError::Listen)?;
@@ -185,6 +213,7 @@ pub async fn run_with_sim_agents_on(
         std::future::pending(),
         |obs| {
             let mut rx = obs.events.subscribe();
+            on_ready(obs);
             tokio::spawn(async move {
                 loop {
                     let e = match rx.recv().await {

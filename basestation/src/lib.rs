@@ -14,6 +14,7 @@
 //! - [`mission_log`]: the running mission's MCAP log and its read-back summary.
 //! - [`sim_agent`]: simulated rovers and astronauts that speak the real protocol.
 //! - [`demo`]: a whole mission with simulated agents on this machine.
+//! - [`ui`]: the web UI: the live mission view and the astronaut's panel.
 //! - `cli` (in the `basestation` binary, not this library): the command line, one file
 //!   per command group, turning arguments into calls of the modules above.
 //!
@@ -27,6 +28,7 @@ pub mod mission;
 pub mod mission_log;
 pub mod planner;
 pub mod sim_agent;
+pub mod ui;
 
 pub use planner::plan::{Action, Plan, Score, Unassigned};
 pub use planner::scenario::{Scenario, ScenarioError};

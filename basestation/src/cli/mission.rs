@@ -19,9 +19,10 @@ pub(super) struct DemoArgs {
     /// Seed of the simulated agents and the planner.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Mission clock speed-up of every simulated agent.
-    #[arg(long, default_value_t = 10.0)]
-    speedup: f64,
+    /// Mission clock speed-up of every simulated agent [default: 1 with the web UI,
+    /// else 10].
+    #[arg(long)]
+    speedup: Option<f64>,
     /// Mission time of the astronaut's emergency, s (negative: none).
     #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
     emergency_at: f64,
@@ -31,6 +32,8 @@ pub(super) struct DemoArgs {
     /// Print only the summary, its last line one JSON object.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    ui: basestation::ui::UiArgs,
 }
 
 /// A multi-threaded runtime with timers and I/O.
@@ -52,10 +55,11 @@ fn init_tracing() {
 }
 
 /// `run --mission FILE`: serves the mission until it ends or Ctrl-C.
-pub(super) fn run_mission(path: &Path) -> anyhow::Result<()> {
+pub(super) fn run_mission(path: &Path, ui: &basestation::ui::UiArgs) -> anyhow::Result<()> {
     init_tracing();
     let mission = Mission::load(path)?;
     runtime()?.block_on(async {
+        let ui = super::web_ui::RunUi::bind(&mission, ui).await?;
         let listener = tokio::net::TcpListener::bind(mission.listen)
             .await
             .with_context(|| format!("cannot listen for agents on {}", mission.listen))?;
@@ -67,10 +71,17 @@ pub(super) fn run_mission(path: &Path) -> anyhow::Result<()> {
             None => (MissionLog::disabled(), None),
         };
         tracing::info!("listening for agents on {}", mission.listen);
-        let shutdown = async {
+        let interrupted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = std::sync::Arc::clone(&interrupted);
+        let shutdown = async move {
             let _ = tokio::signal::ctrl_c().await;
+            flag.store(true, std::sync::atomic::Ordering::SeqCst);
         };
+        let ui_addr = ui.as_ref().map(super::web_ui::RunUi::addr);
         let summary = executive::run_mission(&mission, listener, log, shutdown, |obs| {
+            if let Some(ui) = ui {
+                ui.serve(obs.clone());
+            }
             let mut rx = obs.events.subscribe();
             tokio::spawn(async move {
                 loop {
@@ -91,6 +102,11 @@ pub(super) fn run_mission(path: &Path) -> anyhow::Result<()> {
         }
         if let Some(w) = writer {
             w.finish()?;
+        }
+        if let Some(addr) =
+            ui_addr.filter(|_| !interrupted.load(std::sync::atomic::Ordering::SeqCst))
+        {
+            super::web_ui::hold(addr).await;
         }
         Ok(())
     })
@@ -117,29 +133,49 @@ pub(super) fn sim_agent(
 
 /// `demo`: a whole mission with simulated agents, then its summary.
 pub(super) fn demo(args: &DemoArgs) -> anyhow::Result<()> {
+    // The web UI is on unless --json or --ui off; --json keeps it only when asked for.
+    let ui = args.ui.resolve(None, !args.json);
+    let watched = ui.is_some() && !args.json;
     let opts = demo::DemoOptions {
         scenario: args.scenario.clone(),
         seed: args.seed,
-        speedup: args.speedup,
+        // A person watching sees the mission at its own pace.
+        speedup: args.speedup.unwrap_or(if watched { 1.0 } else { 10.0 }),
         emergency_at_s: (args.emergency_at >= 0.0).then_some(args.emergency_at),
         log: args.log.clone(),
         verbose: !args.json,
-        wall_limit: Duration::from_secs(300),
+        wall_limit: if watched {
+            Duration::from_secs(6 * 3600)
+        } else {
+            Duration::from_secs(300)
+        },
     };
     if !(opts.speedup.is_finite() && opts.speedup >= 0.1 && opts.speedup <= 1000.0) {
         bail!("--speedup must be between 0.1 and 1000");
     }
     let json = args.json;
-    let summary = runtime()?.block_on(demo::run_demo(&opts, |line| {
+    let out = |line: &str| {
         if !json {
             println!("{line}");
         }
-    }))?;
+    };
+    let rt = runtime()?;
+    let (summary, served) = match ui {
+        None => (rt.block_on(demo::run_demo(&opts, out))?, None),
+        Some(addr) => {
+            let (summary, bound) = rt.block_on(super::web_ui::demo(&opts, addr, json, out))?;
+            (summary, Some(bound))
+        }
+    };
     for line in demo::summary_lines(&summary) {
         println!("{line}");
     }
     if json {
         println!("{}", demo::summary_json(&summary));
+    }
+    if let Some(addr) = served.filter(|_| watched) {
+        // The UI keeps showing the final state until the person is done with it.
+        rt.block_on(super::web_ui::hold(addr));
     }
     Ok(())
 }

@@ -4,6 +4,7 @@
 //! - [`scenario`]: `scenario list|show|random`.
 //! - [`mission`]: `run`, `sim-agent` and `demo`, the commands that start a runtime.
 //! - [`log`]: `log summary`.
+//! - [`web_ui`]: the `--ui` side of `run` and `demo`.
 //!
 //! This is the binary's edge: errors are `anyhow` here, typed in the library.
 
@@ -11,6 +12,7 @@ mod log;
 mod mission;
 mod plan;
 mod scenario;
+mod web_ui;
 
 use std::path::PathBuf;
 
@@ -45,6 +47,8 @@ enum Command {
         /// Mission file (see basestation/examples/mission.toml).
         #[arg(long)]
         mission: PathBuf,
+        #[command(flatten)]
+        ui: basestation::ui::UiArgs,
     },
     /// Run one simulated agent of a mission as its own process.
     SimAgent {
@@ -71,7 +75,7 @@ pub fn run() -> anyhow::Result<()> {
         Command::Plan(args) => plan::plan(&args),
         Command::CheckPlan { scenario, plan } => plan::check_plan(&scenario, &plan),
         Command::Scenario(cmd) => scenario::scenario_command(cmd),
-        Command::Run { mission } => mission::run_mission(&mission),
+        Command::Run { mission, ui } => mission::run_mission(&mission, &ui),
         Command::SimAgent {
             mission,
             agent,

@@ -24,6 +24,9 @@ pub struct SimConfig {
     pub update_hz: f64,
     /// Probability that a simulated astronaut approves a result.
     pub approval_yes_probability: f64,
+    /// Mission seconds a simulated astronaut takes to answer an approval request
+    /// (the demo with its web UI waits longer, so a person can answer on the panel).
+    pub answer_delay_s: f64,
     /// Random emergencies per astronaut per mission hour.
     pub emergency_rate_per_hour: f64,
     /// Random tool-help requests per astronaut per mission hour.
@@ -46,6 +49,7 @@ impl Default for SimConfig {
             failure_probability: 0.0,
             update_hz: 30.0,
             approval_yes_probability: 1.0,
+            answer_delay_s: 1.0,
             emergency_rate_per_hour: 0.0,
             tool_help_rate_per_hour: 0.0,
             leave_rate_per_hour: 0.0,
@@ -110,6 +114,7 @@ impl SimConfig {
                 1.0,
             ),
             ("sim.update_hz", self.update_hz, 0.1, 1000.0),
+            ("sim.answer_delay_s", self.answer_delay_s, 0.0, 3600.0),
             (
                 "sim.emergency_rate_per_hour",
                 self.emergency_rate_per_hour,

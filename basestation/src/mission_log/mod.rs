@@ -4,13 +4,16 @@
 //! Topics: `/link/in/<agent>` and `/link/out/<agent>` (the messages, JSON),
 //! `/executive/event` (decisions and what the monitor saw), `/executive/plan` (each
 //! plan applied, in the planning spec's JSON), `/executive/summary` (the end of the
-//! mission). Messages are JSON without a schema, which MCAP allows.
+//! mission). Messages are JSON without a schema, which MCAP allows. Beside them,
+//! [`foxglove`] writes the agents' poses, paths and the tasks with Foxglove's published
+//! JSON schemas, so Foxglove's 3D panel replays the mission as a map.
 //!
 //! Writing happens on its own thread behind a channel, so the executive never waits
 //! on the disk. The writer closes a chunk and flushes at least once a second, so a
 //! crash loses at most the last second; [`summary`] reads a file cut short by a crash
 //! up to its last whole chunk.
 
+pub mod foxglove;
 mod summary;
 
 use std::collections::{BTreeMap, HashMap};
@@ -64,6 +67,17 @@ struct Record {
     topic: String,
     log_time_ns: u64,
     json: Vec<u8>,
+    schema: Option<&'static LogSchema>,
+}
+
+/// A JSON Schema the messages of a topic follow, stored once in the file (MCAP schema
+/// encoding `jsonschema`), so a reader knows the messages by name.
+#[derive(Debug)]
+pub struct LogSchema {
+    /// The schema's name, for example `foxglove.PosesInFrame`.
+    pub name: &'static str,
+    /// Builds the schema document.
+    pub build: fn() -> serde_json::Value,
 }
 
 /// A cheap, cloneable handle to the mission log; a disabled log drops everything.
@@ -145,15 +159,30 @@ impl MissionLog {
 
     /// Records `value` as JSON on `topic`, stamped now.
     pub fn record(&self, topic: impl Into<String>, value: &impl Serialize) {
+        self.send(topic.into(), None, value);
+    }
+
+    /// Records `value` on `topic` as a message of `schema`, stamped now.
+    pub fn record_with_schema(
+        &self,
+        topic: impl Into<String>,
+        schema: &'static LogSchema,
+        value: &impl Serialize,
+    ) {
+        self.send(topic.into(), Some(schema), value);
+    }
+
+    fn send(&self, topic: String, schema: Option<&'static LogSchema>, value: &impl Serialize) {
         let Some(tx) = &self.tx else { return };
         // Our own types always serialise; a failure would be a bug, not input.
         let Ok(json) = serde_json::to_vec(value) else {
             return;
         };
         let _ = tx.send(Record {
-            topic: topic.into(),
+            topic,
             log_time_ns: now_ns(),
             json,
+            schema,
         });
     }
 
@@ -208,8 +237,16 @@ fn write_loop(
                 let id = match channels.get(&rec.topic) {
                     Some(id) => *id,
                     None => {
+                        // The writer stores each distinct schema once.
+                        let schema_id = match rec.schema {
+                            Some(s) => {
+                                let doc = serde_json::to_vec(&(s.build)()).unwrap_or_default();
+                                writer.add_schema(s.name, "jsonschema", &doc).map_err(err)?
+                            }
+                            None => 0,
+                        };
                         let id = writer
-                            .add_channel(0, &rec.topic, "json", &BTreeMap::new())
+                            .add_channel(schema_id, &rec.topic, "json", &BTreeMap::new())
                             .map_err(err)?;
                         channels.insert(rec.topic.clone(), id);
                         id

@@ -7,6 +7,7 @@
 //! steps it at the update rate and reconnects when the link drops.
 
 mod model;
+mod picture;
 
 use std::time::{Duration, Instant};
 

@@ -12,11 +12,6 @@ use rand_distr::{Distribution, Normal};
 use crate::mission::{SimConfig, SimEvent, SimEventKind};
 use crate::planner::scenario::{AgentKind, AgentSpec, TaskSpec};
 
-/// Image bytes a simulated rover sends for an approval task.
-const IMAGE_BYTES: usize = 700;
-/// Mission seconds a simulated astronaut takes to answer an approval request.
-const ANSWER_DELAY_S: f64 = 1.0;
-
 #[derive(Debug, Clone, PartialEq)]
 enum Motion {
     Idle,
@@ -158,9 +153,9 @@ impl SimAgent {
             }
             ToAgent::Execute { task, .. } if !frozen => self.start_task(*task),
             ToAgent::Stop => self.motion = Motion::Idle,
-            ToAgent::ApprovalRequest { task, .. } => {
-                self.answers.push((self.t_s + ANSWER_DELAY_S, *task))
-            }
+            ToAgent::ApprovalRequest { task, .. } => self
+                .answers
+                .push((self.t_s + self.cfg.answer_delay_s, *task)),
             _ => {}
         }
     }
@@ -255,7 +250,7 @@ impl SimAgent {
         if !fails && spec.approval && self.spec.kind == AgentKind::Rover {
             self.images_sent += 1;
             let image = self.images_sent;
-            let bytes: Vec<u8> = (0..IMAGE_BYTES).map(|i| (i as u32 ^ task) as u8).collect();
+            let bytes = super::picture::picture(task);
             if let Ok(chunks) = protocol::image::split(image, &bytes) {
                 out.extend(chunks.map(ToExecutive::Image));
             }
