@@ -145,6 +145,11 @@ fn parse_hex_token(text: &str) -> Option<[u8; TOKEN_BYTES]> {
     Some(out)
 }
 
+/// At most the first 32 characters of a name from outside, for an error message.
+fn shown(name: &str) -> String {
+    name.chars().take(32).collect()
+}
+
 /// Compares without stopping at the first difference, so timing says nothing.
 fn same(a: &[u8; TOKEN_BYTES], b: &[u8; TOKEN_BYTES]) -> bool {
     a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
@@ -189,7 +194,7 @@ impl PanelAuth {
     /// Checks that `token` (the `Authorization: Bearer` value) may speak for `name`.
     pub fn check(&self, name: &str, token: Option<&str>) -> Result<(), PanelError> {
         let expected = match self.astronauts.get(name) {
-            None => return Err(PanelError::UnknownAstronaut(name.into())),
+            None => return Err(PanelError::UnknownAstronaut(shown(name))),
             Some(None) => return Ok(()),
             Some(Some(t)) => t,
         };
@@ -256,7 +261,7 @@ pub fn apply(
             .tasks
             .iter()
             .position(|t| t.id == id)
-            .ok_or_else(|| PanelError::UnknownTask(id.into()))
+            .ok_or_else(|| PanelError::UnknownTask(shown(id)))
     };
     let exec = PanelError::Executive;
     match cmd {
@@ -273,9 +278,7 @@ pub fn apply(
                 .find(|t| *t == competence)
                 .and_then(|t| protocol::name(t))
                 .ok_or_else(|| {
-                    // Quoted back only when short: the body limit bounds it anyway.
-                    let shown: String = competence.chars().take(32).collect();
-                    PanelError::UnknownCompetence(shown, tools.join(", "))
+                    PanelError::UnknownCompetence(shown(competence), tools.join(", "))
                 })?;
             interfaces
                 .set_flags(astronaut, |f| f.help = Some(HelpType::Competence(name)))

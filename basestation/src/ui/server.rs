@@ -260,6 +260,23 @@ async fn command(
     if let Err(e) = s.auth.check(&name, bearer(&headers)) {
         return refused(&e);
     }
+    // Only a JSON body: a page elsewhere cannot send one without the browser asking
+    // first (CORS), which this server never grants.
+    let json = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| {
+            v.split(';')
+                .next()
+                .is_some_and(|t| t.trim().eq_ignore_ascii_case("application/json"))
+        });
+    if !json {
+        return json_error(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "content_type",
+            "a command is sent as Content-Type: application/json",
+        );
+    }
     let body = match body {
         Ok(b) => b,
         Err(r) => return json_error(r.status(), "body", r.body_text()),

@@ -137,6 +137,17 @@ async fn a_command_without_the_astronauts_token_is_refused_and_reaches_nobody() 
     )
     .await;
     assert_eq!(status, 404, "a rover has no panel");
+    // A form post from a page elsewhere is not JSON, and is refused.
+    let auth = format!("Bearer {token}");
+    let (status, _) = http(
+        demo.addr,
+        "POST",
+        "/api/astronaut/astronaut0/command",
+        &[("Content-Type", "text/plain"), ("Authorization", &auth)],
+        help.as_bytes(),
+    )
+    .await;
+    assert_eq!(status, 415);
     // The right token gets the same call through to the executive, as a radio would.
     let (status, v) = command(&demo, Some(&token), help).await;
     assert_eq!(status, 200, "{v}");
@@ -227,4 +238,59 @@ async fn malformed_websocket_input_is_dropped_and_the_stream_goes_on() {
     })
     .await;
     assert!(ended.is_ok(), "the stream ended with the server");
+}
+
+fn astronaut(s: &serde_json::Value) -> &serde_json::Value {
+    &s["agents"][0]
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn done_leave_and_rejoin_from_the_panel_reach_the_executive() {
+    // At 1x, so the simulated astronaut's own report of its task is seconds away.
+    let demo = Demo::start(1.0).await;
+    let token = demo.token();
+    demo.wait_for(20, "the astronaut's task under way", |s| {
+        astronaut(s)["current"]["kind"] == "task"
+    })
+    .await;
+    let s = demo.snapshot().await;
+    let task = astronaut(&s)["current"]["task_id"]
+        .as_str()
+        .expect("a task id")
+        .to_string();
+    let (status, v) = command(
+        &demo,
+        Some(&token),
+        &format!(r#"{{"command":"done","task":"{task}"}}"#),
+    )
+    .await;
+    assert_eq!(status, 200, "{v}");
+    demo.wait_for(2, "the astronaut's report", |s| {
+        s["tasks"].as_array().is_some_and(|ts| {
+            ts.iter().any(|t| {
+                t["id"] == task.as_str()
+                    && (t["status"] == "done"
+                        || t["reported"]
+                            .as_array()
+                            .is_some_and(|r| r.iter().any(|m| m == "astronaut0")))
+            })
+        })
+    })
+    .await;
+    let (status, v) = command(&demo, Some(&token), r#"{"command":"leave"}"#).await;
+    assert_eq!(status, 200, "{v}");
+    demo.wait_for(3, "the astronaut out of the plan", |s| {
+        astronaut(s)["left"] == true && astronaut(s)["state"] == "left"
+    })
+    .await;
+    let (status, v) = command(&demo, Some(&token), r#"{"command":"rejoin"}"#).await;
+    assert_eq!(status, 200, "{v}");
+    demo.wait_for(3, "the astronaut back in the plan", |s| {
+        astronaut(s)["left"] == false
+            && s["events"].as_array().is_some_and(|e| {
+                e.iter()
+                    .any(|e| e["kind"] == "astronaut_rejoined" && e["astronaut"] == "astronaut0")
+            })
+    })
+    .await;
 }
