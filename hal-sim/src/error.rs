@@ -59,6 +59,35 @@ pub enum SimError {
         /// What the OS said.
         source: std::io::Error,
     },
+    /// A socket in the device directory would not fit a Unix socket address.
+    #[error(
+        "device directory {} is too long: {} would be {bytes} bytes and a Unix socket path may have at most 107 (108 bytes with its NUL) - choose a shorter --dir",
+        dir.display(),
+        socket.display()
+    )]
+    DirTooLong {
+        /// The directory.
+        dir: PathBuf,
+        /// The longest socket path in it.
+        socket: PathBuf,
+        /// Its length, bytes.
+        bytes: usize,
+    },
+    /// Another simulator holds the device directory.
+    #[error(
+        "device directory {} is in use by another hal-sim ({}; it holds {}) - stop it or choose another --dir",
+        dir.display(),
+        pid.map_or_else(|| "pid unknown".to_string(), |p| format!("pid {p}")),
+        lock.display()
+    )]
+    DirInUse {
+        /// The directory.
+        dir: PathBuf,
+        /// Its lock file.
+        lock: PathBuf,
+        /// The pid written in the lock file, if it could be read.
+        pid: Option<u32>,
+    },
     /// A pseudo-terminal could not be created or configured.
     #[error("cannot create the pseudo-terminal for {device}: {source}")]
     Pty {

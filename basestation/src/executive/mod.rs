@@ -7,6 +7,7 @@
 //!   requests, lateness, the re-plan scenario.
 //! - [`runner`]: the tokio tasks around it ([`run_mission`]).
 //! - [`approval`]: results an astronaut must accept.
+//! - [`outgoing`]: every message to an agent, finite by construction.
 //! - [`event`] and [`snapshot`]: what the log, the terminal and the UI see.
 //! - [`interface`]: astronaut interfaces beside the links (the web panel).
 
@@ -18,6 +19,7 @@ pub mod energy;
 pub mod event;
 pub mod interface;
 pub mod lateness;
+pub mod outgoing;
 pub mod runner;
 pub mod shift;
 pub mod snapshot;

@@ -100,7 +100,7 @@ pub enum UiError {
     },
     /// An astronaut's key file cannot be read for its panel token.
     #[error("astronaut panel token: {0}")]
-    Key(String),
+    Key(#[from] crate::mission::KeyFileError),
 }
 
 /// The lines that tell a person where the UI is: the mission view, then each
@@ -140,7 +140,7 @@ pub fn astronaut_keys(mission: &Mission) -> Result<Vec<(String, [u8; 32])>, UiEr
         .filter(|a| a.kind == AgentKind::Astronaut)
     {
         if let Some(file) = mission.agent(&a.id).and_then(|l| l.key_file.as_ref()) {
-            let k = crate::mission::load_key_bytes(file).map_err(UiError::Key)?;
+            let k = crate::mission::load_key_bytes(file)?;
             keys.push((a.id.clone(), k));
         }
     }
