@@ -6,6 +6,10 @@
 //!   threads, ports or clock.
 //! - [`runtime`]: what runs them on a rover: the clock, the hardware traits and
 //!   their adapters to the drivers, the shared state, the loops and the failsafe.
+//! - [`perception`]: obstacle detection from the cameras, projection of image cells
+//!   onto the ground and the grid map (thesis 6.1-6.2).
+//! - [`path`]: A* over window waypoints with Hermite-curve checks and a speed
+//!   schedule (thesis 6.3).
 //! - [`config`]: the rover's config file, checked at load.
 //! - [`app`]: the `rover-fw` commands.
 
@@ -13,4 +17,6 @@ pub mod app;
 pub mod config;
 pub mod drivers;
 pub mod nav;
+pub mod path;
+pub mod perception;
 pub mod runtime;
