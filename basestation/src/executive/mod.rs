@@ -9,6 +9,7 @@
 //! - [`approval`]: results an astronaut must accept.
 //! - [`outgoing`]: every message to an agent, finite by construction.
 //! - [`event`] and [`snapshot`]: what the log, the terminal and the UI see.
+//! - [`interface`]: astronaut interfaces beside the links (the web panel).
 
 pub mod approval;
 pub mod contingency;
@@ -16,6 +17,7 @@ pub mod core;
 pub mod dispatch;
 pub mod energy;
 pub mod event;
+pub mod interface;
 pub mod lateness;
 pub mod outgoing;
 pub mod runner;
@@ -26,6 +28,7 @@ pub mod state;
 pub use self::core::{Effect, ExecConfig, Executive, Input, PlanRequest};
 pub use approval::Approval;
 pub use event::{ExecEvent, MissionSummary, ReplanReason, TimedEvent};
+pub use interface::{InterfaceError, InterfaceFlags, Interfaces};
 pub use runner::{Observers, RunError, run_mission};
 pub use snapshot::Snapshot;
 

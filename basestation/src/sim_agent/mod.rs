@@ -10,6 +10,7 @@
 //! again, as a rover on a radio does (`spec/protocol.md`, "Sessions").
 
 mod model;
+mod picture;
 
 use std::time::{Duration, Instant};
 
