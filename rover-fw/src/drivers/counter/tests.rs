@@ -99,39 +99,26 @@ fn the_sign_of_motion_comes_from_the_commanded_direction() {
     assert_eq!(travel.counts[Wheel::RearRight.index()], 160);
 }
 
-/// A quadrature board: signed counts, direction from the encoder itself.
-struct QuadratureFake {
-    counts: [i64; WHEELS],
-}
-
-impl WheelCounter for QuadratureFake {
-    type Error = core::convert::Infallible;
-
-    fn sample(&mut self) -> Result<WheelTravel, Self::Error> {
-        Ok(WheelTravel {
-            metres: self.counts.map(|c| c as f64 * MM_PER_COUNT),
-            counts: self.counts,
-        })
-    }
-}
-
-/// Odometry code written against the trait only.
+/// Odometry code written against the trait only: the middle wheels' travel
+/// difference, which turning in place makes large.
 fn left_minus_right<W: WheelCounter>(w: &mut W) -> Result<f64, W::Error> {
     let t = w.sample()?;
     Ok(t.metres[Wheel::MiddleLeft.index()] - t.metres[Wheel::MiddleRight.index()])
 }
 
 #[test]
-fn a_quadrature_counter_fits_behind_the_same_interface() {
-    let mut quad = QuadratureFake {
-        counts: [0, -100, 0, 0, 100, 0],
-    };
-    quad.set_direction(Wheel::MiddleLeft, Direction::Forward);
-    let turn = left_minus_right(&mut quad).unwrap();
-    assert!((turn + 200.0 * MM_PER_COUNT).abs() < 1e-12);
+fn code_written_against_the_counter_trait_reads_the_drivers_signed_scaled_travel() {
     let mut encoders = wheels();
     queue_sample(&mut encoders.board_mut().io, [0, 100, 0, 0, 100, 0]);
     assert_eq!(left_minus_right(&mut encoders), Ok(0.0));
+    // Turning in place to the right: the left side forward, the right side
+    // backward, both counting up on their single-channel encoders.
+    WheelCounter::set_direction(&mut encoders, Wheel::MiddleRight, Direction::Reverse);
+    queue_sample(&mut encoders.board_mut().io, [0, 160, 0, 0, 140, 0]);
+    let turn = left_minus_right(&mut encoders).unwrap();
+    // Left: 100 + 60 counts; right: 100 - 40 counts.
+    let expected = (160.0 - 60.0) * MM_PER_COUNT;
+    assert!((turn - expected).abs() < 1e-12, "{turn} vs {expected}");
 }
 
 #[test]

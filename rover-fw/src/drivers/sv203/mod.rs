@@ -545,4 +545,6 @@ fn push_all<E>(line: &mut Line, commands: &[Command]) -> Result<(), Sv203Error<E
 }
 
 #[cfg(test)]
+mod mapping_tests;
+#[cfg(test)]
 mod tests;
