@@ -6,8 +6,8 @@
 use std::time::Duration;
 
 use basestation::executive::{ExecEvent, TimedEvent, run_mission};
-use basestation::link::Connection;
-use basestation::mission::{FramingKind, Mission};
+use basestation::link::{Connection, link_core};
+use basestation::mission::Mission;
 use basestation::mission_log::MissionLog;
 use basestation::planner::scenario::AgentSpec;
 use basestation::sim_agent;
@@ -27,7 +27,7 @@ fn a_text_framed_astronaut_that_never_moves_keeps_its_link_and_is_planned_around
         .iter_mut()
         .find(|a| a.id == STILL)
         .expect("the astronaut")
-        .framing = FramingKind::Text;
+        .framing = Framing::Text;
     let (events, links) = run_with_still_astronaut(&m);
 
     let walks = having(&events, |e| {
@@ -155,7 +155,7 @@ async fn stand_still(
         };
         links += 1;
         let mut conn: Connection<TcpStream, ToExecutive, ToAgent> =
-            Connection::new(stream, me.clone(), Framing::Text, None, None);
+            Connection::new(stream, link_core(me.clone(), Framing::Text, None));
         let hello = ToExecutive::Hello(Hello {
             name: me.clone(),
             kind: AgentKind::Astronaut,
@@ -165,6 +165,7 @@ async fn stand_still(
                 .filter_map(|c| protocol::name(c))
                 .collect(),
             protocol_version: protocol::PROTOCOL_VERSION,
+            nonce: None,
         });
         if conn.write_message(&hello).await.is_err() {
             continue;
