@@ -7,7 +7,7 @@ use super::core::Executive;
 use super::event::{ExecEvent, ReplanReason};
 use super::lateness::{Lateness, judge};
 use super::state::{LinkState, Step, StepKind, TaskStatus, distance};
-use crate::planner::scenario::{HelpRequest, Scenario};
+use crate::planner::scenario::{HelpRequest, Scenario, is_competence_name};
 
 impl Executive {
     /// A new help request. An emergency redirects the nearest life-support agent at
@@ -19,6 +19,12 @@ impl Executive {
             HelpType::Emergency => "emergency".to_string(),
             HelpType::Competence(c) => c.to_string(),
         };
+        if let HelpType::Competence(c) = &help
+            && let Some(reason) = self.tool_refusal(i, c)
+        {
+            self.refuse_help(i, label, reason);
+            return;
+        }
         self.event(ExecEvent::HelpRequested {
             astronaut: id.clone(),
             help: label,
@@ -60,6 +66,37 @@ impl Executive {
             });
         }
         self.request_plan(ReplanReason::Emergency);
+    }
+
+    /// Why astronaut `i`'s request for `competence` cannot be served at all, if it
+    /// cannot: the name is no competence name, or no other agent of the team holds it.
+    /// (A holder that is lost or busy may come back; the planner judges that.)
+    fn tool_refusal(&self, i: usize, competence: &str) -> Option<String> {
+        if !is_competence_name(competence) {
+            return Some(format!(
+                "\"{competence}\" is not a competence name (upper-case A-Z 0-9 _): no agent can bring it"
+            ));
+        }
+        let held = (self.agents.iter().enumerate())
+            .any(|(j, a)| j != i && a.spec.competences.iter().any(|c| c == competence));
+        (!held).then(|| format!("no other agent of the team holds {competence}"))
+    }
+
+    /// Refuses astronaut `i`'s request `help` for `reason`: logged, shown on its
+    /// interface (the snapshot), and answered with its schedule, which brings no
+    /// helper. A request it made before is withdrawn, as the new one replaces it.
+    fn refuse_help(&mut self, i: usize, help: String, reason: String) {
+        let id = self.agents[i].spec.id.clone();
+        self.event(ExecEvent::HelpRefused {
+            astronaut: id,
+            help,
+            reason: reason.clone(),
+        });
+        self.agents[i].help_refused = Some(reason);
+        self.cancel_help(i);
+        if self.agents[i].link == LinkState::Connected {
+            self.send_schedule(i);
+        }
     }
 
     /// The life-support agent that reaches astronaut `i` first.
@@ -274,12 +311,16 @@ impl Executive {
             .filter(|a| !a.holding && !a.left && !s.state.disabled.contains(&a.spec.id))
             .filter_map(|a| {
                 let (help, _) = a.help_open.as_ref()?;
+                let kind = match help {
+                    HelpType::Emergency => HelpRequest::EMERGENCY.to_string(),
+                    // Refused when asked; kept out here too, so no request can ever
+                    // make the scenario unplannable.
+                    HelpType::Competence(c) if !is_competence_name(c) => return None,
+                    HelpType::Competence(c) => c.to_string(),
+                };
                 Some(HelpRequest {
                     astronaut: a.spec.id.clone(),
-                    kind: match help {
-                        HelpType::Emergency => HelpRequest::EMERGENCY.to_string(),
-                        HelpType::Competence(c) => c.to_string(),
-                    },
+                    kind,
                 })
             })
             .collect();

@@ -433,18 +433,23 @@ impl Executive {
             return;
         }
         self.agents[i].last_help = help.clone();
+        self.agents[i].help_refused = None;
         match help {
             Some(h) => self.on_help(i, h, at_s),
-            None => {
-                if self.agents[i].help_open.take().is_some() {
-                    let id = self.agents[i].spec.id.clone();
-                    self.event(ExecEvent::HelpCancelled {
-                        astronaut: id.clone(),
-                    });
-                    self.release_helpers_of(&id);
-                    self.request_plan(ReplanReason::HelpCancelled);
-                }
-            }
+            None => self.cancel_help(i),
+        }
+    }
+
+    /// The astronaut `i` no longer asks for what it asked: whoever was coming stops,
+    /// and the team is re-planned.
+    pub(super) fn cancel_help(&mut self, i: usize) {
+        if self.agents[i].help_open.take().is_some() {
+            let id = self.agents[i].spec.id.clone();
+            self.event(ExecEvent::HelpCancelled {
+                astronaut: id.clone(),
+            });
+            self.release_helpers_of(&id);
+            self.request_plan(ReplanReason::HelpCancelled);
         }
     }
 

@@ -183,6 +183,16 @@ pub enum ExecEvent {
         /// `emergency` or the competence.
         help: String,
     },
+    /// A tool-help request was refused: its competence is no competence name, or no
+    /// other agent of the team holds it. The astronaut carries on with its plan.
+    HelpRefused {
+        /// Astronaut id.
+        astronaut: String,
+        /// The competence asked for, as received.
+        help: String,
+        /// Why, as the astronaut's interface shows it.
+        reason: String,
+    },
     /// A helper was sent to an astronaut.
     HelperSent {
         /// The helper.

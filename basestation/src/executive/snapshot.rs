@@ -32,6 +32,8 @@ pub struct AgentView {
     pub delay_s: f64,
     /// Open help request, if any: `emergency` or the competence asked for.
     pub help: Option<String>,
+    /// Why the astronaut's tool request was refused, while it stands.
+    pub help_refused: Option<String>,
     /// Left the plan.
     pub left: bool,
     /// Out of the plan with a rescuer.
@@ -100,6 +102,7 @@ impl Executive {
                         protocol::HelpType::Emergency => "emergency".to_string(),
                         protocol::HelpType::Competence(c) => c.to_string(),
                     }),
+                    help_refused: a.help_refused.clone(),
                     left: a.left,
                     holding: a.holding,
                 }

@@ -93,6 +93,8 @@ pub struct AgentState {
     pub last_help: Option<HelpType>,
     /// An open help request and when it was made (mission s).
     pub help_open: Option<(HelpType, f64)>,
+    /// Why the astronaut's current tool request was refused, while it stands.
+    pub help_refused: Option<String>,
     /// The astronaut left the plan.
     pub left: bool,
     /// Out of the plan for good: a rescued astronaut, or its rescuer staying with it.
@@ -132,6 +134,7 @@ impl AgentState {
             reported: false,
             last_help: None,
             help_open: None,
+            help_refused: None,
             left: false,
             holding: false,
             current: None,

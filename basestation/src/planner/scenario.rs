@@ -483,12 +483,16 @@ fn check_point(p: [f64; 2], entry: &str, bad: &mut impl FnMut(String, &str)) {
     }
 }
 
-fn check_competence(name: &str, entry: &str, bad: &mut impl FnMut(String, &str)) {
-    let ok = !name.is_empty()
+/// Whether `name` is a competence name: non-empty, `A-Z 0-9 _` only.
+pub fn is_competence_name(name: &str) -> bool {
+    !name.is_empty()
         && name
             .chars()
-            .all(|c| c.is_ascii_uppercase() || c.is_ascii_digit() || c == '_');
-    if !ok {
+            .all(|c| c.is_ascii_uppercase() || c.is_ascii_digit() || c == '_')
+}
+
+fn check_competence(name: &str, entry: &str, bad: &mut impl FnMut(String, &str)) {
+    if !is_competence_name(name) {
         bad(
             entry.to_string(),
             &format!("competence \"{name}\" must be an upper-case name (A-Z 0-9 _)"),

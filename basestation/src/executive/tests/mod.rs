@@ -933,3 +933,4 @@ fn replan_after_tool_request(e: &mut Executive, t: f64, actions: Vec<Action>) ->
 
 mod panel_inputs;
 mod stalled;
+mod tool_requests;
