@@ -2,6 +2,9 @@
 //!
 //! `cargo bench -p protocol --bench codec`
 
+// criterion's macros generate the bench's public entry points without docs.
+#![allow(missing_docs)]
+
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
