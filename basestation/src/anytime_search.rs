@@ -13,6 +13,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Condvar, Mutex};
 use std::time::Instant;
 
+use crate::improve::{Improvement, Improver};
 use crate::model::{AgentSet, Model};
 use crate::planner::CancelToken;
 use crate::rng::SplitMix64;
@@ -26,6 +27,17 @@ const SYNC_EVERY: u64 = 256;
 /// With one worker: walk expansions between bursts of dives, and a burst's length.
 const WALK_SLICE: u64 = 4096;
 const DIVE_BURST: u64 = 1024;
+/// The clock is read every `CHECK_SIZE / (tasks x agents)` expansions (at most
+/// [`CHECK_EVERY`]): an expansion's cost grows with both.
+const CHECK_SIZE: u64 = 6400;
+/// With one worker: walk expansions between improvement bursts are
+/// `IMPROVE_SLICE_SIZE / (tasks x agents)` (at most [`WALK_SLICE`]), and a burst does
+/// `slice x tasks x agents / IMPROVE_WORK_RATIO` tasks' worth of forward passes, about
+/// as long as the slice of the walk before it.
+const IMPROVE_SLICE_SIZE: u64 = 96 * 1024;
+const IMPROVE_WORK_RATIO: u64 = 8;
+/// Mixed into the seed of the improver, so it does not mirror the dives' choices.
+const IMPROVER_SEED: u64 = 0x1A5C_0FFE_E5EE_D000;
 
 /// The best plan found so far.
 #[derive(Debug, Clone, Default)]
@@ -56,6 +68,10 @@ pub(crate) struct Shared<'a> {
     pub width_now: AtomicUsize,
     pub exhausted: AtomicBool,
     pub running: AtomicUsize,
+    /// When the planning call started.
+    pub started: Instant,
+    /// Every improvement of `best`, in order (see `Shared::offer`).
+    pub history: Mutex<Vec<Improvement>>,
 }
 
 fn better(value: f64, makespan: f64, than: Option<(f64, f64)>) -> bool {
@@ -82,12 +98,23 @@ pub(crate) struct Worker<'s, 'a> {
     max_width: usize,
     levels: Vec<Vec<Child>>,
     dive_children: Vec<Child>,
+    /// Expansions between clock checks: fewer on a large model, whose expansions are
+    /// slow, so the time limit holds whatever the team.
+    check_every: u64,
+    /// With one worker: the improvement phase, run in bursts between walk slices.
+    improver: Option<Improver<'a>>,
+    /// Expansion count of the next improvement burst, and the bursts' spacing and work.
+    improve_at: u64,
+    improve_slice: u64,
+    improve_work: u64,
 }
 
 impl<'s, 'a> Worker<'s, 'a> {
     /// A worker; `interleave` mixes dives into the walk (single-worker mode), and no
     /// dive branches wider than `max_width`.
     pub fn new(shared: &'s Shared<'a>, seed: u64, interleave: bool, max_width: usize) -> Self {
+        let size = (shared.model.tasks.len() * shared.model.agents.len()).max(1) as u64;
+        let improve_slice = (IMPROVE_SLICE_SIZE / size).clamp(1, WALK_SLICE);
         Worker {
             shared,
             rng: SplitMix64::new(seed),
@@ -101,6 +128,11 @@ impl<'s, 'a> Worker<'s, 'a> {
             max_width: max_width.max(1),
             levels: Vec::new(),
             dive_children: Vec::new(),
+            check_every: (CHECK_SIZE / size).clamp(1, CHECK_EVERY),
+            improver: interleave.then(|| Improver::new(shared, seed ^ IMPROVER_SEED)),
+            improve_at: improve_slice / 4,
+            improve_slice,
+            improve_work: improve_slice.saturating_mul(size) / IMPROVE_WORK_RATIO,
         }
     }
 
@@ -141,11 +173,14 @@ impl<'s, 'a> Worker<'s, 'a> {
     fn tick(&mut self) -> bool {
         self.expansions += 1;
         self.unflushed += 1;
-        if !self.expansions.is_multiple_of(CHECK_EVERY) {
+        if !self.expansions.is_multiple_of(self.check_every) {
             return false;
         }
         self.flush();
-        if self.expansions.is_multiple_of(SYNC_EVERY) {
+        if self
+            .expansions
+            .is_multiple_of(self.check_every * (SYNC_EVERY / CHECK_EVERY))
+        {
             self.sync_best();
         }
         let s = self.shared;
@@ -179,22 +214,7 @@ impl<'s, 'a> Worker<'s, 'a> {
             return;
         }
         self.best = Some((v, m));
-        let Ok(mut guard) = self.shared.best.lock() else {
-            return;
-        };
-        let shared_best = guard.as_ref().map(|b| (b.value, b.makespan));
-        if better(v, m, shared_best) {
-            let version = guard.as_ref().map_or(1, |b| b.version + 1);
-            *guard = Some(Incumbent {
-                value: v,
-                makespan: m,
-                root,
-                steps: state.step_list(),
-                version,
-            });
-            drop(guard);
-            self.shared.improved.notify_all();
-        }
+        self.shared.offer(v, m, root, || state.step_list());
     }
 
     /// True when no completion of `state` can beat the best plan so far.
@@ -253,6 +273,9 @@ impl<'s, 'a> Worker<'s, 'a> {
             {
                 return false;
             }
+            if self.expansions >= self.improve_at && self.improve_burst() {
+                return false;
+            }
         }
         true
     }
@@ -286,6 +309,18 @@ impl<'s, 'a> Worker<'s, 'a> {
             }
         }
         false
+    }
+
+    /// A burst of the improvement phase inside the walk (one worker only); true when
+    /// the search must stop.
+    fn improve_burst(&mut self) -> bool {
+        let Some(improver) = self.improver.as_mut() else {
+            return false;
+        };
+        // Work, not time, bounds the burst: the run stays reproducible.
+        let stop = improver.burst(self.shared, u64::MAX, self.improve_work);
+        self.improve_at = self.expansions + self.improve_slice;
+        stop
     }
 
     /// Dives look a little wider than the walk, within the budget's branching factor.

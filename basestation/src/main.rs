@@ -7,7 +7,7 @@ use anyhow::{Context, bail};
 use basestation::builtin::{self, GeneratorConfig};
 use basestation::model::Model;
 use basestation::plan::{Action, Plan};
-use basestation::{Branching, Budget, CancelToken, Planner, Scenario, validate};
+use basestation::{Branching, Budget, CancelToken, Improvement, Planner, Scenario, validate};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use tokio::sync::broadcast::error::RecvError;
@@ -170,15 +170,16 @@ fn plan(args: &PlanArgs) -> anyhow::Result<()> {
     };
     let progress = (args.time_limit_ms > 1000).then(|| progress_bar(args.time_limit_ms));
     let cancel = CancelToken::new();
-    let outcome = Planner::plan(&scenario, &budget, &cancel, |best| {
-        if let Some(bar) = &progress {
-            bar.set_position((best.elapsed_ms as u64).min(args.time_limit_ms));
-            bar.set_message(format!(
-                "best: {} tasks, makespan {:.1} s",
-                best.tasks_done, best.makespan_s
-            ));
-        }
-    })?;
+    let (outcome, improvements) =
+        Planner::plan_with_history(&scenario, &budget, &cancel, |best| {
+            if let Some(bar) = &progress {
+                bar.set_position((best.elapsed_ms as u64).min(args.time_limit_ms));
+                bar.set_message(format!(
+                    "best: {} tasks, makespan {:.1} s",
+                    best.tasks_done, best.makespan_s
+                ));
+            }
+        })?;
     if let Some(bar) = progress {
         bar.finish_and_clear();
     }
@@ -188,15 +189,28 @@ fn plan(args: &PlanArgs) -> anyhow::Result<()> {
     let plan = outcome.plan;
     if let Some(path) = &args.plot {
         let model = Model::new(&scenario)?;
-        basestation::plot::draw(&model, &plan, path)
+        basestation::plot_quality::draw_with_quality(&model, &plan, &improvements, path)
             .with_context(|| format!("cannot draw the plan to {}", path.display()))?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&plan)?);
+        let out = PlanJson {
+            plan: &plan,
+            improvements: &improvements,
+        };
+        println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
         print!("{}", readable(&plan));
     }
     Ok(())
+}
+
+/// The `plan --json` output: the spec's plan and, after it, every improvement of the
+/// best plan during the call.
+#[derive(serde::Serialize)]
+struct PlanJson<'a> {
+    #[serde(flatten)]
+    plan: &'a Plan,
+    improvements: &'a [Improvement],
 }
 
 fn progress_bar(limit_ms: u64) -> ProgressBar {
@@ -272,7 +286,7 @@ fn check_plan(scenario: &str, plan_path: &Path) -> anyhow::Result<()> {
     let scenario = load_scenario(scenario)?;
     let text = std::fs::read_to_string(plan_path)
         .with_context(|| format!("cannot read plan file {}", plan_path.display()))?;
-    let plan: Plan = serde_json::from_str(&text).with_context(|| {
+    let plan = parse_plan(&text).with_context(|| {
         format!(
             "{}: not a plan in the `plan --json` format",
             plan_path.display()
@@ -299,6 +313,16 @@ fn check_plan(scenario: &str, plan_path: &Path) -> anyhow::Result<()> {
             bail!("{}: {} broken rule(s)", plan_path.display(), errors.len())
         }
     }
+}
+
+/// A plan in the `plan --json` format; its `improvements` log, when present, must be
+/// well formed but is not part of what is checked.
+fn parse_plan(text: &str) -> anyhow::Result<Plan> {
+    let mut value: serde_json::Value = serde_json::from_str(text)?;
+    if let Some(log) = value.as_object_mut().and_then(|o| o.remove("improvements")) {
+        serde_json::from_value::<Vec<Improvement>>(log).context("bad `improvements` list")?;
+    }
+    Ok(serde_json::from_value(value)?)
 }
 
 fn scenario_command(cmd: ScenarioCommand) -> anyhow::Result<()> {

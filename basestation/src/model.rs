@@ -6,6 +6,7 @@
 
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
+use std::time::Instant;
 
 use crate::scenario::{AgentKind, Scenario};
 
@@ -173,6 +174,17 @@ pub enum ModelError {
 impl Model {
     /// Compiles a validated scenario.
     pub fn new(scenario: &Scenario) -> Result<Self, ModelError> {
+        Self::compile(scenario, None)
+    }
+
+    /// Compiles a validated scenario, enumerating coalitions only until `deadline`:
+    /// past it, a task keeps the coalitions found so far, or one greedy minimal cover
+    /// if none was, so a planning call keeps its time limit however large the team.
+    pub fn new_until(scenario: &Scenario, deadline: Instant) -> Result<Self, ModelError> {
+        Self::compile(scenario, Some(deadline))
+    }
+
+    fn compile(scenario: &Scenario, deadline: Option<Instant>) -> Result<Self, ModelError> {
         if scenario.agents.len() > MAX_AGENTS {
             return Err(ModelError::TooManyAgents);
         }
@@ -264,7 +276,7 @@ impl Model {
         let enabled: Vec<usize> = (0..agents.len()).filter(|&i| !agents[i].disabled).collect();
         for task in &mut tasks {
             let members = nearest_holders(task, &agents, &enabled, NEAREST_HOLDERS);
-            task.coalitions = minimal_coalitions(task.competences, &members);
+            task.coalitions = minimal_coalitions(task.competences, &members, deadline);
         }
         Ok(Model {
             name: scenario.name.clone(),
@@ -387,12 +399,17 @@ fn nearest_holders(
         .collect()
 }
 
-/// Every minimal covering set of `agents` for `required`, smallest first.
+/// Every minimal covering set of `agents` for `required`, smallest first; when
+/// `deadline` passes, the ones found so far (or one greedy cover if none was).
 ///
 /// The spec lets a planner restrict itself to minimal coalitions: a member that can be
 /// dropped only adds travel and energy. A minimal coalition has at most one member per
 /// required competence, so sizes above that are never enumerated.
-fn minimal_coalitions(required: Competences, agents: &[(usize, Competences)]) -> Vec<AgentSet> {
+fn minimal_coalitions(
+    required: Competences,
+    agents: &[(usize, Competences)],
+    deadline: Option<Instant>,
+) -> Vec<AgentSet> {
     if required == 0 {
         return agents.iter().map(|&(i, _)| 1 << i).collect();
     }
@@ -404,8 +421,21 @@ fn minimal_coalitions(required: Competences, agents: &[(usize, Competences)]) ->
     let max_size = (required.count_ones() as usize).min(useful.len());
     let mut found: Vec<AgentSet> = Vec::new();
     let mut pick = Vec::with_capacity(max_size);
+    let mut tried = 0u32;
+    let mut out_of_time = || {
+        tried = tried.wrapping_add(1);
+        deadline.is_some_and(|d| {
+            tried.is_multiple_of(COMBINATIONS_PER_CLOCK_READ) && Instant::now() >= d
+        })
+    };
+    if deadline.is_some_and(|d| Instant::now() >= d) {
+        return greedy_cover(required, &useful).into_iter().collect();
+    }
     for size in 1..=max_size {
-        combinations(&useful, size, 0, &mut pick, &mut |combo| {
+        let finished = combinations(&useful, size, 0, &mut pick, &mut |combo| {
+            if out_of_time() {
+                return false;
+            }
             let cover = |skip: Option<usize>| {
                 (combo.iter().enumerate())
                     .filter(|&(k, _)| Some(k) != skip)
@@ -417,30 +447,75 @@ fn minimal_coalitions(required: Competences, agents: &[(usize, Competences)]) ->
             if cover(None) == required && (0..combo.len()).all(|k| cover(Some(k)) != required) {
                 found.push(combo.iter().fold(0, |s: AgentSet, &(i, _)| s | (1 << i)));
             }
+            true
         });
+        if !finished {
+            if found.is_empty() {
+                found.extend(greedy_cover(required, &useful));
+            }
+            break;
+        }
     }
     found
 }
 
+/// Combinations tried between reads of the clock while enumerating coalitions.
+const COMBINATIONS_PER_CLOCK_READ: u32 = 256;
+
+/// Calls `visit` on every `size`-subset of `items` from `from` on, until it returns
+/// false; false if it did.
 fn combinations(
     items: &[(usize, Competences)],
     size: usize,
     from: usize,
     pick: &mut Vec<(usize, Competences)>,
-    visit: &mut impl FnMut(&[(usize, Competences)]),
-) {
+    visit: &mut impl FnMut(&[(usize, Competences)]) -> bool,
+) -> bool {
     if pick.len() == size {
-        visit(pick);
-        return;
+        return visit(pick);
     }
     for i in from..items.len() {
         if items.len() - i < size - pick.len() {
             break;
         }
         pick.push(items[i]);
-        combinations(items, size, i + 1, pick, visit);
+        let go_on = combinations(items, size, i + 1, pick, visit);
         pick.pop();
+        if !go_on {
+            return false;
+        }
     }
+    true
+}
+
+/// One minimal cover of `required` by `agents`: the agent covering most of what is
+/// still missing (lowest index on ties) until it is covered, then every member that can
+/// be dropped is. `None` when the agents cannot cover it.
+fn greedy_cover(required: Competences, agents: &[(usize, Competences)]) -> Option<AgentSet> {
+    let mut chosen: Vec<(usize, Competences)> = Vec::new();
+    let mut missing = required;
+    while missing != 0 {
+        let &best = agents
+            .iter()
+            .max_by_key(|&&(i, c)| ((c & missing).count_ones(), Reverse(i)))?;
+        if best.1 & missing == 0 {
+            return None;
+        }
+        missing &= !best.1;
+        chosen.push(best);
+    }
+    let mut k = 0;
+    while k < chosen.len() {
+        let rest = (chosen.iter().enumerate())
+            .filter(|&(j, _)| j != k)
+            .fold(0, |m, (_, &(_, c))| m | c);
+        if rest & required == required {
+            chosen.remove(k);
+        } else {
+            k += 1;
+        }
+    }
+    Some(chosen.iter().fold(0, |s: AgentSet, &(i, _)| s | (1 << i)))
 }
 
 #[cfg(test)]
@@ -451,7 +526,7 @@ mod tests {
     fn minimal_coalitions_skip_supersets_and_useless_members() {
         // a0 {A}, a1 {B}, a2 {A,B}, a3 {C}: for {A,B} the minimal ones are {a2}, {a0,a1}.
         let agents = [(0, 0b001), (1, 0b010), (2, 0b011), (3, 0b100)];
-        let mut got = minimal_coalitions(0b011, &agents);
+        let mut got = minimal_coalitions(0b011, &agents, None);
         got.sort_unstable();
         assert_eq!(got, vec![0b0011, 0b0100]);
     }
@@ -459,7 +534,7 @@ mod tests {
     #[test]
     fn a_task_without_competences_can_be_done_by_any_single_agent() {
         let agents = [(0, 0b1), (2, 0b0)];
-        assert_eq!(minimal_coalitions(0, &agents), vec![0b001, 0b100]);
+        assert_eq!(minimal_coalitions(0, &agents, None), vec![0b001, 0b100]);
     }
 
     #[test]

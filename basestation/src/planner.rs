@@ -9,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use crate::anytime_search::{Incumbent, Shared, Worker};
 use crate::emergency;
+use crate::improve::{self, Improvement};
 use crate::model::{Model, ModelError};
 use crate::plan::{Plan, SearchStats, build_plan};
 use crate::scenario::{Scenario, ScenarioError};
@@ -114,10 +115,22 @@ impl Planner {
         cancel: &CancelToken,
         on_improve: impl FnMut(&Plan),
     ) -> Result<PlanOutcome, PlanError> {
-        // The time limit covers checking and compiling the scenario too.
+        Self::plan_with_history(scenario, budget, cancel, on_improve).map(|(o, _)| o)
+    }
+
+    /// [`Self::plan`], also returning every improvement of the best plan in order (the
+    /// data of a quality-against-time plot).
+    pub fn plan_with_history(
+        scenario: &Scenario,
+        budget: &Budget,
+        cancel: &CancelToken,
+        on_improve: impl FnMut(&Plan),
+    ) -> Result<(PlanOutcome, Vec<Improvement>), PlanError> {
+        // The time limit covers checking and compiling the scenario too: compiling
+        // stops enumerating coalitions when it is up.
         let started = Instant::now();
         scenario.validate(&format!("scenario \"{}\"", scenario.name))?;
-        let model = Model::new(scenario)?;
+        let model = Model::new_until(scenario, deadline(started, budget.time_limit))?;
         plan_from(&model, budget, cancel, on_improve, started)
     }
 
@@ -128,7 +141,7 @@ impl Planner {
         cancel: &CancelToken,
         on_improve: impl FnMut(&Plan),
     ) -> Result<PlanOutcome, PlanError> {
-        plan_from(model, budget, cancel, on_improve, Instant::now())
+        plan_from(model, budget, cancel, on_improve, Instant::now()).map(|(o, _)| o)
     }
 }
 
@@ -139,7 +152,7 @@ fn plan_from(
     cancel: &CancelToken,
     mut on_improve: impl FnMut(&Plan),
     started: Instant,
-) -> Result<PlanOutcome, PlanError> {
+) -> Result<(PlanOutcome, Vec<Improvement>), PlanError> {
     let widths = widths(budget.branching, model.tasks.len())?;
     let (roots, warnings) = emergency::roots(model);
     let threads = worker_threads(budget.threads);
@@ -158,6 +171,8 @@ fn plan_from(
         width_now: AtomicUsize::new(widths[0]),
         exhausted: AtomicBool::new(false),
         running: AtomicUsize::new(threads),
+        started,
+        history: Mutex::new(Vec::new()),
     };
     let max_width = widths.last().copied().unwrap_or(1);
     let stats = |shared: &Shared<'_>| SearchStats {
@@ -176,13 +191,19 @@ fn plan_from(
         scope.spawn(move || {
             Worker::new(shared, budget.seed, threads == 1, max_width).run_walk(widths)
         });
-        for i in 1..threads {
+        // The second worker improves complete plans; any others dive.
+        if threads > 1 {
+            let seed = budget.seed.wrapping_add(1);
+            scope.spawn(move || improve::run(shared, seed));
+        }
+        for i in 2..threads {
             let seed = budget.seed.wrapping_add(i as u64);
             scope.spawn(move || Worker::new(shared, seed, false, max_width).run_dives());
         }
         report_improvements(shared, &roots, &stats, &mut on_improve);
     });
     let final_stats = stats(&shared);
+    let history = shared.history.into_inner().unwrap_or_default();
     let best = shared.best.into_inner().ok().flatten().unwrap_or_default();
     let plan = build_plan(
         model,
@@ -190,7 +211,7 @@ fn plan_from(
         &best.steps,
         final_stats,
     );
-    Ok(PlanOutcome { plan, warnings })
+    Ok((PlanOutcome { plan, warnings }, history))
 }
 
 /// Waits for the workers, handing every new best plan to `on_improve`.

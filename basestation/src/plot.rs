@@ -13,7 +13,7 @@ use crate::plan::{Action, Plan, energy_profile};
 #[error("cannot draw the plan: {0}")]
 pub struct PlotError(String);
 
-fn err(e: impl std::fmt::Display) -> PlotError {
+pub(crate) fn err(e: impl std::fmt::Display) -> PlotError {
     PlotError(e.to_string())
 }
 
@@ -42,7 +42,7 @@ pub fn draw(model: &Model, plan: &Plan, path: &Path) -> Result<(), PlotError> {
     root.present().map_err(err)
 }
 
-fn draw_map<DB: DrawingBackend>(
+pub(crate) fn draw_map<DB: DrawingBackend>(
     model: &Model,
     plan: &Plan,
     area: &DrawingArea<DB, plotters::coord::Shift>,
@@ -141,7 +141,7 @@ where
         .map_err(err)
 }
 
-fn draw_gantt<DB: DrawingBackend>(
+pub(crate) fn draw_gantt<DB: DrawingBackend>(
     model: &Model,
     plan: &Plan,
     area: &DrawingArea<DB, plotters::coord::Shift>,
@@ -207,7 +207,7 @@ where
     Ok(())
 }
 
-fn draw_energy<DB: DrawingBackend>(
+pub(crate) fn draw_energy<DB: DrawingBackend>(
     model: &Model,
     plan: &Plan,
     area: &DrawingArea<DB, plotters::coord::Shift>,

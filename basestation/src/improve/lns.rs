@@ -1,0 +1,486 @@
+//! The adaptive large-neighbourhood search (Ropke & Pisinger 2006) over complete plans.
+//!
+//! Each step takes a few related tasks out of a plan, puts them back with the
+//! coalition-aware insertion and then tries every task still left out. Two chains of
+//! plans take turns, both restarting from the best plan at the end of each cycle:
+//!
+//! - chain 0 intensifies by record-to-record travel (Dueck 1993): a plan with the
+//!   best plan's value is kept when its cost is within a threshold of the best one's,
+//!   the threshold shrinking to nothing over the cycle;
+//! - chain 1 explores by simulated annealing, and may give up a task at a penalty:
+//!   an energy-limited plan can then pass through a plan with one task fewer to reach
+//!   a shorter one with as many.
+//!
+//! The best plan is always ranked by the spec's order, value first, so no task is ever
+//! traded for a shorter makespan in what is returned. Counts, not the clock, drive
+//! everything here, so a single-threaded run replays exactly. Operators are drawn by
+//! weights that follow how often they found better plans.
+
+use crate::improve::destroy::{Destroy, destroy};
+use crate::improve::insert::{Criterion, Inserter};
+use crate::improve::solution::{Context, Found, Scheduler, Solution};
+use crate::model::Model;
+use crate::rng::SplitMix64;
+use crate::search_state::{Root, TIME_EPS, VALUE_EPS};
+
+/// Steps of a chain's first cycle; each cycle is a quarter longer than the one
+/// before, up to [`CYCLE_MAX`].
+const CYCLE_FIRST: u64 = 250;
+const CYCLE_MAX: u64 = 4000;
+/// Record-to-record threshold of chain 0 at the start of a cycle, as a share of the
+/// best plan's cost; it falls linearly to zero by the cycle's end.
+const THRESHOLD: f64 = 0.03;
+/// Start and end temperatures of chain 1's cycles, as shares of the best plan's cost.
+const T_START: f64 = 0.02;
+const T_END: f64 = 0.0005;
+/// Chain 1's penalty for each unit of value given up, as a share of the best cost.
+const VALUE_PENALTY: f64 = 0.1;
+/// Largest share of the planned tasks one step takes out (at least 2, at most 30).
+const REMOVE_SHARE: f64 = 0.5;
+const REMOVE_MAX: usize = 30;
+/// Steps between updates of the operators' weights, and the update's reaction.
+const SEGMENT: u64 = 100;
+const REACTION: f64 = 0.2;
+/// Scores of an operator pair for a new best plan, a better current one and an
+/// accepted new one (Ropke & Pisinger's sigma 1-3).
+const SCORE_BEST: f64 = 33.0;
+const SCORE_BETTER: f64 = 9.0;
+const SCORE_ACCEPTED: f64 = 13.0;
+/// Weight of the agents' mean finishing time in the cost, so that moves which free
+/// agents earlier count even while the makespan stays.
+const FINISH_WEIGHT: f64 = 0.1;
+/// Chance that a repair ranks its insertions with noise, and how much.
+const NOISE_CHANCE: f64 = 0.3;
+const NOISE: f64 = 0.25;
+
+/// Operator weights with their scores in the running segment.
+#[derive(Debug, Clone)]
+struct Weights<const N: usize> {
+    weight: [f64; N],
+    score: [f64; N],
+    uses: [u32; N],
+}
+
+impl<const N: usize> Weights<N> {
+    fn new() -> Self {
+        Weights {
+            weight: [1.0; N],
+            score: [0.0; N],
+            uses: [0; N],
+        }
+    }
+
+    /// An operator drawn in proportion to the weights.
+    fn pick(&mut self, rng: &mut SplitMix64) -> usize {
+        let total: f64 = self.weight.iter().sum();
+        let mut u = rng.next_f64() * total;
+        for (i, w) in self.weight.iter().enumerate() {
+            if u < *w {
+                self.uses[i] += 1;
+                return i;
+            }
+            u -= w;
+        }
+        self.uses[N - 1] += 1;
+        N - 1
+    }
+
+    fn reward(&mut self, i: usize, score: f64) {
+        self.score[i] += score;
+    }
+
+    /// Moves each weight towards its mean score in the segment just ended.
+    fn update(&mut self) {
+        for i in 0..N {
+            if self.uses[i] > 0 {
+                let mean = self.score[i] / f64::from(self.uses[i]);
+                self.weight[i] = ((1.0 - REACTION) * self.weight[i] + REACTION * mean).max(0.05);
+            }
+            self.score[i] = 0.0;
+            self.uses[i] = 0;
+        }
+    }
+}
+
+/// The repair operators: what the insertion minimises, and whether the tasks taken
+/// out go back cheapest first (greedy) or in random order.
+const REPAIRS: [(Criterion, bool); 4] = [
+    (Criterion::Time, true),
+    (Criterion::Time, false),
+    (Criterion::Distance, true),
+    (Criterion::Distance, false),
+];
+
+/// One chain of plans.
+#[derive(Debug, Clone)]
+struct Chain {
+    current: Solution,
+    /// Steps of this chain so far, and where its running cycle started and how long
+    /// it is.
+    steps: u64,
+    cycle_start: u64,
+    cycle_len: u64,
+}
+
+impl Chain {
+    fn new(start: Solution) -> Self {
+        Chain {
+            current: start,
+            steps: 0,
+            cycle_start: 0,
+            cycle_len: CYCLE_FIRST,
+        }
+    }
+
+    /// Starts a new, longer cycle from `best`.
+    fn restart(&mut self, best: &Solution) {
+        self.current = best.clone();
+        self.cycle_start = self.steps;
+        self.cycle_len = (self.cycle_len + self.cycle_len / 4).min(CYCLE_MAX);
+    }
+
+    /// Share of the running cycle done, 0 to 1.
+    fn phase(&self) -> f64 {
+        ((self.steps - self.cycle_start) as f64 / self.cycle_len.max(1) as f64).min(1.0)
+    }
+}
+
+/// The search state of one improving thread.
+pub(crate) struct Lns<'m> {
+    model: &'m Model,
+    roots: &'m [Root],
+    ctx: Context<'m>,
+    sched: Scheduler,
+    inserter: Inserter,
+    rng: SplitMix64,
+    best: Solution,
+    /// The best plan's (value, makespan) as the tree search computes them.
+    best_score: Option<(f64, f64)>,
+    /// Chain 0 intensifies, chain 1 explores.
+    chains: [Chain; 2],
+    destroys: Weights<6>,
+    repairs: Weights<4>,
+    steps: u64,
+    pool: Vec<usize>,
+}
+
+impl<'m> Lns<'m> {
+    /// A search over plans of `model` from `roots`, seeded with `seed`.
+    pub fn new(model: &'m Model, roots: &'m [Root], seed: u64) -> Self {
+        let ctx = Context::new(model, roots, 0);
+        let empty = Solution::empty(&ctx);
+        Lns {
+            model,
+            roots,
+            ctx,
+            sched: Scheduler::default(),
+            inserter: Inserter::default(),
+            rng: SplitMix64::new(seed),
+            best: empty.clone(),
+            best_score: None,
+            chains: [Chain::new(empty.clone()), Chain::new(empty)],
+            destroys: Weights::new(),
+            repairs: Weights::new(),
+            steps: 0,
+            pool: Vec::new(),
+        }
+    }
+
+    /// Deterministic work done so far (tasks timed by the forward pass).
+    pub fn work(&self) -> u64 {
+        self.sched.work
+    }
+
+    /// Whether the search holds a plan yet.
+    pub fn started(&self) -> bool {
+        self.best_score.is_some()
+    }
+
+    /// Takes `found` as the best plan when it beats the best so far.
+    pub fn adopt(&mut self, found: &Found) {
+        if !better(found.value, found.makespan, self.best_score) {
+            return;
+        }
+        if found.root != self.ctx.root_index {
+            self.ctx = Context::new(self.model, self.roots, found.root);
+        }
+        let sol = self.ctx.solution(&found.steps, &mut self.sched);
+        self.best_score = Some((found.value, found.makespan));
+        self.set_best(sol);
+    }
+
+    /// Builds a first plan by inserting every task in turn, nearest to the team
+    /// first, which keeps sequential insertion close to a nearest-neighbour tour.
+    pub fn construct(&mut self) -> Option<Found> {
+        let mut sol = Solution::empty(&self.ctx);
+        let mut order = self.ctx.plannable.clone();
+        let model = self.model;
+        let timelines = &self.ctx.root.timelines;
+        let near = |t: usize| {
+            let at = model.tasks[t].position;
+            (timelines.iter())
+                .map(|tl| tl.pos.distance(at))
+                .fold(f64::INFINITY, f64::min)
+        };
+        order.sort_by(|&a, &b| near(a).total_cmp(&near(b)).then(a.cmp(&b)));
+        self.fill(&mut sol, &order, Criterion::Time, 0.0);
+        self.consider_best(sol)
+    }
+
+    /// One step of the search; returns a new best plan when it found one.
+    pub fn step(&mut self) -> Option<Found> {
+        self.steps += 1;
+        if self.steps.is_multiple_of(SEGMENT) {
+            self.destroys.update();
+            self.repairs.update();
+        }
+        let k = usize::from(self.steps % 2 == 1);
+        self.chains[k].steps += 1;
+        if self.chains[k].phase() >= 1.0 {
+            let best = self.best.clone();
+            self.chains[k].restart(&best);
+        }
+        let d = self.destroys.pick(&mut self.rng);
+        let r = self.repairs.pick(&mut self.rng);
+        let (criterion, greedy) = REPAIRS[r];
+        let noise = if self.rng.next_f64() < NOISE_CHANCE {
+            NOISE
+        } else {
+            0.0
+        };
+        let current = &self.chains[k].current;
+        let value_before = current.timing.value;
+        let mut cand = current.clone();
+        let q_max = ((cand.planned as f64 * REMOVE_SHARE) as usize)
+            .clamp(2, REMOVE_MAX)
+            .min(cand.planned);
+        let q = 1 + self.rng.below(q_max.max(1));
+        let removed = destroy(&self.ctx, &mut cand, Destroy::ALL[d], q, &mut self.rng);
+        self.retime(&mut cand);
+        let destroyed = cand.clone();
+        self.repair(&mut cand, &removed, criterion, greedy, noise);
+        if cand.timing.value < value_before - VALUE_EPS {
+            // A tight energy budget made the repair lose a task: put them back the
+            // thrifty way before judging the move.
+            let mut again = destroyed;
+            self.repair(&mut again, &removed, Criterion::Distance, true, 0.0);
+            if again.timing.value > cand.timing.value + VALUE_EPS
+                || (again.timing.value >= cand.timing.value - VALUE_EPS
+                    && cost(&again) < cost(&cand))
+            {
+                cand = again;
+            }
+        }
+        let found = self.consider_best(cand.clone());
+        let score = match (&found, k) {
+            (Some(_), _) => SCORE_BEST,
+            (None, 0) => self.accept_record(cand),
+            (None, _) => self.accept_annealing(cand),
+        };
+        self.destroys.reward(d, score);
+        self.repairs.reward(r, score);
+        found
+    }
+
+    /// Record-to-record acceptance by chain 0; the score, 0 if rejected or the same.
+    fn accept_record(&mut self, cand: Solution) -> f64 {
+        let chain = &self.chains[0];
+        if cand.timing.value < self.best.timing.value - VALUE_EPS {
+            return 0.0;
+        }
+        let threshold = THRESHOLD * (1.0 - chain.phase());
+        if cost(&cand) > cost(&self.best) * (1.0 + threshold) + TIME_EPS {
+            return 0.0;
+        }
+        let score = novelty(&chain.current, &cand, 0.0);
+        self.chains[0].current = cand;
+        score
+    }
+
+    /// Annealing acceptance by chain 1, with a penalty per unit of value given up.
+    fn accept_annealing(&mut self, cand: Solution) -> f64 {
+        let chain = &self.chains[1];
+        let scale = cost(&self.best).max(1e-9);
+        let lost = (chain.current.timing.value - cand.timing.value).max(0.0);
+        let delta = cost(&cand) - cost(&chain.current) + VALUE_PENALTY * scale * lost;
+        let temperature = scale * T_START * (T_END / T_START).powf(chain.phase());
+        let gained = cand.timing.value > chain.current.timing.value + VALUE_EPS;
+        if !gained && delta > TIME_EPS && self.rng.next_f64() >= (-delta / temperature).exp() {
+            return 0.0;
+        }
+        let score = novelty(&chain.current, &cand, delta);
+        self.chains[1].current = cand;
+        score
+    }
+
+    /// Recomputes `sol`'s times after tasks were taken out (which keeps it feasible:
+    /// by the triangle inequality no route gets longer).
+    fn retime(&mut self, sol: &mut Solution) {
+        let ok = self.sched.run(
+            &self.ctx,
+            &sol.routes,
+            &sol.coalition,
+            sol.planned,
+            &mut sol.timing,
+        );
+        debug_assert!(ok, "taking tasks out keeps a plan feasible");
+    }
+
+    /// Puts `removed` back (cheapest first when `greedy`, else in random order), then
+    /// tries every task still left out, in random order.
+    fn repair(
+        &mut self,
+        sol: &mut Solution,
+        removed: &[usize],
+        criterion: Criterion,
+        greedy: bool,
+        noise: f64,
+    ) {
+        if greedy {
+            self.put_back_cheapest_first(sol, removed, criterion, noise);
+        } else {
+            let mut order = removed.to_vec();
+            shuffle(&mut order, &mut self.rng);
+            self.fill(sol, &order, criterion, noise);
+        }
+        self.pool.clear();
+        self.pool.extend(
+            (self.ctx.plannable.iter())
+                .copied()
+                .filter(|&t| sol.coalition[t] == 0),
+        );
+        let mut pool = std::mem::take(&mut self.pool);
+        shuffle(&mut pool, &mut self.rng);
+        self.fill(sol, &pool, criterion, noise);
+        self.pool = pool;
+    }
+
+    /// Inserts the tasks of `removed` one at a time, each time the one whose best
+    /// insertion costs least per unit of value.
+    fn put_back_cheapest_first(
+        &mut self,
+        sol: &mut Solution,
+        removed: &[usize],
+        criterion: Criterion,
+        noise: f64,
+    ) {
+        let mut left: Vec<usize> = removed.to_vec();
+        while !left.is_empty() {
+            let mut best: Option<(f64, usize)> = None;
+            for (i, &t) in left.iter().enumerate() {
+                if let Some(key) = self.inserter.estimate(&self.ctx, sol, t, criterion) {
+                    let key = key / self.model.tasks[t].value;
+                    if best.is_none_or(|(k, _)| key < k) {
+                        best = Some((key, i));
+                    }
+                }
+            }
+            let Some((_, i)) = best else { break };
+            let t = left.swap_remove(i);
+            self.inserter.insert(
+                &self.ctx,
+                &mut self.sched,
+                sol,
+                t,
+                criterion,
+                noise,
+                &mut self.rng,
+            );
+        }
+    }
+
+    /// Inserts each task of `order` that fits; repeats while some task waits for a
+    /// prerequisite inserted later in the same pass.
+    fn fill(&mut self, sol: &mut Solution, order: &[usize], criterion: Criterion, noise: f64) {
+        let mut waiting = true;
+        let mut passes = 0;
+        while waiting && passes < 4 {
+            waiting = false;
+            let mut inserted = false;
+            for &t in order {
+                if sol.coalition[t] != 0 {
+                    continue;
+                }
+                if !sol.prerequisites_met(&self.ctx, t) {
+                    waiting = true;
+                    continue;
+                }
+                inserted |= self.inserter.insert(
+                    &self.ctx,
+                    &mut self.sched,
+                    sol,
+                    t,
+                    criterion,
+                    noise,
+                    &mut self.rng,
+                );
+            }
+            waiting &= inserted;
+            passes += 1;
+        }
+    }
+
+    /// Makes `sol` the best plan; the chain that intensifies starts again from it.
+    fn set_best(&mut self, sol: Solution) {
+        self.best = sol;
+        let best = self.best.clone();
+        self.chains[0].restart(&best);
+        if self.chains[1].current.planned == 0 {
+            self.chains[1].restart(&best);
+        }
+    }
+
+    /// Keeps `sol` as the best plan when it replays and beats it.
+    fn consider_best(&mut self, sol: Solution) -> Option<Found> {
+        if !better(sol.timing.value, sol.timing.makespan, self.best_score) {
+            return None;
+        }
+        let found = self.ctx.found(&sol)?;
+        if !better(found.value, found.makespan, self.best_score) {
+            return None;
+        }
+        self.best_score = Some((found.value, found.makespan));
+        self.set_best(sol);
+        Some(found)
+    }
+}
+
+/// The score of accepting `cand` over `current` (`delta`: the change in the chain's
+/// cost): better, new, or most likely the same plan again, which teaches nothing
+/// about the operators.
+fn novelty(current: &Solution, cand: &Solution, delta: f64) -> f64 {
+    let (c, was) = (cost(cand), cost(current));
+    if cand.timing.value > current.timing.value + VALUE_EPS || c < was - TIME_EPS && delta <= 0.0 {
+        SCORE_BETTER
+    } else if (c - was).abs() > TIME_EPS || cand.timing.value < current.timing.value - VALUE_EPS {
+        SCORE_ACCEPTED
+    } else {
+        0.0
+    }
+}
+
+/// The cost minimised between plans of equal value: the makespan, plus a little of
+/// the agents' mean finishing time.
+fn cost(sol: &Solution) -> f64 {
+    let free = &sol.timing.free_at;
+    let mean = free.iter().sum::<f64>() / free.len().max(1) as f64;
+    sol.timing.makespan + FINISH_WEIGHT * mean
+}
+
+/// Fisher-Yates.
+fn shuffle(items: &mut [usize], rng: &mut SplitMix64) {
+    for i in 0..items.len() {
+        let j = i + rng.below(items.len() - i);
+        items.swap(i, j);
+    }
+}
+
+/// The spec's order without the rescue (fixed by the root): value, then makespan.
+pub(crate) fn better(value: f64, makespan: f64, than: Option<(f64, f64)>) -> bool {
+    match than {
+        None => true,
+        Some((bv, bm)) => {
+            value > bv + VALUE_EPS || (value >= bv - VALUE_EPS && makespan < bm - TIME_EPS)
+        }
+    }
+}
