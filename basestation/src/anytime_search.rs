@@ -102,7 +102,7 @@ pub(crate) struct Worker<'s, 'a> {
     /// slow, so the time limit holds whatever the team.
     check_every: u64,
     /// With one worker: the improvement phase, run in bursts between walk slices.
-    improver: Option<Improver<'a>>,
+    improver: Option<Improver<'s>>,
     /// Expansion count of the next improvement burst, and the bursts' spacing and work.
     improve_at: u64,
     improve_slice: u64,
@@ -242,6 +242,11 @@ impl<'s, 'a> Worker<'s, 'a> {
             return true;
         }
         let mut next: Vec<usize> = Vec::with_capacity(shared.model.tasks.len() + 1);
+        // Compiling a large model may have used the whole budget already.
+        if Instant::now() >= shared.deadline {
+            shared.stop.store(true, Ordering::Relaxed);
+            return false;
+        }
         if !self.expand(&mut state, 0, width) {
             return !shared.stop.load(Ordering::Relaxed);
         }

@@ -2,7 +2,8 @@
 //! files and the design-to-time team planner of Ransan (2006), chapter 3.
 //!
 //! - [`scenario`]: the scenario file format (TOML or JSON) and its validation.
-//! - [`builtin`]: the thesis's scenarios and a generator for more of the same kind.
+//! - [`builtin`]: the thesis's scenarios and a generator for more of the same kind;
+//!   [`random_team`] generates teams of any size.
 //! - [`model`]: the compiled model the search works on.
 //! - [`planner`]: the library API, [`Planner::plan`] with a [`Budget`]; the tree search
 //!   and, beside it, the large-neighbourhood improvement of complete plans.
@@ -21,6 +22,7 @@ pub mod plan;
 pub mod planner;
 pub mod plot;
 pub mod plot_quality;
+pub mod random_team;
 pub mod rng;
 pub mod scenario;
 mod search_state;

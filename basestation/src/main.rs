@@ -7,6 +7,7 @@ use anyhow::{Context, bail};
 use basestation::builtin::{self, GeneratorConfig};
 use basestation::model::Model;
 use basestation::plan::{Action, Plan};
+use basestation::random_team::{self, TeamConfig};
 use basestation::{Branching, Budget, CancelToken, Improvement, Planner, Scenario, validate};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -111,7 +112,8 @@ enum ScenarioCommand {
         #[arg(long)]
         json: bool,
     },
-    /// Print a random scenario of the thesis's kind.
+    /// Print a random scenario of the thesis's kind (or, with any of --agents, --solo,
+    /// --energy or --precedence, a team of that size and kind).
     Random {
         /// Number of tasks.
         #[arg(long, default_value_t = 24)]
@@ -119,6 +121,18 @@ enum ScenarioCommand {
         /// Seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Number of agents (1 to 128), the thesis's four profiles repeated.
+        #[arg(long)]
+        agents: Option<usize>,
+        /// Only task types one agent can do alone (no coalitions).
+        #[arg(long)]
+        solo: bool,
+        /// Energy of every agent (default 200, the thesis's kind).
+        #[arg(long)]
+        energy: Option<f64>,
+        /// Chance that a task must wait for a random earlier one (default 0.15).
+        #[arg(long)]
+        precedence: Option<f64>,
         /// Print JSON instead of TOML.
         #[arg(long)]
         json: bool,
@@ -348,9 +362,31 @@ fn scenario_command(cmd: ScenarioCommand) -> anyhow::Result<()> {
                 builtin::NAMES.join(", ")
             ),
         },
-        ScenarioCommand::Random { tasks, seed, json } => {
-            let cfg = GeneratorConfig::thesis_kind(&format!("random-{tasks}-{seed}"), tasks, seed);
-            print(&builtin::generate(&cfg), json)
+        ScenarioCommand::Random {
+            tasks,
+            seed,
+            agents,
+            solo,
+            energy,
+            precedence,
+            json,
+        } => {
+            let name = format!("random-{tasks}-{seed}");
+            if agents.is_none() && !solo && energy.is_none() && precedence.is_none() {
+                let cfg = GeneratorConfig::thesis_kind(&name, tasks, seed);
+                return print(&builtin::generate(&cfg), json);
+            }
+            let cfg = TeamConfig {
+                name,
+                seed,
+                agents: agents.unwrap_or(4),
+                tasks,
+                solo,
+                energy: energy.unwrap_or(200.0),
+                precedence: precedence.unwrap_or(0.15),
+            };
+            let s = random_team::generate(&cfg).context("cannot generate that scenario")?;
+            print(&s, json)
         }
     }
 }

@@ -274,7 +274,16 @@ impl Model {
             help.push(Help { astronaut, need });
         }
         let enabled: Vec<usize> = (0..agents.len()).filter(|&i| !agents[i].disabled).collect();
+        let team: Vec<(usize, Competences)> = enabled
+            .iter()
+            .map(|&i| (i, agents[i].competences))
+            .collect();
         for task in &mut tasks {
+            if deadline.is_some_and(|d| Instant::now() >= d) && task.competences != 0 {
+                // Out of time: one cover by index, without ranking holders by distance.
+                task.coalitions = greedy_cover(task.competences, &team).into_iter().collect();
+                continue;
+            }
             let members = nearest_holders(task, &agents, &enabled, NEAREST_HOLDERS);
             task.coalitions = minimal_coalitions(task.competences, &members, deadline);
         }

@@ -238,7 +238,9 @@ fn report_improvements(
             };
         let fresh: Option<Incumbent> = guard.as_ref().filter(|b| b.version != seen).cloned();
         drop(guard);
-        if let Some(best) = fresh {
+        // Past the deadline the final plan is being built anyway: a large one takes a
+        // while, so none is built here as well.
+        if let Some(best) = fresh.filter(|_| Instant::now() < shared.deadline) {
             seen = best.version;
             on_improve(&build_plan(
                 shared.model,

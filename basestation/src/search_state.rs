@@ -99,6 +99,9 @@ pub(crate) struct SearchState<'m> {
     last: Option<(f64, usize)>,
     ready: Vec<(usize, f64)>,
     closest: Vec<(f64, usize)>,
+    /// Per task, the agents in some coalition of active agents for it: whether an
+    /// agent can take part is then one mask test, not a scan of the coalitions.
+    usable: Vec<AgentSet>,
 }
 
 impl<'m> SearchState<'m> {
@@ -118,6 +121,13 @@ impl<'m> SearchState<'m> {
             last: None,
             ready: Vec::with_capacity(model.tasks.len()),
             closest: Vec::new(),
+            usable: (model.tasks.iter())
+                .map(|t| {
+                    (t.coalitions.iter())
+                        .filter(|&&c| c & !root.active == 0)
+                        .fold(0, |u, &c| u | c)
+                })
+                .collect(),
         }
     }
 
@@ -197,15 +207,12 @@ impl<'m> SearchState<'m> {
             let agent = &model.agents[a];
             self.closest.clear();
             for (k, &(t, _)) in self.ready.iter().enumerate() {
+                if self.usable[t] & (1 << a) == 0 {
+                    continue;
+                }
                 let task = &model.tasks[t];
                 let d = here.pos.distance(task.position);
-                let affordable =
-                    here.energy_left + ENERGY_EPS >= agent.travel_energy(d) + task.energy;
-                let has_coalition = task
-                    .coalitions
-                    .iter()
-                    .any(|&c| c & (1 << a) != 0 && c & !self.active == 0);
-                if affordable && has_coalition {
+                if here.energy_left + ENERGY_EPS >= agent.travel_energy(d) + task.energy {
                     self.closest.push((d, k));
                 }
             }

@@ -18,8 +18,12 @@
 
 use crate::improve::destroy::{Destroy, destroy};
 use crate::improve::insert::{Criterion, Inserter};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
 use crate::improve::solution::{Context, Found, Scheduler, Solution};
 use crate::model::Model;
+use crate::planner::CancelToken;
 use crate::rng::SplitMix64;
 use crate::search_state::{Root, TIME_EPS, VALUE_EPS};
 
@@ -52,6 +56,27 @@ const FINISH_WEIGHT: f64 = 0.1;
 /// Chance that a repair ranks its insertions with noise, and how much.
 const NOISE_CHANCE: f64 = 0.3;
 const NOISE: f64 = 0.25;
+
+/// When the search must stop, checked between insertions: a single step on a large
+/// model inserts many tasks, and building the first plan inserts them all.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Halt<'a> {
+    /// The planning call's deadline.
+    pub deadline: Instant,
+    /// Set when any worker stops the search.
+    pub stop: &'a AtomicBool,
+    /// The caller's cancel token.
+    pub cancel: &'a CancelToken,
+}
+
+impl Halt<'_> {
+    /// Whether to stop now.
+    pub fn now(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+            || self.cancel.is_cancelled()
+            || Instant::now() >= self.deadline
+    }
+}
 
 /// Operator weights with their scores in the running segment.
 #[derive(Debug, Clone)]
@@ -162,12 +187,14 @@ pub(crate) struct Lns<'m> {
     repairs: Weights<4>,
     steps: u64,
     pool: Vec<usize>,
+    halt: Halt<'m>,
 }
 
 impl<'m> Lns<'m> {
-    /// A search over plans of `model` from `roots`, seeded with `seed`.
-    pub fn new(model: &'m Model, roots: &'m [Root], seed: u64) -> Self {
-        let ctx = Context::new(model, roots, 0);
+    /// A search over plans of `model` from `roots`, seeded with `seed`, that stops
+    /// inserting when `halt` says so.
+    pub fn new(model: &'m Model, roots: &'m [Root], seed: u64, halt: Halt<'m>) -> Self {
+        let ctx = Context::new(model, roots, 0, &|| halt.now());
         let empty = Solution::empty(&ctx);
         Lns {
             model,
@@ -183,6 +210,7 @@ impl<'m> Lns<'m> {
             repairs: Weights::new(),
             steps: 0,
             pool: Vec::new(),
+            halt,
         }
     }
 
@@ -202,7 +230,8 @@ impl<'m> Lns<'m> {
             return;
         }
         if found.root != self.ctx.root_index {
-            self.ctx = Context::new(self.model, self.roots, found.root);
+            let halt = self.halt;
+            self.ctx = Context::new(self.model, self.roots, found.root, &|| halt.now());
         }
         let sol = self.ctx.solution(&found.steps, &mut self.sched);
         self.best_score = Some((found.value, found.makespan));
@@ -365,7 +394,7 @@ impl<'m> Lns<'m> {
         noise: f64,
     ) {
         let mut left: Vec<usize> = removed.to_vec();
-        while !left.is_empty() {
+        while !left.is_empty() && !self.halt.now() {
             let mut best: Option<(f64, usize)> = None;
             for (i, &t) in left.iter().enumerate() {
                 if let Some(key) = self.inserter.estimate(&self.ctx, sol, t, criterion) {
@@ -400,6 +429,9 @@ impl<'m> Lns<'m> {
             for &t in order {
                 if sol.coalition[t] != 0 {
                     continue;
+                }
+                if self.halt.now() {
+                    return;
                 }
                 if !sol.prerequisites_met(&self.ctx, t) {
                     waiting = true;

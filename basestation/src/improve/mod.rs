@@ -26,7 +26,7 @@ use std::time::Instant;
 pub use history::Improvement;
 
 use crate::anytime_search::Shared;
-use lns::Lns;
+use lns::{Halt, Lns};
 use solution::Found;
 
 /// Improvement steps per burst in a thread of its own, between reads of the shared
@@ -35,66 +35,93 @@ const THREAD_BURST: u64 = 8;
 
 /// An improver tied to the shared state of one planning call.
 pub(crate) struct Improver<'a> {
-    lns: Lns<'a>,
+    /// Made at the first burst: compiling its tables takes a while on a large model.
+    lns: Option<Lns<'a>>,
+    shared_model: &'a crate::model::Model,
+    roots: &'a [crate::search_state::Root],
+    seed: u64,
+    halt: Halt<'a>,
     /// Version of the shared best plan last looked at.
     seen: u64,
+    /// Whether the improver has built its own first plan.
+    constructed: bool,
 }
 
 impl<'a> Improver<'a> {
     /// An improver over the model and roots of `shared`.
-    pub fn new(shared: &Shared<'a>, seed: u64) -> Self {
+    pub fn new(shared: &'a Shared<'_>, seed: u64) -> Self {
+        let halt = Halt {
+            deadline: shared.deadline,
+            stop: &shared.stop,
+            cancel: shared.cancel,
+        };
         Improver {
-            lns: Lns::new(shared.model, shared.roots, seed),
+            lns: None,
+            shared_model: shared.model,
+            roots: shared.roots,
+            seed,
+            halt,
             seen: 0,
+            constructed: false,
         }
     }
 
     /// Runs improvement steps (building a first plan if it has none) until `steps`
     /// are done or `work` tasks have been timed; true when the search must stop.
     pub fn burst(&mut self, shared: &Shared<'_>, steps: u64, work: u64) -> bool {
-        let until = self.lns.work().saturating_add(work);
         if must_stop(shared) {
             return true;
         }
-        self.sync(shared);
-        if !self.lns.started() {
-            if let Some(found) = self.lns.construct() {
+        let (model, roots, seed, halt) = (self.shared_model, self.roots, self.seed, self.halt);
+        let lns = self
+            .lns
+            .get_or_insert_with(|| Lns::new(model, roots, seed, halt));
+        let until = lns.work().saturating_add(work);
+        if !self.constructed {
+            // Its own first plan, by insertion: on a large team far sooner complete
+            // than the walk's first dive, and often better.
+            self.constructed = true;
+            if let Some(found) = lns.construct() {
                 offer(shared, &found);
             }
-            self.sync(shared);
+        }
+        sync(shared, lns, &mut self.seen);
+        if !lns.started() {
+            return must_stop(shared);
         }
         for _ in 0..steps {
-            if self.lns.work() >= until {
+            if lns.work() >= until {
                 break;
             }
             if must_stop(shared) {
                 return true;
             }
-            if let Some(found) = self.lns.step() {
+            if let Some(found) = lns.step() {
                 offer(shared, &found);
             }
         }
         false
     }
+}
 
-    /// Adopts the shared best plan when it is new and better than the improver's own.
-    fn sync(&mut self, shared: &Shared<'_>) {
-        let Ok(guard) = shared.best.lock() else {
-            return;
-        };
-        let Some(best) = guard.as_ref().filter(|b| b.version != self.seen) else {
-            return;
-        };
-        self.seen = best.version;
-        let found = Found {
-            root: best.root,
-            steps: best.steps.clone(),
-            value: best.value,
-            makespan: best.makespan,
-        };
-        drop(guard);
-        self.lns.adopt(&found);
-    }
+/// Adopts the shared best plan into `lns` when it is new (`seen`: the version last
+/// looked at) and better than its own.
+fn sync(shared: &Shared<'_>, lns: &mut Lns<'_>, seen: &mut u64) {
+    let Ok(guard) = shared.best.lock() else {
+        return;
+    };
+    let Some(best) = guard.as_ref().filter(|b| b.version != *seen) else {
+        return;
+    };
+    *seen = best.version;
+    let found = Found {
+        root: best.root,
+        steps: best.steps.clone(),
+        value: best.value,
+        makespan: best.makespan,
+    };
+    drop(guard);
+    lns.adopt(&found);
 }
 
 /// Runs the improver on a thread of its own until the search stops.
@@ -129,3 +156,6 @@ impl Drop for SignOff<'_, '_> {
         self.0.improved.notify_all();
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -52,8 +52,14 @@ const DISTANCE_TABLE_TASKS: usize = 1000;
 pub(crate) const ORIGIN: usize = usize::MAX;
 
 impl<'m> Context<'m> {
-    /// The context of root `root_index`.
-    pub fn new(model: &'m Model, roots: &'m [Root], root_index: usize) -> Self {
+    /// The context of root `root_index`; the table of distances between tasks is
+    /// left out if `halt` says to stop while it is being filled.
+    pub fn new(
+        model: &'m Model,
+        roots: &'m [Root],
+        root_index: usize,
+        halt: &dyn Fn() -> bool,
+    ) -> Self {
         let root = &roots[root_index];
         let coalitions: Vec<Vec<AgentSet>> = model
             .tasks
@@ -80,6 +86,10 @@ impl<'m> Context<'m> {
         if n <= DISTANCE_TABLE_TASKS {
             between = vec![0.0; n * n];
             for a in 0..n {
+                if a % 64 == 63 && halt() {
+                    between = Vec::new();
+                    break;
+                }
                 for b in a + 1..n {
                     let d = model.tasks[a].position.distance(model.tasks[b].position);
                     between[a * n + b] = d;

@@ -1,6 +1,7 @@
 //! Integration tests of the planner: optimality against an exhaustive solver, property
 //! tests over random scenarios, the thesis's cases, emergencies and the command line.
 
+mod anytime;
 mod cli;
 mod emergency;
 mod exhaustive;
