@@ -17,9 +17,11 @@ use crate::search_state::ENERGY_EPS;
 /// Most slot combinations ranked for one coalition; past it each member keeps only its
 /// best slots.
 const MAX_COMBINATIONS: usize = 512;
-/// Exact timings tried per insertion, and how many feasible ones are enough.
-const MAX_TRIALS: usize = 8;
-const ENOUGH_FEASIBLE: usize = 3;
+/// Exact timings tried per insertion, and how many feasible ones are enough. The
+/// estimate ranks well enough that the first feasible one is kept: more trials cost
+/// more than the better choice gains in the same time.
+const MAX_TRIALS: usize = 3;
+const ENOUGH_FEASIBLE: usize = 1;
 
 /// What an insertion minimises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,6 +62,12 @@ struct Candidate {
 #[derive(Debug, Default)]
 pub(crate) struct Inserter {
     slots: Vec<Vec<Slot>>,
+    /// Each agent's slots for the task being ranked, filled once per ranking (a
+    /// member shared by several coalitions is not scanned again), and the ranking
+    /// that filled them.
+    by_agent: Vec<Vec<Slot>>,
+    filled_in: Vec<u64>,
+    ranking: u64,
     picked: Vec<Slot>,
     combo: Vec<usize>,
     candidates: Vec<Candidate>,
@@ -116,6 +124,12 @@ impl Inserter {
     ) {
         self.candidates.clear();
         self.picked.clear();
+        self.ranking += 1;
+        let agents = ctx.model.agents.len();
+        if self.by_agent.len() < agents {
+            self.by_agent.resize_with(agents, Vec::new);
+            self.filled_in.resize(agents, 0);
+        }
         let task = &ctx.model.tasks[t];
         let pred_end = task
             .after
@@ -131,7 +145,12 @@ impl Inserter {
             let mut product = 1usize;
             let mut empty = false;
             for (k, m) in members(c).enumerate() {
-                self.fill_slots(ctx, sol, t, m, k);
+                if self.filled_in[m] != self.ranking {
+                    self.filled_in[m] = self.ranking;
+                    self.fill_slots(ctx, sol, t, m);
+                }
+                self.slots[k].clear();
+                self.slots[k].extend_from_slice(&self.by_agent[m]);
                 empty |= self.slots[k].is_empty();
                 product = product.saturating_mul(self.slots[k].len());
             }
@@ -152,13 +171,13 @@ impl Inserter {
         }
     }
 
-    /// Every energy-feasible position of `t` in the route of `m`, into `slots[k]`.
-    fn fill_slots(&mut self, ctx: &Context<'_>, sol: &Solution, t: usize, m: usize, k: usize) {
+    /// Every energy-feasible position of `t` in the route of `m`, into `by_agent[m]`.
+    fn fill_slots(&mut self, ctx: &Context<'_>, sol: &Solution, t: usize, m: usize) {
         let model = ctx.model;
         let task = &model.tasks[t];
         let agent = &model.agents[m];
         let route = &sol.routes[m];
-        let out = &mut self.slots[k];
+        let out = &mut self.by_agent[m];
         out.clear();
         for i in 0..=route.len() {
             let (prev, free_at) = match i.checked_sub(1).map(|j| route[j]) {

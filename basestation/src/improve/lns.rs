@@ -1,15 +1,18 @@
 //! The adaptive large-neighbourhood search (Ropke & Pisinger 2006) over complete plans.
 //!
 //! Each step takes a few related tasks out of a plan, puts them back with the
-//! coalition-aware insertion and then tries every task still left out. Two chains of
-//! plans take turns, both restarting from the best plan at the end of each cycle:
+//! coalition-aware insertion and then tries every task still left out. Three chains of
+//! plans take turns, each starting again at the end of its cycle:
 //!
-//! - chain 0 intensifies by record-to-record travel (Dueck 1993): a plan with the
-//!   best plan's value is kept when its cost is within a threshold of the best one's,
-//!   the threshold shrinking to nothing over the cycle;
-//! - chain 1 explores by simulated annealing, and may give up a task at a penalty:
-//!   an energy-limited plan can then pass through a plan with one task fewer to reach
-//!   a shorter one with as many.
+//! - chain 0 intensifies by record-to-record travel (Dueck 1993) from the best plan: a
+//!   plan with the best plan's value is kept when its cost is within a threshold of
+//!   the best one's, the threshold shrinking to nothing over the cycle;
+//! - chain 1 explores by simulated annealing from the best plan, and may give up a
+//!   task at a penalty: an energy-limited plan can then pass through a plan with one
+//!   task fewer to reach a shorter one with as many;
+//! - chain 2 anneals the same way from a new plan built in random order each cycle:
+//!   energy-limited cases have basins (which tasks are left out) that moves from the
+//!   best plan rarely leave, and a fresh start lands in another.
 //!
 //! The best plan is always ranked by the spec's order, value first, so no task is ever
 //! traded for a shorter makespan in what is returned. Counts, not the clock, drive
@@ -27,6 +30,10 @@ use crate::planner::CancelToken;
 use crate::rng::SplitMix64;
 use crate::search_state::{Root, TIME_EPS, VALUE_EPS};
 
+/// Chains of plans taking turns: 0 intensifies from the best plan, 1 explores from
+/// it, and [`FRESH`] explores from a new random plan each cycle.
+const CHAINS: usize = 3;
+const FRESH: usize = 2;
 /// Steps of a chain's first cycle; each cycle is a quarter longer than the one
 /// before, up to [`CYCLE_MAX`].
 const CYCLE_FIRST: u64 = 250;
@@ -182,7 +189,7 @@ pub(crate) struct Lns<'m> {
     /// The best plan's (value, makespan) as the tree search computes them.
     best_score: Option<(f64, f64)>,
     /// Chain 0 intensifies, chain 1 explores.
-    chains: [Chain; 2],
+    chains: [Chain; CHAINS],
     destroys: Weights<6>,
     repairs: Weights<4>,
     steps: u64,
@@ -205,7 +212,11 @@ impl<'m> Lns<'m> {
             rng: SplitMix64::new(seed),
             best: empty.clone(),
             best_score: None,
-            chains: [Chain::new(empty.clone()), Chain::new(empty)],
+            chains: [
+                Chain::new(empty.clone()),
+                Chain::new(empty.clone()),
+                Chain::new(empty),
+            ],
             destroys: Weights::new(),
             repairs: Weights::new(),
             steps: 0,
@@ -263,11 +274,15 @@ impl<'m> Lns<'m> {
             self.destroys.update();
             self.repairs.update();
         }
-        let k = usize::from(self.steps % 2 == 1);
+        let k = (self.steps % CHAINS as u64) as usize;
         self.chains[k].steps += 1;
         if self.chains[k].phase() >= 1.0 {
-            let best = self.best.clone();
-            self.chains[k].restart(&best);
+            let start = if k == FRESH {
+                self.fresh_start()
+            } else {
+                self.best.clone()
+            };
+            self.chains[k].restart(&start);
         }
         let d = self.destroys.pick(&mut self.rng);
         let r = self.repairs.pick(&mut self.rng);
@@ -277,34 +292,19 @@ impl<'m> Lns<'m> {
         } else {
             0.0
         };
-        let current = &self.chains[k].current;
-        let value_before = current.timing.value;
-        let mut cand = current.clone();
+        let mut cand = self.chains[k].current.clone();
         let q_max = ((cand.planned as f64 * REMOVE_SHARE) as usize)
             .clamp(2, REMOVE_MAX)
             .min(cand.planned);
         let q = 1 + self.rng.below(q_max.max(1));
         let removed = destroy(&self.ctx, &mut cand, Destroy::ALL[d], q, &mut self.rng);
         self.retime(&mut cand);
-        let destroyed = cand.clone();
         self.repair(&mut cand, &removed, criterion, greedy, noise);
-        if cand.timing.value < value_before - VALUE_EPS {
-            // A tight energy budget made the repair lose a task: put them back the
-            // thrifty way before judging the move.
-            let mut again = destroyed;
-            self.repair(&mut again, &removed, Criterion::Distance, true, 0.0);
-            if again.timing.value > cand.timing.value + VALUE_EPS
-                || (again.timing.value >= cand.timing.value - VALUE_EPS
-                    && cost(&again) < cost(&cand))
-            {
-                cand = again;
-            }
-        }
         let found = self.consider_best(cand.clone());
         let score = match (&found, k) {
             (Some(_), _) => SCORE_BEST,
             (None, 0) => self.accept_record(cand),
-            (None, _) => self.accept_annealing(cand),
+            (None, _) => self.accept_annealing(k, cand),
         };
         self.destroys.reward(d, score);
         self.repairs.reward(r, score);
@@ -326,9 +326,19 @@ impl<'m> Lns<'m> {
         score
     }
 
-    /// Annealing acceptance by chain 1, with a penalty per unit of value given up.
-    fn accept_annealing(&mut self, cand: Solution) -> f64 {
-        let chain = &self.chains[1];
+    /// A new plan by insertion in random order, with noise: where the fresh chain
+    /// starts each cycle, away from the best plan's basin.
+    fn fresh_start(&mut self) -> Solution {
+        let mut sol = Solution::empty(&self.ctx);
+        let mut order = self.ctx.plannable.clone();
+        shuffle(&mut order, &mut self.rng);
+        self.fill(&mut sol, &order, Criterion::Time, NOISE);
+        sol
+    }
+
+    /// Annealing acceptance by chain `k`, with a penalty per unit of value given up.
+    fn accept_annealing(&mut self, k: usize, cand: Solution) -> f64 {
+        let chain = &self.chains[k];
         let scale = cost(&self.best).max(1e-9);
         let lost = (chain.current.timing.value - cand.timing.value).max(0.0);
         let delta = cost(&cand) - cost(&chain.current) + VALUE_PENALTY * scale * lost;
@@ -338,7 +348,7 @@ impl<'m> Lns<'m> {
             return 0.0;
         }
         let score = novelty(&chain.current, &cand, delta);
-        self.chains[1].current = cand;
+        self.chains[k].current = cand;
         score
     }
 
@@ -384,8 +394,10 @@ impl<'m> Lns<'m> {
         self.pool = pool;
     }
 
-    /// Inserts the tasks of `removed` one at a time, each time the one whose best
-    /// insertion costs least per unit of value.
+    /// Inserts the tasks of `removed` cheapest first: ranked once by their best
+    /// insertion's estimated cost per unit of value before any goes in. Ranking again
+    /// after each insertion chooses a little better per step but costs more than that
+    /// gains in the same time.
     fn put_back_cheapest_first(
         &mut self,
         sol: &mut Solution,
@@ -393,29 +405,14 @@ impl<'m> Lns<'m> {
         criterion: Criterion,
         noise: f64,
     ) {
-        let mut left: Vec<usize> = removed.to_vec();
-        while !left.is_empty() && !self.halt.now() {
-            let mut best: Option<(f64, usize)> = None;
-            for (i, &t) in left.iter().enumerate() {
-                if let Some(key) = self.inserter.estimate(&self.ctx, sol, t, criterion) {
-                    let key = key / self.model.tasks[t].value;
-                    if best.is_none_or(|(k, _)| key < k) {
-                        best = Some((key, i));
-                    }
-                }
-            }
-            let Some((_, i)) = best else { break };
-            let t = left.swap_remove(i);
-            self.inserter.insert(
-                &self.ctx,
-                &mut self.sched,
-                sol,
-                t,
-                criterion,
-                noise,
-                &mut self.rng,
-            );
+        let mut keyed: Vec<(f64, usize)> = Vec::with_capacity(removed.len());
+        for &t in removed {
+            let key = self.inserter.estimate(&self.ctx, sol, t, criterion);
+            keyed.push((key.unwrap_or(f64::INFINITY) / self.model.tasks[t].value, t));
         }
+        keyed.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let order: Vec<usize> = keyed.into_iter().map(|(_, t)| t).collect();
+        self.fill(sol, &order, criterion, noise);
     }
 
     /// Inserts each task of `order` that fits; repeats while some task waits for a
@@ -457,8 +454,10 @@ impl<'m> Lns<'m> {
         self.best = sol;
         let best = self.best.clone();
         self.chains[0].restart(&best);
-        if self.chains[1].current.planned == 0 {
-            self.chains[1].restart(&best);
+        for k in 1..self.chains.len() {
+            if self.chains[k].current.planned == 0 {
+                self.chains[k].restart(&best);
+            }
         }
     }
 
