@@ -32,10 +32,11 @@ const DIVE_BURST: u64 = 1024;
 const CHECK_SIZE: u64 = 6400;
 /// With one worker: walk expansions between improvement bursts are
 /// `IMPROVE_SLICE_SIZE / (tasks x agents)` (at most [`WALK_SLICE`]), and a burst does
-/// `slice x tasks x agents / IMPROVE_WORK_RATIO` tasks' worth of forward passes, about
-/// as long as the slice of the walk before it.
+/// `slice x tasks x agents / IMPROVE_WORK_RATIO` tasks' worth of forward passes. That
+/// gives the improvement phase about two thirds of the time on the 24-task case and
+/// more on larger ones, where a walk slice finds less.
 const IMPROVE_SLICE_SIZE: u64 = 96 * 1024;
-const IMPROVE_WORK_RATIO: u64 = 8;
+const IMPROVE_WORK_RATIO: u64 = 2;
 /// Mixed into the seed of the improver, so it does not mirror the dives' choices.
 const IMPROVER_SEED: u64 = 0x1A5C_0FFE_E5EE_D000;
 
