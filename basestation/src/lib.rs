@@ -32,4 +32,6 @@ pub mod ui;
 
 pub use planner::plan::{Action, Plan, Score, Unassigned};
 pub use planner::scenario::{Scenario, ScenarioError};
-pub use planner::{Branching, Budget, BudgetError, CancelToken, PlanError, PlanOutcome, Planner};
+pub use planner::{
+    Branching, Budget, BudgetError, CancelToken, Improvement, PlanError, PlanOutcome, Planner,
+};

@@ -1,8 +1,9 @@
 //! `basestation scenario ...`: the built-in scenarios and the scenario generator.
 
-use anyhow::bail;
+use anyhow::{Context, bail};
 use basestation::Scenario;
 use basestation::planner::builtin::{self, GeneratorConfig};
+use basestation::planner::random_team::{self, TeamConfig};
 use clap::Subcommand;
 
 /// The `scenario` subcommands.
@@ -18,7 +19,8 @@ pub(super) enum ScenarioCommand {
         #[arg(long)]
         json: bool,
     },
-    /// Print a random scenario of the thesis's kind.
+    /// Print a random scenario of the thesis's kind (or, with any of --agents, --solo,
+    /// --energy or --precedence, a team of that size and kind).
     Random {
         /// Number of tasks.
         #[arg(long, default_value_t = 24)]
@@ -26,6 +28,18 @@ pub(super) enum ScenarioCommand {
         /// Seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Number of agents (1 to 128), the thesis's four profiles repeated.
+        #[arg(long)]
+        agents: Option<usize>,
+        /// Only task types one agent can do alone (no coalitions).
+        #[arg(long)]
+        solo: bool,
+        /// Energy of every agent (default 200, the thesis's kind).
+        #[arg(long)]
+        energy: Option<f64>,
+        /// Chance that a task must wait for a random earlier one (default 0.15).
+        #[arg(long)]
+        precedence: Option<f64>,
         /// Print JSON instead of TOML.
         #[arg(long)]
         json: bool,
@@ -48,9 +62,31 @@ pub(super) fn scenario_command(cmd: ScenarioCommand) -> anyhow::Result<()> {
                 builtin::NAMES.join(", ")
             ),
         },
-        ScenarioCommand::Random { tasks, seed, json } => {
-            let cfg = GeneratorConfig::thesis_kind(&format!("random-{tasks}-{seed}"), tasks, seed);
-            print_scenario(&builtin::generate(&cfg), json)
+        ScenarioCommand::Random {
+            tasks,
+            seed,
+            agents,
+            solo,
+            energy,
+            precedence,
+            json,
+        } => {
+            let name = format!("random-{tasks}-{seed}");
+            if agents.is_none() && !solo && energy.is_none() && precedence.is_none() {
+                let cfg = GeneratorConfig::thesis_kind(&name, tasks, seed);
+                return print_scenario(&builtin::generate(&cfg), json);
+            }
+            let cfg = TeamConfig {
+                name,
+                seed,
+                agents: agents.unwrap_or(4),
+                tasks,
+                solo,
+                energy: energy.unwrap_or(200.0),
+                precedence: precedence.unwrap_or(0.15),
+            };
+            let s = random_team::generate(&cfg).context("cannot generate that scenario")?;
+            print_scenario(&s, json)
         }
     }
 }

@@ -10,7 +10,11 @@
 //! - [`plan`]: the plan output format and its score; [`validate`] checks any plan.
 //! - [`expected_state`]: the scenario as it stands part-way through a plan, to
 //!   re-plan from.
-//! - [`plot`]: the map and Gantt chart of a plan as SVG.
+//! - `improve`: the large-neighbourhood improvement of complete plans, run beside the
+//!   tree search and sharing its incumbent.
+//! - [`plot`]: the map and Gantt chart of a plan as SVG; [`plot_quality`] draws the
+//!   best plan's quality against planning time.
+//! - [`random_team`]: teams and task sets of any size for tests and benchmarks.
 //! - [`rng`]: the seeded generator behind the dives and the scenario generator.
 //!
 //! This file holds the library API: [`Planner::plan`] plans a scenario (from its
@@ -22,9 +26,12 @@ mod anytime_search;
 pub mod builtin;
 mod emergency;
 pub mod expected_state;
+mod improve;
 pub mod model;
 pub mod plan;
 pub mod plot;
+pub mod plot_quality;
+pub mod random_team;
 pub mod rng;
 pub mod scenario;
 mod search_state;
@@ -35,6 +42,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use self::anytime_search::{Incumbent, Shared, Worker};
+pub use self::improve::Improvement;
 use self::model::{Model, ModelError};
 use self::plan::{Plan, SearchStats, build_plan};
 use self::scenario::{Scenario, ScenarioError};
@@ -152,10 +160,22 @@ impl Planner {
         cancel: &CancelToken,
         on_improve: impl FnMut(&Plan),
     ) -> Result<PlanOutcome, PlanError> {
-        // The time limit covers checking and compiling the scenario too.
+        Self::plan_with_history(scenario, budget, cancel, on_improve).map(|(o, _)| o)
+    }
+
+    /// [`Self::plan`], also returning every improvement of the best plan in order (the
+    /// data of a quality-against-time plot).
+    pub fn plan_with_history(
+        scenario: &Scenario,
+        budget: &Budget,
+        cancel: &CancelToken,
+        on_improve: impl FnMut(&Plan),
+    ) -> Result<(PlanOutcome, Vec<Improvement>), PlanError> {
+        // The time limit covers checking and compiling the scenario too: compiling
+        // stops enumerating coalitions when it is up.
         let started = Instant::now();
         scenario.validate(&format!("scenario \"{}\"", scenario.name))?;
-        let model = Model::new(scenario)?;
+        let model = Model::new_until(scenario, deadline(started, budget.time_limit))?;
         plan_from(&model, budget, cancel, on_improve, started)
     }
 
@@ -166,7 +186,7 @@ impl Planner {
         cancel: &CancelToken,
         on_improve: impl FnMut(&Plan),
     ) -> Result<PlanOutcome, PlanError> {
-        plan_from(model, budget, cancel, on_improve, Instant::now())
+        plan_from(model, budget, cancel, on_improve, Instant::now()).map(|(o, _)| o)
     }
 }
 
@@ -177,7 +197,7 @@ fn plan_from(
     cancel: &CancelToken,
     mut on_improve: impl FnMut(&Plan),
     started: Instant,
-) -> Result<PlanOutcome, PlanError> {
+) -> Result<(PlanOutcome, Vec<Improvement>), PlanError> {
     let widths = widths(budget.branching, model.tasks.len())?;
     let (roots, warnings) = emergency::roots(model);
     let threads = worker_threads(budget.threads);
@@ -196,6 +216,8 @@ fn plan_from(
         width_now: AtomicUsize::new(widths[0]),
         exhausted: AtomicBool::new(false),
         running: AtomicUsize::new(threads),
+        started,
+        history: Mutex::new(Vec::new()),
     };
     let max_width = widths.last().copied().unwrap_or(1);
     let stats = |shared: &Shared<'_>| SearchStats {
@@ -214,13 +236,19 @@ fn plan_from(
         scope.spawn(move || {
             Worker::new(shared, budget.seed, threads == 1, max_width).run_walk(widths)
         });
-        for i in 1..threads {
+        // The second worker improves complete plans; any others dive.
+        if threads > 1 {
+            let seed = budget.seed.wrapping_add(1);
+            scope.spawn(move || improve::run(shared, seed));
+        }
+        for i in 2..threads {
             let seed = budget.seed.wrapping_add(i as u64);
             scope.spawn(move || Worker::new(shared, seed, false, max_width).run_dives());
         }
         report_improvements(shared, &roots, &stats, &mut on_improve);
     });
     let final_stats = stats(&shared);
+    let history = shared.history.into_inner().unwrap_or_default();
     let best = shared.best.into_inner().ok().flatten().unwrap_or_default();
     let plan = build_plan(
         model,
@@ -228,7 +256,7 @@ fn plan_from(
         &best.steps,
         final_stats,
     );
-    Ok(PlanOutcome { plan, warnings })
+    Ok((PlanOutcome { plan, warnings }, history))
 }
 
 /// Waits for the workers, handing every new best plan to `on_improve`.
@@ -255,7 +283,9 @@ fn report_improvements(
             };
         let fresh: Option<Incumbent> = guard.as_ref().filter(|b| b.version != seen).cloned();
         drop(guard);
-        if let Some(best) = fresh {
+        // Past the deadline the final plan is being built anyway: a large one takes a
+        // while, so none is built here as well.
+        if let Some(best) = fresh.filter(|_| Instant::now() < shared.deadline) {
             seen = best.version;
             on_improve(&build_plan(
                 shared.model,

@@ -17,7 +17,7 @@ pub struct PlotError {
     error: Box<dyn std::error::Error + Send + Sync>,
 }
 
-fn err(e: impl std::error::Error + Send + Sync + 'static) -> PlotError {
+pub(crate) fn err(e: impl std::error::Error + Send + Sync + 'static) -> PlotError {
     PlotError { error: Box::new(e) }
 }
 
@@ -46,7 +46,7 @@ pub fn draw(model: &Model, plan: &Plan, path: &Path) -> Result<(), PlotError> {
     root.present().map_err(err)
 }
 
-fn draw_map<DB: DrawingBackend>(
+pub(crate) fn draw_map<DB: DrawingBackend>(
     model: &Model,
     plan: &Plan,
     area: &DrawingArea<DB, plotters::coord::Shift>,
@@ -145,7 +145,7 @@ where
         .map_err(err)
 }
 
-fn draw_gantt<DB: DrawingBackend>(
+pub(crate) fn draw_gantt<DB: DrawingBackend>(
     model: &Model,
     plan: &Plan,
     area: &DrawingArea<DB, plotters::coord::Shift>,
@@ -211,7 +211,7 @@ where
     Ok(())
 }
 
-fn draw_energy<DB: DrawingBackend>(
+pub(crate) fn draw_energy<DB: DrawingBackend>(
     model: &Model,
     plan: &Plan,
     area: &DrawingArea<DB, plotters::coord::Shift>,
