@@ -5,7 +5,8 @@
 //! of the wrong kind, framing or protocol version, one whose Hello fails the signature
 //! check, and a second connection for an agent whose link is alive. A returning agent
 //! replaces its silent old link. Nothing queued for an old link is ever sent on the
-//! new one: each connection has its own outbox, dropped with it.
+//! new one: each connection has its own outbox, dropped with it. Refusals are told
+//! a few per peer address per 10 s and summed up after (`refusals`, defect 11).
 //!
 //! On a signed link the Hello is answered with a Welcome, and the agent takes its place
 //! in the mission only with its first frame signed in that session (`spec/protocol.md`,
@@ -195,6 +196,8 @@ pub struct LinkServer {
     agent_timeout: Duration,
     events: mpsc::Sender<LinkEvent>,
     log: MissionLog,
+    /// How many refusals per peer address are told (defect 11).
+    refusals: Arc<refusals::RefusalGate>,
     /// Turns true when the mission is over: every link and radio loop ends.
     stop: watch::Sender<bool>,
 }
@@ -228,6 +231,7 @@ impl LinkServer {
             next_conn: AtomicU64::new(1),
             hello_timeout: Duration::from_secs_f64(mission.monitor.hello_timeout_s),
             agent_timeout: Duration::from_secs_f64(mission.monitor.agent_timeout_s),
+            refusals: refusals::RefusalGate::new(log.clone(), events.clone()),
             events,
             log,
             stop: watch::channel(false).0,
@@ -239,7 +243,9 @@ impl LinkServer {
     pub async fn shutdown(self: Arc<Self>, wait: Duration) {
         self.stop.send_replace(true);
         let deadline = Instant::now() + wait;
-        while Arc::strong_count(&self) > 1 && Instant::now() < deadline {
+        // The refusal summary task holds the log too, and tells what is left at stop.
+        let busy = |s: &Arc<Self>| Arc::strong_count(s) > 1 || Arc::strong_count(&s.refusals) > 1;
+        while busy(&self) && Instant::now() < deadline {
             tokio::time::sleep(Duration::from_millis(10)).await;
         }
     }
@@ -638,6 +644,13 @@ impl LinkServer {
 
     async fn refuse(&self, peer: &str, reason: &Refused) {
         let reason = reason.to_string();
+        let verdict = self
+            .refusals
+            .admit(peer, &reason, self.stop.subscribe())
+            .await;
+        if verdict == refusals::Verdict::Quiet {
+            return;
+        }
         tracing::warn!("refused link from {peer}: {reason}");
         self.log.record(
             "/executive/event",
@@ -690,5 +703,6 @@ fn resume_for(mission: &Mission, id: &str, framing: Framing) -> Option<Resume> {
     })
 }
 
+mod refusals;
 #[cfg(test)]
 mod tests;
