@@ -1,0 +1,4 @@
+//! libFuzzer entry for [`workspace_fuzz::scenario_json`]; the body and its invariants are there.
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| workspace_fuzz::scenario_json(data));

@@ -1,0 +1,4 @@
+//! libFuzzer entry for [`workspace_fuzz::sv203_reply`]; the body and its invariants are there.
+#![no_main]
+
+libfuzzer_sys::fuzz_target!(|data: &[u8]| workspace_fuzz::sv203_reply(data));
