@@ -48,6 +48,9 @@ enum Command {
         #[arg(long, allow_hyphen_values = true)]
         waypoints: String,
     },
+    /// Plan one path on a map file (ROS map_server YAML + PGM) and print it as one
+    /// JSON object; the exit status is non-zero when there is no path.
+    Path(super::path::PathArgs),
 }
 
 /// Parses the command line and runs the command; the exit status says whether it
@@ -60,6 +63,7 @@ pub fn main() -> anyhow::Result<ExitCode> {
             device_dir,
             waypoints,
         } => run_drive(&config, device_dir.as_deref(), &waypoints),
+        Command::Path(args) => super::path::main(&args),
     }
 }
 

@@ -7,6 +7,8 @@
 //!   onboard stack on the real devices, reading the simulator's ground truth
 //!   ([`truth`]) when it runs on hal-sim.
 //!
+//! - `rover-fw path` ([`path`]): plan one path on a map file and print it.
+//!
 //! [`cli`] is the command line itself: the only place that knows the flags.
 //! [`device_error`] is what both commands report when a device fails.
 
@@ -15,4 +17,5 @@ pub mod cli;
 pub mod device_error;
 pub mod drive;
 pub mod drive_command;
+pub mod path;
 pub mod truth;
