@@ -1,8 +1,8 @@
 //! The 3DM-GX1 driver against hal-sim's IMU on a pty.
 
-use std::f64::consts::{PI, TAU};
+use std::f64::consts::TAU;
 
-use hal_sim::World;
+use hal_sim::{StartPose, World};
 use rover_fw::drivers::gx1::{Euler, GainScales, STANDARD_GRAVITY, cmd};
 
 use super::drivers_harness::{quiet_world, start};
@@ -42,15 +42,35 @@ fn the_unit_identifies_itself_and_serves_its_gain_scales_at_both_rates() {
     );
 }
 
+/// Quaternion and matrix elements are int16 / 8192 (devices.md §2): each is off
+/// by at most half a count, which moves a yaw derived from two of them by at
+/// most this much.
+const UNIT_YAW_RESOLUTION_RAD: f64 = 2.0 / 8192.0;
+
+/// Yaw of a pure-yaw quaternion (q0 scalar first).
+fn quaternion_yaw(q: &[f64; 4]) -> f64 {
+    2.0 * q[3].atan2(q[0])
+}
+
 #[test]
 fn imu_readings_match_the_simulated_truth_within_the_scale_resolution() {
-    let rig = start("gx1-truth", quiet_world());
+    // Turned away from +x, so a yaw with the wrong sign or from the wrong matrix
+    // element shows (at heading 0 every yaw is 0 and the identity matrix is its
+    // own transpose).
+    let mut world = quiet_world();
+    world.start = StartPose {
+        heading: 0.6,
+        ..StartPose::default()
+    };
+    let rig = start("gx1-truth", world);
     let mut imu = rig.fast_imu();
     let truth = rig.sim.truth();
+    assert!((truth.heading - 0.6).abs() < 1e-9, "{truth:?}");
+    // The unit is mounted with its yaw axis reversed (devices.md §2: yaw_sign = -1).
+    let unit_yaw = -truth.heading;
     let sample = imu.euler_accel_rate().expect("0x31 answers");
     let gains = imu.gains();
-    // The unit is mounted with its yaw axis reversed (devices.md §2: yaw_sign = -1).
-    let yaw_err = angle_error(sample.euler.yaw, -truth.heading);
+    let yaw_err = angle_error(sample.euler.yaw, unit_yaw);
     assert!(
         yaw_err <= Euler::resolution(),
         "yaw {} vs heading {}",
@@ -66,14 +86,26 @@ fn imu_readings_match_the_simulated_truth_within_the_scale_resolution() {
         assert!(rate.abs() <= gains.rate_resolution(), "{sample:?}");
     }
     let (euler, _) = imu.euler(true).expect("0x0E answers");
-    assert!(angle_error(euler.yaw, -truth.heading) <= Euler::resolution());
+    assert!(angle_error(euler.yaw, unit_yaw) <= Euler::resolution());
     let (vectors, _) = imu.vectors(true).expect("0x02 answers");
     assert!((vectors.accel_mps2[2] - STANDARD_GRAVITY).abs() <= gains.accel_resolution());
     let (q, _) = imu.quaternion(true).expect("0x05 answers");
     let norm: f64 = q.iter().map(|c| c * c).sum::<f64>().sqrt();
     assert!((norm - 1.0).abs() < 3.0 / 8192.0, "{q:?}");
+    assert!(
+        angle_error(quaternion_yaw(&q), unit_yaw) <= UNIT_YAW_RESOLUTION_RAD,
+        "quaternion {q:?} vs heading {}",
+        truth.heading
+    );
     let (m, _) = imu.orientation_matrix(true).expect("0x0B answers");
     assert!((m[2][2].abs() - 1.0).abs() < 3.0 / 8192.0, "{m:?}");
+    // Body to earth, Z-Y-X: the first column is the body x axis in the earth frame.
+    let matrix_yaw = m[1][0].atan2(m[0][0]);
+    assert!(
+        angle_error(matrix_yaw, unit_yaw) <= UNIT_YAW_RESOLUTION_RAD,
+        "matrix {m:?} vs heading {}",
+        truth.heading
+    );
     let (celsius, _) = imu.temperature().expect("0x07 answers");
     assert!(
         (celsius - World::default().imu.temperature_c).abs() < 0.01,
@@ -81,7 +113,12 @@ fn imu_readings_match_the_simulated_truth_within_the_scale_resolution() {
     );
     let both = imu.quaternion_vectors(true).expect("0x0C answers");
     assert!((both.vectors.accel_mps2[2] - STANDARD_GRAVITY).abs() <= gains.accel_resolution());
-    assert!(yaw_err < PI);
+    assert!(
+        angle_error(quaternion_yaw(&both.quaternion), unit_yaw) <= UNIT_YAW_RESOLUTION_RAD,
+        "0x0C quaternion {:?} vs heading {}",
+        both.quaternion,
+        truth.heading
+    );
 }
 
 #[test]

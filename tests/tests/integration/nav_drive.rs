@@ -8,9 +8,9 @@
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU32, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use hal_sim::{Device, Simulator, StartOptions, StartPose, World};
+use hal_sim::{Device, ServoEvent, Simulator, StartOptions, StartPose, World};
 use rover_fw::app::drive_command::run_drive;
 use rover_fw::config::Config;
 use rover_fw::nav::{Point, Pose};
@@ -74,7 +74,9 @@ fn drive_follows_a_turning_path_on_the_simulator_and_reports_believed_and_true_p
         "pty drive: believed {:?} true {:?} error {error:.3} m",
         report.believed, truth
     );
-    // About 2 m of driving with one turn: the world tests' 5 % per metre bound.
+    // About 2 m of driving with one turn. Measured: 0.046 m, 2.3 cm per metre (the
+    // simulated-clock runs of `nav_world` do 1.4-4.2 cm per metre on an open path).
+    // The bound, 5 cm per metre, is twice that: real threads on a loaded machine.
     assert!(
         error < 0.10,
         "believed {:?} true {truth:?}",
@@ -104,18 +106,56 @@ fn without_a_control_socket_the_truth_is_null() {
     assert!(json["truth"].is_null());
 }
 
+/// Drive servos (board 1, servos 1-6) inside the stop band, |p - 128| <= 10
+/// (devices.md §1).
+const DRIVE_STOP_BAND: std::ops::RangeInclusive<u8> = 118..=138;
+
+/// The first instant in `events` (servo changes in the order they took effect) at
+/// which every drive servo had last been set inside the stop band.
+fn all_drive_wheels_stopped_at(events: &[ServoEvent]) -> Option<Instant> {
+    let mut stopped = [false; 6];
+    for event in events {
+        if event.board == 1 && (1..=6).contains(&event.servo) {
+            stopped[usize::from(event.servo - 1)] = DRIVE_STOP_BAND.contains(&event.position);
+            if stopped.iter().all(|&s| s) {
+                return Some(event.at);
+            }
+        }
+    }
+    None
+}
+
 #[test]
-fn an_imu_unplugged_mid_path_stops_the_rover_and_the_drive_fails_saying_why() {
+fn an_unplugged_imu_stops_the_wheels_within_the_failsafe_time_and_the_drive_says_why() {
     let rig = start("unplug");
     let config = config(&rig);
-    let stopper = std::thread::scope(|scope| {
-        scope.spawn(|| {
+    // The failsafe's promise: `failsafe_after_errors` failed localisation cycles,
+    // each at most one period or one IMU reply timeout (a hung-up port fails at
+    // once, a silent one after the timeout), then the stop line to the SV203
+    // (six servos at 9600 baud, under 0.1 s).
+    let nav = &config.nav;
+    let cycle_s = (1.0 / nav.localisation_hz).max(f64::from(config.imu.reply_timeout_ms) / 1e3);
+    let promised_s = f64::from(nav.failsafe_after_errors) * cycle_s + 0.1;
+    // Threads on a loaded two-core machine: half a second of scheduling slack.
+    let allowed = Duration::from_secs_f64(promised_s + 0.5);
+    let (summary, unplug) = std::thread::scope(|scope| {
+        let unplugger = scope.spawn(|| {
             std::thread::sleep(Duration::from_secs(4));
+            // Only the servo changes from here on count.
+            let (_, cursor) = rig.sim.servo_events_since(u64::MAX);
+            let truth = rig.sim.truth();
+            let at = Instant::now();
             rig.sim.unplug(Device::Gx1);
+            (at, cursor, truth)
         });
-        run_drive(&config, Some(&rig.dir), &[Point::new(3.0, 0.0)])
+        let summary = run_drive(&config, Some(&rig.dir), &[Point::new(3.0, 0.0)]);
+        (
+            summary,
+            unplugger.join().expect("the unplugging thread ran"),
+        )
     });
-    let summary = stopper.expect("drive runs");
+    let (unplugged_at, cursor, truth_at_unplug) = unplug;
+    let summary = summary.expect("drive runs");
     assert!(!summary.report.reached);
     let failure = summary
         .outcome
@@ -126,16 +166,33 @@ fn an_imu_unplugged_mid_path_stops_the_rover_and_the_drive_fails_saying_why() {
         failure.contains("failsafe") && failure.contains("localisation"),
         "{failure}"
     );
+    // The rover was driving when the IMU went.
+    assert!(truth_at_unplug.speed_mps > 0.05, "{truth_at_unplug:?}");
+    let (events, _) = rig.sim.servo_events_since(cursor);
+    let stopped_at = all_drive_wheels_stopped_at(&events).expect("every drive wheel was stopped");
+    let stop_time = stopped_at.duration_since(unplugged_at);
+    println!("unplug: wheels stopped {stop_time:?} after the IMU went (allowed {allowed:?})");
+    assert!(
+        stop_time <= allowed,
+        "wheels stopped {stop_time:?} after the unplug, the failsafe allows {allowed:?}"
+    );
     // Every drive wheel is at its stop position once the drive returns.
     for servo in 1..=6 {
         let position = rig.sim.servo_position(1, servo).unwrap_or(0);
         assert!(
-            (118..=138).contains(&position),
+            DRIVE_STOP_BAND.contains(&position),
             "wheel {servo} at {position}"
         );
     }
+    // Ground covered after the unplug: cruise speed for the allowed time, plus
+    // the servos' slew down to stop.
     let truth = rig.sim.truth();
-    assert!(truth.x < 2.0, "the rover stopped early: {truth:?}");
+    let rolled = (truth.x - truth_at_unplug.x).hypot(truth.y - truth_at_unplug.y);
+    let rolled_allowed = config.nav.goal.cruise_speed_mps * (allowed.as_secs_f64() + 0.2);
+    assert!(
+        rolled <= rolled_allowed,
+        "rolled {rolled:.3} m after the unplug, allowed {rolled_allowed:.3} m"
+    );
 }
 
 #[test]
