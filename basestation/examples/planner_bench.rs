@@ -102,6 +102,24 @@ fn emergency_latency(runs: usize) {
         "| time limit | branching | latency p50 (ms) | p99 (ms) | max (ms) | tasks planned (mean) |"
     );
     println!("|---|---|---|---|---|---|");
+    // The optimal rescue: the earliest direct arrival of a life-supporting agent.
+    let astronaut = mid
+        .agents
+        .iter()
+        .find(|a| a.id == "astronaut0")
+        .map(|a| a.position)
+        .unwrap_or_default();
+    let earliest = (mid.agents.iter())
+        .filter(|a| a.id != "astronaut0" && a.life_support && !mid.state.disabled.contains(&a.id))
+        .map(|a| {
+            (
+                (a.position[0] - astronaut[0]).hypot(a.position[1] - astronaut[1]),
+                a,
+            )
+        })
+        .filter(|(d, a)| d * a.energy_per_meter <= a.energy)
+        .map(|(d, a)| d / a.speed)
+        .fold(f64::INFINITY, f64::min);
     for (ms, b) in [
         (1u64, Branching::Fixed(1)),
         (3, Branching::Fixed(2)),
@@ -113,9 +131,10 @@ fn emergency_latency(runs: usize) {
             let t0 = Instant::now();
             let plan = run(&mid, ms, b, seed, 2);
             lat.push(t0.elapsed().as_secs_f64() * 1e3);
+            let arrival = plan.rescue_arrival_s.expect("the rescue must be planned");
             assert!(
-                plan.rescue_arrival_s.is_some(),
-                "the rescue must be planned"
+                (arrival - earliest).abs() < 1e-5,
+                "the rescue arrives at {arrival} s, not the earliest {earliest} s"
             );
             tasks += plan.tasks_done as f64;
         }
