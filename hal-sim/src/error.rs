@@ -123,3 +123,62 @@ pub enum SimError {
         message: String,
     },
 }
+
+/// A dataset that cannot be generated.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum DatasetError {
+    /// The number of frames is out of range.
+    #[error("--frames {got} is out of range: use 1 to 100000")]
+    Frames {
+        /// What was asked for.
+        got: u64,
+    },
+    /// The cell size does not divide the image.
+    #[error(
+        "--cell-px {got} does not divide the {width}x{height} image into whole cells: use one of {}",
+        common_divisors(*width, *height)
+    )]
+    CellPx {
+        /// What was asked for.
+        got: u32,
+        /// Image width, pixels.
+        width: u32,
+        /// Image height, pixels.
+        height: u32,
+    },
+    /// The base world is invalid.
+    #[error(transparent)]
+    World(#[from] WorldError),
+    /// The output directory cannot be created or read.
+    #[error("cannot use --out {}: {source}", path.display())]
+    Out {
+        /// The directory.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The output directory already holds frames.
+    #[error("--out already holds a dataset ({}) - choose an empty directory or remove it", path.display())]
+    NotEmpty {
+        /// The first frame file found.
+        path: PathBuf,
+    },
+    /// A frame or its labels could not be written.
+    #[error("cannot write {}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+}
+
+/// The cell sizes that divide a `width` x `height` image, for an error message.
+fn common_divisors(width: u32, height: u32) -> String {
+    let sizes: Vec<String> = (1..=width.min(height))
+        .filter(|&c| width.is_multiple_of(c) && height.is_multiple_of(c))
+        .map(|c| c.to_string())
+        .collect();
+    sizes.join(", ")
+}

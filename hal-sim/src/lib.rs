@@ -14,6 +14,9 @@
 //!   threads and serves them on raw pseudo-terminals (SV203, 3DM-GX1) and Unix
 //!   sockets (counter board port bus, control socket), paced at the real baud rates.
 //!
+//! Beside them, [`write_dataset`] (`dataset/`) renders labelled camera frames of
+//! random scenes for an obstacle detector with the world's camera model.
+//!
 //! Every public type is re-exported here at the crate root.
 //!
 //! Conventions: world frame x magnetic north / y west / z up (the earth field points
@@ -22,25 +25,30 @@
 //! yaw axis reversed (`yaw_sign = -1`): the gyro z rate it reports is minus the
 //! rover's yaw rate and its yaw angle is minus the rover's heading.
 
+mod dataset;
 mod devices;
 mod error;
 mod serve;
 mod world;
 
+pub use dataset::{
+    CellLabels, DEFAULT_CELL_PX, DatasetOptions, DatasetSummary, MAX_FRAMES, cell_labels,
+    frame_stem, write_dataset,
+};
 pub use devices::counter::am9513::{Am9513, CounterRegisters};
 pub use devices::counter::{CounterBoard, CounterBoardState, PortBus, PortError};
 pub use devices::gx1::frame::{checksum, frame};
 pub use devices::gx1::{Gx1, Gx1Reply, Gx1Stats};
 pub use devices::sv203::{ServoChange, Sv203Output, Sv203Pair, Sv203Stats};
-pub use error::{SimError, WorldError};
+pub use error::{DatasetError, SimError, WorldError};
 pub use serve::portbus::CounterStats;
 pub use serve::servo_log::SERVO_EVENT_CAPACITY;
 pub use serve::simulator::{DevicePaths, ServoEvent, Simulator, StartOptions};
-pub use world::camera::{CameraSide, Image, render_camera};
+pub use world::camera::{CameraSide, Image, ObjectMask, render_camera, render_camera_with_mask};
 pub use world::config::{
-    CameraConfig, CounterConfig, EncoderConfig, Gx1Config, ImuConfig, LightingConfig, ObjectKind,
-    ObstacleObject, PhysicsConfig, RoverGeometry, SerialConfig, SlipConfig, StartPose, Sv203Config,
-    World, WorldFaults,
+    CameraConfig, CounterConfig, EncoderConfig, GroundConfig, Gx1Config, ImuConfig, LightingConfig,
+    ObjectKind, ObstacleObject, PhysicsConfig, RoverGeometry, SerialConfig, SlipConfig, StartPose,
+    Sv203Config, World, WorldFaults,
 };
 pub use world::faults::{Device, Faults};
 pub use world::imu::{ImuModel, ImuReading};

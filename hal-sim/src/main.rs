@@ -2,6 +2,9 @@
 //!
 //! `hal-sim [--world FILE] --dir DIR [--seed N] [--truth-log FILE]` serves the
 //! devices in DIR, prints one JSON line naming them, and runs until SIGINT or SIGTERM.
+//! `hal-sim dataset --out DIR --frames N [--seed S] [--cell-px C] [--world FILE]`
+//! writes labelled camera frames of random scenes and prints one JSON line
+//! summing them up.
 
 use std::io::Write;
 use std::os::fd::AsFd;
@@ -11,8 +14,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use clap::Parser;
-use hal_sim::{Simulator, StartOptions, World};
+use clap::{Parser, Subcommand};
+use hal_sim::{DEFAULT_CELL_PX, DatasetOptions, Simulator, StartOptions, World};
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use nix::sys::signal::{SigSet, Signal};
 use nix::sys::signalfd::{SfdFlags, SignalFd};
@@ -23,14 +26,21 @@ const HEALTH_CHECK_MS: u16 = 100;
 /// Serves emulated rover devices (SV203 pair, 3DM-GX1, counter board) on
 /// pseudo-terminals and Unix sockets, inside a simulated world.
 #[derive(Parser)]
-#[command(version, about)]
+#[command(
+    version,
+    about,
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true
+)]
 struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
     /// World file (TOML); the built-in world without it.
     #[arg(long)]
     world: Option<PathBuf>,
     /// Directory for the device links and sockets.
-    #[arg(long)]
-    dir: PathBuf,
+    #[arg(long, required = true)]
+    dir: Option<PathBuf>,
     /// Seed of every random process.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -42,18 +52,77 @@ struct Cli {
     truth_hz: f64,
 }
 
+#[derive(Subcommand)]
+enum Command {
+    /// Writes labelled camera frames of random scenes (hal-sim README, "Dataset").
+    Dataset {
+        /// Directory for the frames; created if missing, must hold no frames yet.
+        #[arg(long)]
+        out: PathBuf,
+        /// Number of frames, 1 to 100000.
+        #[arg(long)]
+        frames: u64,
+        /// Seed of every random choice: the same seed writes the same files.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Side of a label cell, pixels; must divide the image's width and height.
+        #[arg(long, default_value_t = DEFAULT_CELL_PX)]
+        cell_px: u32,
+        /// World file whose rover and camera (size, focal length, mounting) are
+        /// used; the built-in world's without it.
+        #[arg(long)]
+        world: Option<PathBuf>,
+    },
+}
+
 fn main() {
-    if let Err(e) = run() {
+    let cli = Cli::parse();
+    let outcome = match cli.command {
+        Some(Command::Dataset {
+            out,
+            frames,
+            seed,
+            cell_px,
+            world,
+        }) => dataset(out, frames, seed, cell_px, world),
+        None => serve(cli),
+    };
+    if let Err(e) = outcome {
         eprintln!("hal-sim: {e:#}");
         std::process::exit(1);
     }
 }
 
-fn run() -> anyhow::Result<()> {
-    let cli = Cli::parse();
-    let world = match &cli.world {
+fn load_world(path: Option<&PathBuf>) -> anyhow::Result<World> {
+    Ok(match path {
         Some(path) => World::load(path)?,
         None => World::default(),
+    })
+}
+
+fn dataset(
+    out: PathBuf,
+    frames: u64,
+    seed: u64,
+    cell_px: u32,
+    world: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    let world = load_world(world.as_ref())?;
+    let summary = hal_sim::write_dataset(&DatasetOptions {
+        out,
+        frames,
+        seed,
+        cell_px,
+        world,
+    })?;
+    println!("{}", serde_json::to_string(&summary)?);
+    Ok(())
+}
+
+fn serve(cli: Cli) -> anyhow::Result<()> {
+    let world = load_world(cli.world.as_ref())?;
+    let Some(dir) = cli.dir else {
+        anyhow::bail!("--dir is required: the directory for the device links and sockets");
     };
     // Block the stop signals before any thread starts so every thread inherits the
     // mask and the main thread alone receives them in `wait`.
@@ -75,7 +144,7 @@ fn run() -> anyhow::Result<()> {
         None => None,
     };
     let sim = Arc::new(Simulator::start(StartOptions {
-        dir: cli.dir,
+        dir,
         world,
         seed: cli.seed,
     })?);

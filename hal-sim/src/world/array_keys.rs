@@ -33,6 +33,11 @@ pub(crate) fn object_color<'de, D: Deserializer<'de>>(d: D) -> Result<[u8; 3], D
     exact(d, "objects.color", "red, green, blue")
 }
 
+/// `ground.color`: the ground's 8-bit RGB colour.
+pub(crate) fn ground_color<'de, D: Deserializer<'de>>(d: D) -> Result<[u8; 3], D::Error> {
+    exact(d, "ground.color", "red, green, blue")
+}
+
 /// Reads an array of any length and refuses it unless it has exactly `N` values.
 fn exact<'de, D, T, const N: usize>(d: D, key: &str, what: &str) -> Result<[T; N], D::Error>
 where
@@ -104,6 +109,7 @@ mod tests {
                 "objects.color",
             ),
             (&format!("{OBJECT}color = "), "[1, 2]", "objects.color"),
+            ("[ground]\ncolor = ", "[1, 2, 3, 4]", "ground.color"),
         ];
         for (before, array, key) in cases {
             let err = error_of(&format!("{before}{array}\n"));

@@ -6,11 +6,15 @@
 //! `tilt_neutral_deg` + (p8 - 128) / 1.411 degrees (positive up). The left camera is
 //! `baseline_m / 2` to the left of the axes, the right one as far to the right.
 //! Pinhole model, principal point at the image centre, no distortion.
+//!
+//! Alongside the colours the renderer can give the object each pixel's ray hit
+//! first ([`ObjectMask`]): what the image shows, from the geometry itself, for
+//! labelling frames without guessing from colour.
 
 use std::io::Write;
 use std::path::Path;
 
-use crate::world::config::{ObjectKind, ObstacleObject, World};
+use crate::world::config::{GroundConfig, ObjectKind, ObstacleObject, World};
 use crate::world::truth::GroundTruth;
 
 /// Which camera of the pair.
@@ -46,6 +50,26 @@ impl Image {
         write!(f, "P6\n{} {}\n255\n", self.width, self.height)?;
         f.write_all(&self.rgb)?;
         f.flush()
+    }
+}
+
+/// Which object each pixel shows, rows top to bottom.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ObjectMask {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Per pixel 0 for the ground or sky, or 1 + the index of the object in
+    /// `World::objects` (a world has at most 256, so it fits).
+    pub ids: Vec<u16>,
+}
+
+impl ObjectMask {
+    /// The object the pixel at column `x`, row `y` shows, if any.
+    pub fn object_at(&self, x: u32, y: u32) -> Option<usize> {
+        let id = self.ids[y as usize * self.width as usize + x as usize];
+        id.checked_sub(1).map(usize::from)
     }
 }
 
@@ -133,6 +157,16 @@ fn hit(o: &ObstacleObject, origin: V3, d: V3) -> Option<(f64, V3)> {
 
 /// Renders one camera's frame from the true pose.
 pub fn render_camera(world: &World, truth: &GroundTruth, side: CameraSide, seed: u64) -> Image {
+    render_camera_with_mask(world, truth, side, seed).0
+}
+
+/// Renders one camera's frame from the true pose, with the object each pixel shows.
+pub fn render_camera_with_mask(
+    world: &World,
+    truth: &GroundTruth,
+    side: CameraSide,
+    seed: u64,
+) -> (Image, ObjectMask) {
     let cam = &world.camera;
     let per_deg = world.rover.steer_counts_per_degree;
     let pan = truth.heading + ((truth.pan_position - 128.0) / per_deg).to_radians();
@@ -166,6 +200,7 @@ pub fn render_camera(world: &World, truth: &GroundTruth, side: CameraSide, seed:
     let (w, h) = (cam.width, cam.height);
     let (cx, cy) = (f64::from(w) / 2.0, f64::from(h) / 2.0);
     let mut rgb = Vec::with_capacity(w as usize * h as usize * 3);
+    let mut ids = Vec::with_capacity(w as usize * h as usize);
     for j in 0..h {
         for i in 0..w {
             let d = add(
@@ -175,16 +210,19 @@ pub fn render_camera(world: &World, truth: &GroundTruth, side: CameraSide, seed:
                     scale(u, (cy - f64::from(j) - 0.5) / cam.focal_px),
                 ),
             );
-            let mut colour = shade_background(origin, d, bright);
+            let mut colour = shade_background(&world.ground, origin, d, bright);
             let mut nearest = f64::INFINITY;
             if d[2] < 0.0 {
                 nearest = -origin[2] / d[2];
             }
-            for o in &world.objects {
+            let mut id = 0u16;
+            for (k, o) in world.objects.iter().enumerate() {
                 if let Some((t, n)) = hit(o, origin, d)
                     && t < nearest
                 {
                     nearest = t;
+                    // Validation keeps a world to 256 objects.
+                    id = u16::try_from(k + 1).unwrap_or(u16::MAX);
                     // Half the light is diffuse sky, half direct sun (Lambert).
                     let lambert = 0.5 + 0.5 * dot(n, sun).max(0.0);
                     colour = o.color.map(|c| f64::from(c) * lambert * bright);
@@ -193,36 +231,37 @@ pub fn render_camera(world: &World, truth: &GroundTruth, side: CameraSide, seed:
             let idx = u64::from(j) * u64::from(w) + u64::from(i);
             let noise = (hash01(seed, frame_id, idx) - 0.5) * light.pixel_noise * 3.46;
             rgb.extend(colour.map(|c| (c + noise).round().clamp(0.0, 255.0) as u8));
+            ids.push(id);
         }
     }
-    Image {
+    let image = Image {
         width: w,
         height: h,
         rgb,
-    }
+    };
+    let mask = ObjectMask {
+        width: w,
+        height: h,
+        ids,
+    };
+    (image, mask)
 }
 
-/// Sky above the horizon; textured sandy ground below.
-fn shade_background(origin: V3, d: V3, bright: f64) -> [f64; 3] {
+/// Sky above the horizon; the textured ground below.
+fn shade_background(ground: &GroundConfig, origin: V3, d: V3, bright: f64) -> [f64; 3] {
     if d[2] >= 0.0 {
         let k = (d[2] / (d[2] + 0.3)).clamp(0.0, 1.0);
         return [170.0 + 40.0 * k, 195.0 + 30.0 * k, 235.0].map(|c| c * bright.min(1.2));
     }
     let t = -origin[2] / d[2];
     let (gx, gy) = (origin[0] + t * d[0], origin[1] + t * d[1]);
-    // Coarse 10 cm patches and fine 2 cm grain, so stereo matching has texture.
-    let coarse = hash01(
-        7,
-        (gx / 0.1).floor() as i64 as u64,
-        (gy / 0.1).floor() as i64 as u64,
-    );
-    let fine = hash01(
-        11,
-        (gx / 0.02).floor() as i64 as u64,
-        (gy / 0.02).floor() as i64 as u64,
-    );
-    let k = 0.8 + 0.25 * coarse + 0.15 * fine;
-    [150.0, 135.0, 110.0].map(|c| c * k * bright)
+    // Coarse patches and fine grain (10 cm and 2 cm by default), so stereo
+    // matching has texture.
+    let cell = |size: f64, at: f64| (at / size).floor() as i64 as u64;
+    let coarse = hash01(7, cell(ground.patch_m, gx), cell(ground.patch_m, gy));
+    let fine = hash01(11, cell(ground.grain_m, gx), cell(ground.grain_m, gy));
+    let k = 1.0 + ground.texture * (0.25 * (coarse - 0.5) + 0.15 * (fine - 0.5));
+    ground.color.map(|c| f64::from(c) * k * bright)
 }
 
 #[cfg(test)]

@@ -35,6 +35,8 @@ pub struct World {
     pub counter: CounterConfig,
     /// Stereo cameras.
     pub camera: CameraConfig,
+    /// What the ground looks like to the cameras.
+    pub ground: GroundConfig,
     /// Fixed-step integration.
     pub physics: PhysicsConfig,
     /// Coloured objects on the ground.
@@ -380,6 +382,34 @@ impl Default for LightingConfig {
     }
 }
 
+/// What the ground looks like: a base colour broken into coarse patches and fine
+/// grain, so that stereo matching has texture to work on.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct GroundConfig {
+    /// Mean colour in full light, 8-bit RGB.
+    #[serde(deserialize_with = "array_keys::ground_color")]
+    pub color: [u8; 3],
+    /// Size of the coarse patches, metres.
+    pub patch_m: f64,
+    /// Size of the fine grain, metres.
+    pub grain_m: f64,
+    /// Strength of the texture: 0 is a flat colour, 1 the default sand (patches
+    /// change the brightness by up to +-12.5 %, grain by +-7.5 %).
+    pub texture: f64,
+}
+
+impl Default for GroundConfig {
+    fn default() -> Self {
+        Self {
+            color: [150, 135, 110],
+            patch_m: 0.1,
+            grain_m: 0.02,
+            texture: 1.0,
+        }
+    }
+}
+
 /// Fixed-step integration.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -475,6 +505,7 @@ impl World {
             sv203: Sv203Config::default(),
             counter: CounterConfig::default(),
             camera: CameraConfig::default(),
+            ground: GroundConfig::default(),
             physics: PhysicsConfig::default(),
             objects: Vec::new(),
             faults: WorldFaults::default(),

@@ -14,6 +14,8 @@ use crate::world::config::{ObjectKind, World};
 const MAX_DISTANCE_M: f64 = 10_000.0;
 /// Longest duration a timing key may have, seconds.
 const MAX_DELAY_S: f64 = 60.0;
+/// Most objects a world may have: every camera pixel is tested against each.
+pub(crate) const MAX_OBJECTS: usize = 256;
 
 /// The values a float key may take.
 #[derive(Debug, Clone, Copy)]
@@ -63,6 +65,15 @@ impl World {
     pub fn validate(&self) -> Result<(), WorldError> {
         self.validate_floats()?;
         self.validate_integers()?;
+        if self.objects.len() > MAX_OBJECTS {
+            return invalid(
+                "objects",
+                &format!(
+                    "has {} objects: at most {MAX_OBJECTS} (each costs every camera pixel a test)",
+                    self.objects.len()
+                ),
+            );
+        }
         for (i, o) in self.objects.iter().enumerate() {
             let key = |k: &str| format!("objects[{i}].{k}");
             check(
@@ -231,6 +242,9 @@ impl World {
                 l.pixel_noise,
                 Closed(0.0, 255.0),
             ),
+            ("ground.patch_m", self.ground.patch_m, Positive(100.0)),
+            ("ground.grain_m", self.ground.grain_m, Positive(100.0)),
+            ("ground.texture", self.ground.texture, Closed(0.0, 4.0)),
             (
                 "physics.step_hz",
                 self.physics.step_hz,
@@ -388,6 +402,16 @@ mod tests {
     }
 
     #[test]
+    fn a_world_with_more_objects_than_the_camera_can_afford_is_refused() {
+        let mut w = World::default();
+        w.objects = vec![w.objects[0]; MAX_OBJECTS];
+        w.validate().expect("256 objects are allowed");
+        w.objects.push(w.objects[0]);
+        let err = w.validate().expect_err("257 are not").to_string();
+        assert!(err.contains("`objects`") && err.contains("257"), "{err}");
+    }
+
+    #[test]
     fn the_built_in_world_is_valid() {
         World::default().validate().expect("valid");
         World::empty().validate().expect("valid");
@@ -443,6 +467,9 @@ mod tests {
                 "camera.lighting.sun_elevation_deg" => &mut self.camera.lighting.sun_elevation_deg,
                 "camera.lighting.pixel_noise" => &mut self.camera.lighting.pixel_noise,
                 "physics.step_hz" => &mut self.physics.step_hz,
+                "ground.patch_m" => &mut self.ground.patch_m,
+                "ground.grain_m" => &mut self.ground.grain_m,
+                "ground.texture" => &mut self.ground.texture,
                 other => panic!("no slot for {other}: add it here"),
             }
         }
