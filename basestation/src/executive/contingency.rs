@@ -7,7 +7,7 @@ use super::core::Executive;
 use super::event::{ExecEvent, ReplanReason};
 use super::lateness::{Lateness, judge};
 use super::state::{LinkState, Step, StepKind, TaskStatus, distance};
-use crate::planner::scenario::{HelpRequest, Scenario, is_competence_name};
+use crate::planner::scenario::{ENERGY, HelpRequest, Scenario, is_competence_name};
 
 impl Executive {
     /// A new help request. An emergency redirects the nearest life-support agent at
@@ -291,8 +291,10 @@ impl Executive {
         let mut s = self.scenario.clone();
         for (spec, a) in s.agents.iter_mut().zip(&self.agents) {
             if a.reported {
+                // Positions are within the map (updates beyond it are dropped); an
+                // energy reported above the scenario's bound counts as the bound.
                 spec.position = a.pos;
-                spec.energy = a.energy.max(0.0);
+                spec.energy = a.energy.clamp(0.0, ENERGY.max);
             }
         }
         let abandoned = self.abandoned_closure();

@@ -715,5 +715,5 @@ fn unusable(message: &ToExecutive) -> Option<&'static str> {
         return Some("a value is not finite");
     }
     let far = |v: f32| f64::from(v).abs() > MAX_COORD_M;
-    (far(x) || far(y)).then_some("a position beyond 1000 km of the mission origin")
+    (far(x) || far(y)).then_some("a position more than 100 km from the mission origin")
 }

@@ -12,9 +12,9 @@ use protocol::{ActionKind, ScheduledAction, ToAgent};
 /// decimals for a whole schedule to fit one frame.
 pub const MAX_SCHEDULE_S: f64 = 1.0e7;
 
-/// Farthest coordinate sent or accepted from an agent, m: ten times the scenario's
-/// bound on positions (`basestation/PLANNER.md`).
-pub const MAX_COORD_M: f64 = 1.0e6;
+/// Farthest coordinate sent or accepted from an agent, m: the scenario's bound on
+/// positions (`basestation/PLANNER.md`), so a re-plan never starts off the map.
+pub const MAX_COORD_M: f64 = crate::planner::scenario::POSITION_M.max;
 
 /// A Goto to `to`, or `None` when `to` is not a point of the map (not finite, or
 /// beyond [`MAX_COORD_M`]): clamping a goal would send the agent somewhere else.

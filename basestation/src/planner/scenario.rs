@@ -28,13 +28,14 @@ pub struct AgentSpec {
     pub id: String,
     /// Rover or astronaut.
     pub kind: AgentKind,
-    /// Current position `(x, y)` in metres.
+    /// Current position `(x, y)` in metres, each within [`POSITION_M`].
+    #[serde(deserialize_with = "exact_point")]
     pub position: [f64; 2],
-    /// Expected traverse speed in m/s, `> 0`.
+    /// Expected traverse speed in m/s, within [`SPEED_MPS`].
     pub speed: f64,
-    /// Energy available now, `>= 0`.
+    /// Energy available now, within [`ENERGY`].
     pub energy: f64,
-    /// Traverse cost per metre, `>= 0`.
+    /// Traverse cost per metre, within [`ENERGY_PER_METER`].
     pub energy_per_meter: f64,
     /// Competence names the agent brings to a coalition.
     #[serde(default)]
@@ -53,14 +54,15 @@ pub struct TaskSpec {
     /// Free-form upper-case task type, for example `ROCK_SAMPLING`.
     #[serde(rename = "type")]
     pub kind: String,
-    /// Where it is done `(x, y)` in metres.
+    /// Where it is done `(x, y)` in metres, each within [`POSITION_M`].
+    #[serde(deserialize_with = "exact_point")]
     pub position: [f64; 2],
     /// Competences the coalition must cover together; empty means any agent.
     #[serde(default)]
     pub competences: Vec<String>,
-    /// Expected execution time in seconds, `>= 0`.
+    /// Expected execution time in seconds, within [`DURATION_S`].
     pub duration: f64,
-    /// Energy charged to each member of the coalition, `>= 0`.
+    /// Energy charged to each member of the coalition, within [`ENERGY`].
     pub energy: f64,
     /// Ids of tasks that must end before this one starts.
     #[serde(default)]
@@ -68,13 +70,110 @@ pub struct TaskSpec {
     /// The result needs an astronaut's yes/no (used by the executive only).
     #[serde(default)]
     pub approval: bool,
-    /// Science value, `> 0`; the planner maximises the total.
+    /// Science value, within [`VALUE`]; the planner maximises the total.
     #[serde(default = "default_value")]
     pub value: f64,
 }
 
 fn default_value() -> f64 {
     1.0
+}
+
+/// The range a scenario number must lie in: what a field team could mean, so that
+/// no sum, product or quotient the planner forms can overflow (`basestation/PLANNER.md`,
+/// "Scenario bounds").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bound {
+    /// Lowest value allowed.
+    pub min: f64,
+    /// Whether `min` itself is allowed (`false`: the value must be above it).
+    pub min_allowed: bool,
+    /// Highest value allowed.
+    pub max: f64,
+    /// The unit, as the error names it (`""` for none).
+    pub unit: &'static str,
+}
+
+impl Bound {
+    /// Whether `v` is a number in the range.
+    pub fn contains(&self, v: f64) -> bool {
+        v.is_finite()
+            && v <= self.max
+            && if self.min_allowed {
+                v >= self.min
+            } else {
+                v > self.min
+            }
+    }
+
+    /// The range as the error states it, e.g. `from 0.001 to 50 m/s`.
+    fn describe(&self) -> String {
+        let unit = if self.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", self.unit)
+        };
+        if self.min_allowed {
+            format!("from {} to {}{unit}", self.min, self.max)
+        } else {
+            format!("above {} and at most {}{unit}", self.min, self.max)
+        }
+    }
+}
+
+/// Each coordinate of a position: within 100 km of the mission origin.
+pub const POSITION_M: Bound = Bound {
+    min: -100_000.0,
+    min_allowed: true,
+    max: 100_000.0,
+    unit: "m",
+};
+/// An agent's speed: a crawling rover to a fast vehicle.
+pub const SPEED_MPS: Bound = Bound {
+    min: 0.001,
+    min_allowed: true,
+    max: 50.0,
+    unit: "m/s",
+};
+/// A task's duration: up to a week.
+pub const DURATION_S: Bound = Bound {
+    min: 0.0,
+    min_allowed: true,
+    max: 604_800.0,
+    unit: "s",
+};
+/// An agent's energy, and the energy a task charges each member.
+pub const ENERGY: Bound = Bound {
+    min: 0.0,
+    min_allowed: true,
+    max: 1e9,
+    unit: "",
+};
+/// A traverse's energy per metre.
+pub const ENERGY_PER_METER: Bound = Bound {
+    min: 0.0,
+    min_allowed: true,
+    max: 1e6,
+    unit: "per m",
+};
+/// A task's science value.
+pub const VALUE: Bound = Bound {
+    min: 0.0,
+    min_allowed: false,
+    max: 1e6,
+    unit: "",
+};
+
+/// A position as exactly two numbers: TOML would otherwise drop a third one silently.
+fn exact_point<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+    let values = Vec::<f64>::deserialize(d)?;
+    match values[..] {
+        [x, y] => Ok([x, y]),
+        _ => Err(serde::de::Error::invalid_length(
+            values.len(),
+            &"a position of exactly two numbers [x, y]",
+        )),
+    }
 }
 
 /// An open request for help from an astronaut.
@@ -301,14 +400,12 @@ impl Scenario {
                 );
             }
             check_point(agent.position, &entry, &mut bad);
-            if !(agent.speed.is_finite() && agent.speed > 0.0) {
-                bad(entry.clone(), "speed must be a number > 0 (m/s)");
-            }
-            if !(agent.energy.is_finite() && agent.energy >= 0.0) {
-                bad(entry.clone(), "energy must be a number >= 0");
-            }
-            if !(agent.energy_per_meter.is_finite() && agent.energy_per_meter >= 0.0) {
-                bad(entry.clone(), "energy_per_meter must be a number >= 0");
+            for (key, v, bound) in [
+                ("speed", agent.speed, SPEED_MPS),
+                ("energy", agent.energy, ENERGY),
+                ("energy_per_meter", agent.energy_per_meter, ENERGY_PER_METER),
+            ] {
+                check_number(key, v, bound, &entry, &mut bad);
             }
             for c in &agent.competences {
                 check_competence(c, &entry, &mut bad);
@@ -331,14 +428,12 @@ impl Scenario {
                 );
             }
             check_point(task.position, &entry, &mut bad);
-            if !(task.duration.is_finite() && task.duration >= 0.0) {
-                bad(entry.clone(), "duration must be a number >= 0 (s)");
-            }
-            if !(task.energy.is_finite() && task.energy >= 0.0) {
-                bad(entry.clone(), "energy must be a number >= 0");
-            }
-            if !(task.value.is_finite() && task.value > 0.0) {
-                bad(entry.clone(), "value must be a number > 0");
+            for (key, v, bound) in [
+                ("duration", task.duration, DURATION_S),
+                ("energy", task.energy, ENERGY),
+                ("value", task.value, VALUE),
+            ] {
+                check_number(key, v, bound, &entry, &mut bad);
             }
             for c in &task.competences {
                 check_competence(c, &entry, &mut bad);
@@ -475,11 +570,37 @@ fn check_id(id: &str, entry: &str, bad: &mut impl FnMut(String, &str)) {
 }
 
 fn check_point(p: [f64; 2], entry: &str, bad: &mut impl FnMut(String, &str)) {
-    if !(p[0].is_finite() && p[1].is_finite()) {
+    if !(POSITION_M.contains(p[0]) && POSITION_M.contains(p[1])) {
         bad(
             entry.to_string(),
-            "position must be two finite numbers [x, y]",
+            &format!(
+                "position must be two numbers [x, y], each {}",
+                POSITION_M.describe()
+            ),
         );
+    }
+}
+
+fn check_number(key: &str, v: f64, bound: Bound, entry: &str, bad: &mut impl FnMut(String, &str)) {
+    if !bound.contains(v) {
+        bad(
+            entry.to_string(),
+            &format!(
+                "{key} must be a number {}, not {}",
+                bound.describe(),
+                shown(v)
+            ),
+        );
+    }
+}
+
+/// A number as an error quotes it: in exponent form when plain digits would run long.
+fn shown(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && a.is_finite() && !(1e-3..1e9).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
     }
 }
 

@@ -127,3 +127,33 @@ fn scenario_show_prints_a_file_that_plans_the_same_as_the_name() {
     let (ok, _, err) = basestation(&["plan", "--scenario", "no-such-thing"]);
     assert!(!ok && err.contains("built-ins are: thesis-base"), "{err}");
 }
+
+#[test]
+fn plan_refuses_a_duration_no_field_team_could_mean_instead_of_printing_null() {
+    let (ok, toml_text, _) = basestation(&["scenario", "show", "thesis-base"]);
+    assert!(ok);
+    let (at, _) = toml_text.match_indices("duration = ").next().unwrap();
+    let line_end = at + toml_text[at..].find('\n').unwrap();
+    let huge = format!(
+        "{}duration = 1e308{}",
+        &toml_text[..at],
+        &toml_text[line_end..]
+    );
+    let dir = std::env::temp_dir().join(format!("basestation-huge-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("huge.toml");
+    std::fs::write(&path, huge).unwrap();
+    let (ok, out, err) = basestation(&[
+        "plan",
+        "--scenario",
+        path.to_str().unwrap(),
+        "--time-limit-ms",
+        "100",
+        "--json",
+    ]);
+    assert!(!ok, "{out}");
+    assert!(
+        err.contains("duration must be a number from 0 to 604800 s, not 1e308"),
+        "{err}"
+    );
+}

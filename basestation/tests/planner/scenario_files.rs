@@ -77,7 +77,13 @@ fn every_broken_rule_is_reported_with_the_file_and_the_entry() {
     let found: Vec<(String, String)> = violations.into_iter().map(|v| (v.entry, v.rule)).collect();
     assert_eq!(found.len(), 3, "{found:?}");
     assert_eq!(found[0].0, "agent \"astronaut0\"");
-    assert!(found[0].1.contains("speed must be a number > 0"));
+    assert!(
+        found[0]
+            .1
+            .contains("speed must be a number from 0.001 to 50 m/s, not -1"),
+        "{}",
+        found[0].1
+    );
     assert_eq!(found[1].0, "task \"t1\"");
     assert!(found[1].1.contains("unknown task \"t9\""));
     assert!(found[2].1.contains("unknown agent \"rover7\""));
@@ -185,5 +191,121 @@ fn an_emergency_spelt_in_another_case_is_rejected_rather_than_read_as_a_competen
             err.to_string().starts_with("help.toml: state.help[0]: "),
             "{err}"
         );
+    }
+}
+
+/// `GOOD` with `from` replaced by `to`, as TOML and as its JSON twin.
+fn both_formats(from: &str, to: &str) -> [Result<Scenario, ScenarioError>; 2] {
+    assert!(GOOD.contains(from), "{from}");
+    let toml_text = GOOD.replacen(from, to, 1);
+    let mut json: serde_json::Value =
+        serde_json::to_value(Scenario::from_toml_str(GOOD, "good.toml").unwrap()).unwrap();
+    let (key, value) = to.split_once(" = ").unwrap();
+    let value: serde_json::Value = serde_json::from_str(value).unwrap();
+    let entry = if GOOD.find(from) < GOOD.find("[[task]]") {
+        &mut json["agent"][0]
+    } else {
+        &mut json["task"][0]
+    };
+    entry[key] = value;
+    [
+        Scenario::from_toml_str(&toml_text, "s.toml"),
+        Scenario::from_json_str(&json.to_string(), "s.json"),
+    ]
+}
+
+#[test]
+fn numbers_no_field_team_could_mean_are_refused_at_load_with_the_key_named() {
+    for (from, to, rule) in [
+        (
+            "duration = 5.0",
+            "duration = 1e308",
+            "duration must be a number from 0 to 604800 s",
+        ),
+        ("duration = 5.0", "duration = 604800.5", "duration must be"),
+        (
+            "energy = 10.0",
+            "energy = 1e308",
+            "energy must be a number from 0 to 1000000000",
+        ),
+        (
+            "energy = 400.0",
+            "energy = 1.5e9",
+            "energy must be a number from 0 to 1000000000",
+        ),
+        (
+            "speed = 3.0",
+            "speed = 5e-324",
+            "speed must be a number from 0.001 to 50 m/s",
+        ),
+        ("speed = 3.0", "speed = 60.0", "speed must be"),
+        (
+            "energy_per_meter = 1.0",
+            "energy_per_meter = 1e7",
+            "energy_per_meter must be",
+        ),
+        (
+            "position = [0.0, 0.0]",
+            "position = [1e308, 0.0]",
+            "position must be two numbers",
+        ),
+        (
+            "position = [12.5, -3.0]",
+            "position = [12.5, -100000.5]",
+            "each from -100000 to 100000 m",
+        ),
+    ] {
+        for (format, loaded) in ["toml", "json"].iter().zip(both_formats(from, to)) {
+            let Err(ScenarioError::Invalid { violations, .. }) = &loaded else {
+                panic!("{format}: {to} loaded: {loaded:?}")
+            };
+            assert_eq!(violations.len(), 1, "{format}: {violations:?}");
+            assert!(
+                violations[0].rule.contains(rule),
+                "{format}: {to}: {}",
+                violations[0].rule
+            );
+        }
+    }
+    let huge_value = GOOD.replace("value = 2.5", "value = 1e308");
+    let err = Scenario::from_toml_str(&huge_value, "v.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("task \"t1\": value must be a number above 0 and at most 1000000"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_edges_of_every_range_are_accepted() {
+    for (from, to) in [
+        ("speed = 3.0", "speed = 0.001"),
+        ("speed = 3.0", "speed = 50.0"),
+        ("duration = 5.0", "duration = 604800.0"),
+        ("energy = 400.0", "energy = 1e9"),
+        ("energy = 10.0", "energy = 0.0"),
+        ("energy_per_meter = 1.0", "energy_per_meter = 1e6"),
+        ("value = 2.5", "value = 1e6"),
+        ("position = [0.0, 0.0]", "position = [-100000.0, 100000.0]"),
+    ] {
+        let text = GOOD.replacen(from, to, 1);
+        assert!(Scenario::from_toml_str(&text, "s.toml").is_ok(), "{to}");
+    }
+}
+
+#[test]
+fn a_position_of_three_numbers_is_refused_in_toml_as_in_json() {
+    for (from, to) in [
+        ("position = [0.0, 0.0]", "position = [0.0, 0.0, 5.0]"),
+        ("position = [12.5, -3.0]", "position = [12.5]"),
+    ] {
+        for (format, loaded) in ["toml", "json"].iter().zip(both_formats(from, to)) {
+            let err = loaded.expect_err(to).to_string();
+            assert!(
+                err.contains("not a valid scenario") && err.contains("exactly two numbers [x, y]"),
+                "{format}: {err}"
+            );
+        }
     }
 }

@@ -682,6 +682,20 @@ fn an_update_with_a_non_finite_value_is_dropped_and_the_last_position_kept() {
 }
 
 #[test]
+fn an_update_off_the_map_is_dropped_so_a_replan_never_starts_there() {
+    let (mut e, _) = running(vec![goto("rover1", [10.0, 50.0], 0.0, 50.0)]);
+    msg(&mut e, 0.5, "rover1", update([10.0, 3.0], None));
+    let far = msg(&mut e, 0.6, "rover1", update([2.0e5, 3.0], None));
+    assert!(events(&far).iter().any(
+        |ev| matches!(ev, ExecEvent::MessageDropped { reason, .. } if reason.contains("100 km"))
+    ));
+    let lost = e.handle(3.0, Input::Tick);
+    let r = plan_request(&lost).expect("a re-plan");
+    assert!(r.scenario.validate("re-plan").is_ok());
+    assert_eq!(r.scenario.agents[1].position, [10.0, 3.0]);
+}
+
+#[test]
 fn the_rescuer_is_the_nearest_agent_that_can_hear_the_goto() {
     let (mut e, _) = running(vec![]);
     msg(&mut e, 0.5, "rover1", update([1.0, 0.0], None));
