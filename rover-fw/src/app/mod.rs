@@ -10,11 +10,13 @@
 //! - `rover-fw path` ([`path`]): plan one path on a map file and print it.
 //!
 //! [`cli`] is the command line itself: the only place that knows the flags.
-//! [`device_error`] is what both commands report when a device fails.
+//! [`devices`] opens the devices for the commands that drive; [`device_error`] is
+//! what every command reports when a device fails.
 
 pub mod check;
 pub mod cli;
 pub mod device_error;
+pub mod devices;
 pub mod drive;
 pub mod drive_command;
 pub mod path;

@@ -1,16 +1,18 @@
 //! Thin adapters from the navigation traits to the real drivers: the SV203 boards
-//! through the rate-aware output scheduler, the 3DM-GX1 polled for 0x31 (stabilised
+//! through the rate-aware output scheduler and the line's writer thread, the 3DM-GX1 polled for 0x31 (stabilised
 //! Euler angles, acceleration and rate), the AM9513 wheel encoders.
-
-use std::time::Instant;
 
 use crate::drivers::counter::{CounterError, EncoderWheels, PortError, PortIo, WheelCounter};
 use crate::drivers::gx1::{Gx1, Gx1Error};
 use crate::drivers::serial::{SerialError, SerialPort, StdDelay};
 use crate::drivers::sv203::{
     DriveCalibration, OutputScheduler, ServoAddress, SpeedLevel, SteeringAngle,
-    SteeringCalibration, Sv203, Sv203Error,
+    SteeringCalibration, Sv203, Sv203Config, Sv203Error,
 };
+use embedded_hal::delay::DelayNs;
+use embedded_hal_nb::serial::{Read, Write};
+
+use super::servo_writer::{ServoHandle, ServoWriter};
 
 use super::hardware::{DriveActuator, DriveCommand, HardwareError, ImuSource, WheelOdometry};
 use crate::nav::ackermann::WHEEL_COUNT;
@@ -33,23 +35,37 @@ pub enum AdapterError {
     /// four steering servos with a calibration each.
     #[error("servo map must name six drive and four steering servos")]
     IncompleteServoMap,
+    /// The servo line's writer thread could not be started.
+    #[error("cannot start the sv203 writer thread: {0:?}")]
+    WriterThread(std::io::ErrorKind),
 }
 
-/// The drive and steering servos on the SV203 line.
-pub struct ServoActuator {
-    boards: Sv203<SerialPort, StdDelay>,
-    scheduler: OutputScheduler,
+/// The drive and steering servos on the SV203 line, written by the line's own
+/// thread ([`ServoWriter`]): [`DriveActuator::apply`] only sets targets, so the
+/// control loop's period does not depend on the line.
+pub struct ServoActuator<S = SerialPort, D = StdDelay>
+where
+    S: Read<u8> + Write<u8>,
+{
+    writer: ServoWriter<S, D>,
+    line: ServoHandle<S, D>,
+    limits: Sv203Config,
     drive_servos: Vec<ServoAddress>,
     steering_servos: Vec<ServoAddress>,
     drive: DriveCalibration,
     steering: Vec<SteeringCalibration>,
-    last_step: Option<Instant>,
 }
 
-impl ServoActuator {
-    /// An actuator over `boards`, with the servo map and calibration of the config.
+impl<S, D> ServoActuator<S, D>
+where
+    S: Read<u8> + Write<u8> + Send + 'static,
+    S::Error: Copy + Send + Sync + std::fmt::Debug + 'static,
+    D: DelayNs + Send + 'static,
+{
+    /// An actuator over `boards`, with the servo map and calibration of the config;
+    /// starts the line's writer thread.
     pub fn new(
-        boards: Sv203<SerialPort, StdDelay>,
+        boards: Sv203<S, D>,
         scheduler: OutputScheduler,
         drive_servos: Vec<ServoAddress>,
         steering_servos: Vec<ServoAddress>,
@@ -59,59 +75,67 @@ impl ServoActuator {
         if drive_servos.len() != WHEEL_COUNT || steering_servos.len() != 4 || steering.len() != 4 {
             return Err(AdapterError::IncompleteServoMap);
         }
+        let limits = *boards.config();
+        let writer = ServoWriter::start(boards, scheduler)
+            .map_err(|e| AdapterError::WriterThread(e.kind()))?;
+        let line = writer.handle();
         Ok(Self {
-            boards,
-            scheduler,
+            writer,
+            line,
+            limits,
             drive_servos,
             steering_servos,
             drive,
             steering,
-            last_step: None,
         })
+    }
+
+    /// The line, for other servos on it (the camera's pan and tilt).
+    pub fn line(&self) -> ServoHandle<S, D> {
+        self.writer.handle()
     }
 }
 
-impl DriveActuator for ServoActuator {
+impl<S, D> DriveActuator for ServoActuator<S, D>
+where
+    S: Read<u8> + Write<u8> + Send + 'static,
+    S::Error: Copy + Send + Sync + std::fmt::Debug + 'static,
+    D: DelayNs + Send + 'static,
+{
     fn apply(&mut self, command: &DriveCommand) -> Result<(), HardwareError> {
-        for (&address, &level) in self.drive_servos.iter().zip(&command.wheel_levels) {
-            let level = self
-                .boards
-                .config()
-                .check_speed::<SerialError>(level)
-                .map_err(AdapterError::Servo)?;
-            self.scheduler
-                .set_target::<SerialError>(address, self.drive.position(level))
-                .map_err(AdapterError::Servo)?;
+        let mut levels = Vec::with_capacity(WHEEL_COUNT);
+        for &level in &command.wheel_levels {
+            levels.push(self.limits.check_speed::<S::Error>(level).map_err(boxed)?);
         }
-        for ((&address, calibration), &angle) in self
-            .steering_servos
-            .iter()
-            .zip(&self.steering)
-            .zip(&command.steering_rad)
-        {
-            // A NaN or infinite angle is refused, not sent as `M0` (pulses off).
-            self.scheduler
-                .set_steering::<SerialError>(address, SteeringAngle(angle), calibration)
-                .map_err(AdapterError::Servo)?;
+        self.line
+            .set_targets(|scheduler| {
+                for (&address, &level) in self.drive_servos.iter().zip(&levels) {
+                    scheduler.set_target::<S::Error>(address, self.drive.position(level))?;
+                }
+                for ((&address, calibration), &angle) in self
+                    .steering_servos
+                    .iter()
+                    .zip(&self.steering)
+                    .zip(&command.steering_rad)
+                {
+                    // A NaN or infinite angle is refused, not sent as `M0`
+                    // (pulses off).
+                    scheduler.set_steering::<S::Error>(
+                        address,
+                        SteeringAngle(angle),
+                        calibration,
+                    )?;
+                }
+                Ok(())
+            })
+            .map_err(boxed)?;
+        // The writer's own failures come back here, so the control loop counts
+        // them and the failsafe fires on a line that stays dead.
+        let health = self.line.health();
+        match health.last_error {
+            Some(error) if health.consecutive_failures > 0 => Err(boxed(error)),
+            _ => Ok(()),
         }
-        // The scheduler only spends the wire time this period earned, newest
-        // targets first; what does not fit waits (coalesced) for the next cycle.
-        let now = Instant::now();
-        let dt_us = self
-            .last_step
-            .replace(now)
-            .map_or(100_000.0, |last| (now - last).as_secs_f64() * 1e6);
-        let report = self.scheduler.step(dt_us);
-        for line in &report.lines {
-            if let Err(e) = self.boards.send_line(line) {
-                // The scheduler counted these targets as sent when it planned the
-                // lines; lost on the wire, they must go out on the next step, not
-                // only at the next idle-time refresh.
-                self.scheduler.resend_all();
-                return Err(AdapterError::Servo(e).into());
-            }
-        }
-        Ok(())
     }
 
     fn stop_all(&mut self) -> Result<(), HardwareError> {
@@ -123,16 +147,15 @@ impl DriveActuator for ServoActuator {
             .iter()
             .map(|&address| (address, stop))
             .collect();
-        for &(address, position) in &moves {
-            self.scheduler
-                .set_target::<SerialError>(address, position)
-                .map_err(AdapterError::Servo)?;
-        }
-        self.boards
-            .move_servos(&moves)
-            .map(drop)
-            .map_err(|e| AdapterError::Servo(e).into())
+        self.line.send_now(&moves).map_err(boxed)
     }
+}
+
+fn boxed<E>(error: Sv203Error<E>) -> HardwareError
+where
+    E: Send + Sync + std::fmt::Debug + 'static,
+{
+    Box::new(error)
 }
 
 /// The 3DM-GX1, polled once per localisation cycle (a 23-byte reply at

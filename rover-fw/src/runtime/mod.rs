@@ -3,7 +3,8 @@
 //!
 //! - [`clock`]: the robot clock, injectable so a run replays exactly.
 //! - [`hardware`]: what the loops need from the devices, as traits;
-//!   [`adapters`] puts the real drivers behind them.
+//!   [`adapters`] puts the real drivers behind them; [`servo_writer`] gives the
+//!   SV203 line a thread of its own.
 //! - [`shared`]: the shared state (table 6.1) and loop statistics;
 //!   [`failsafe`]: the stop any loop can pull, and the record of whether it went out.
 //! - [`tasks`]: the loops' bodies around the [`crate::nav`] algorithms;
@@ -17,6 +18,7 @@ pub mod drive_path;
 pub mod failsafe;
 pub mod hardware;
 pub mod runner;
+pub mod servo_writer;
 pub mod shared;
 pub mod stack;
 pub mod tasks;

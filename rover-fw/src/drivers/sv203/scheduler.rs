@@ -134,6 +134,16 @@ impl OutputScheduler {
         self.stats
     }
 
+    /// Wire time earned and not spent yet, µs.
+    pub fn credit_us(&self) -> f64 {
+        self.credit_us
+    }
+
+    /// Servos whose newest target has not gone out yet.
+    pub fn pending(&self) -> usize {
+        self.slots.iter().filter(|s| s.dirty()).count()
+    }
+
     /// Wire time that one step of `dt_us` may fill, µs.
     pub fn budget_us(&self, dt_us: f64) -> f64 {
         dt_us * self.config.line_share.clamp(0.0, 1.0)
