@@ -10,9 +10,12 @@
 //!   onto the ground and the grid map (thesis 6.1-6.2).
 //! - [`path`]: A* over window waypoints with Hermite-curve checks and a speed
 //!   schedule (thesis 6.3).
+//! - [`agent`]: the rover as a mission agent: the link client, the state machine of
+//!   the executive's commands, the task routines and the link failsafes.
 //! - [`config`]: the rover's config file, checked at load.
 //! - [`app`]: the `rover-fw` commands.
 
+pub mod agent;
 pub mod app;
 pub mod config;
 pub mod drivers;

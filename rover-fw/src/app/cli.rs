@@ -48,6 +48,18 @@ enum Command {
         #[arg(long, allow_hyphen_values = true)]
         waypoints: String,
     },
+    /// Run as a mission agent: start the navigation stack, connect to the base
+    /// station the config names and carry out its commands until SIGTERM or
+    /// SIGINT (exit status 0 after stopping the wheels).
+    Run {
+        /// The rover's config file (see rover-fw/deploy/rover.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Take relative device paths of the config relative to this directory
+        /// (for hal-sim: the directory given to `hal-sim --dir`).
+        #[arg(long)]
+        device_dir: Option<PathBuf>,
+    },
     /// Plan one path on a map file (ROS map_server YAML + PGM) and print it as one
     /// JSON object; the exit status is non-zero when there is no path.
     Path(super::path::PathArgs),
@@ -64,6 +76,7 @@ pub fn main() -> anyhow::Result<ExitCode> {
             waypoints,
         } => run_drive(&config, device_dir.as_deref(), &waypoints),
         Command::Path(args) => super::path::main(&args),
+        Command::Run { config, device_dir } => run_agent(&config, device_dir.as_deref()),
     }
 }
 
@@ -80,6 +93,20 @@ fn run_check(config: &Path, device_dir: Option<&Path>) -> anyhow::Result<ExitCod
     } else {
         ExitCode::FAILURE
     })
+}
+
+fn run_agent(config: &Path, device_dir: Option<&Path>) -> anyhow::Result<ExitCode> {
+    // Before any thread starts, so that every thread leaves the signals to one.
+    let shutdown = super::run::Shutdown::on_signals()?;
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    super::run::run(config, device_dir, &shutdown)?;
+    Ok(ExitCode::SUCCESS)
 }
 
 fn run_drive(

@@ -8,6 +8,8 @@
 //!   ([`truth`]) when it runs on hal-sim.
 //!
 //! - `rover-fw path` ([`path`]): plan one path on a map file and print it.
+//! - `rover-fw run` ([`run`]): the rover as a mission agent, on the link to the
+//!   base station (the agent itself is [`crate::agent`]).
 //!
 //! [`cli`] is the command line itself: the only place that knows the flags.
 //! [`devices`] opens the devices for the commands that drive; [`device_error`] is
@@ -20,4 +22,5 @@ pub mod devices;
 pub mod drive;
 pub mod drive_command;
 pub mod path;
+pub mod run;
 pub mod truth;

@@ -237,7 +237,7 @@ impl Default for CounterConfig {
 
 /// The address of `[board, servo]`; `None` for board 0 (every board) or a
 /// servo outside 1-8, which validation refuses.
-pub(super) fn servo_address([board, servo]: [u8; 2]) -> Option<ServoAddress> {
+pub fn servo_address([board, servo]: [u8; 2]) -> Option<ServoAddress> {
     if board == 0 {
         return None;
     }

@@ -1,6 +1,7 @@
 //! The rover's configuration file (`rover.toml`): device paths, baud rates, the
-//! servo map and calibration ([`devices`]), plus the navigation table `[nav]`
-//! ([`nav`]).
+//! servo map and calibration ([`devices`]), the navigation table `[nav]`
+//! ([`nav`]), and what `rover-fw run` needs as a mission agent: `[agent]`,
+//! `[link]`, `[energy]`, `[tasks.NAME]` and `[camera]` ([`agent`]).
 //!
 //! Every key is checked at load ([`validation`]); an error names the key and what
 //! to put there. Device paths that are relative are taken relative to a device
@@ -11,11 +12,16 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+pub mod agent;
 pub mod devices;
 mod exact;
 pub mod nav;
 pub mod validation;
 
+pub use agent::{
+    AgentConfig, CameraBackend, CameraConfig, Endpoint, EnergyConfig, LinkConfig, TaskConfig,
+    TaskKind,
+};
 pub use devices::{
     CounterBackend, CounterConfig, DriveCalibrationConfig, ImuConfig, ServoLineConfig, ServoMap,
     SteeringCalibrationConfig,
@@ -66,6 +72,22 @@ pub struct Config {
     /// Navigation loops and controllers (documented by [`NavConfig`]).
     #[serde(default)]
     pub nav: NavConfig,
+    /// The rover as the mission knows it (`rover-fw run`).
+    #[serde(default)]
+    pub agent: AgentConfig,
+    /// The link to the base station (`rover-fw run`).
+    #[serde(default)]
+    pub link: LinkConfig,
+    /// The energy model of the Updates (`rover-fw run`).
+    #[serde(default)]
+    pub energy: EnergyConfig,
+    /// What each task type does, by its upper-case name (`rover-fw run`); without
+    /// the table, the two picture tasks run the picture routine.
+    #[serde(default = "agent::default_tasks")]
+    pub tasks: std::collections::BTreeMap<String, TaskConfig>,
+    /// The picture routine's camera (`rover-fw run`).
+    #[serde(default)]
+    pub camera: CameraConfig,
 }
 
 impl Config {
@@ -99,12 +121,14 @@ impl Config {
         Ok(config)
     }
 
-    /// Makes every relative device path relative to `dir`.
+    /// Makes every relative device path relative to `dir` (the camera's too, for
+    /// hal-sim's control socket).
     pub fn relocate_devices(&mut self, dir: &Path) {
         for path in [
             &mut self.sv203.path,
             &mut self.imu.path,
             &mut self.counter.path,
+            &mut self.camera.path,
         ] {
             if path.is_relative() {
                 *path = dir.join(&*path);

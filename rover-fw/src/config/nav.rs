@@ -19,6 +19,9 @@ pub struct NavConfig {
     /// Consecutive failed hardware reads or writes in one loop that trigger the
     /// failsafe stop.
     pub failsafe_after_errors: u32,
+    /// A loop that overruns its period in every cycle for this long triggers the
+    /// failsafe stop, s.
+    pub overrun_limit_s: f64,
     /// Heading estimation (thesis section 6.4.1).
     pub heading: HeadingConfig,
     /// Wheel odometry and dead reckoning (thesis section 6.4.2).
@@ -40,6 +43,7 @@ impl Default for NavConfig {
             goal_hz: 20.0,
             control_hz: 10.0,
             failsafe_after_errors: 5,
+            overrun_limit_s: 2.0,
             heading: HeadingConfig::default(),
             odometry: OdometryConfig::default(),
             geometry: GeometryConfig::default(),

@@ -13,11 +13,17 @@
 use std::fmt;
 use std::path::Path;
 
+use super::agent::{
+    AgentConfig, CameraBackend, CameraConfig, EnergyConfig, LinkConfig, Routine, TaskConfig,
+    TaskKind, parse_host_port,
+};
 use super::devices::{CounterConfig, ImuConfig, ServoLineConfig, servo_address};
 use super::nav::NavConfig;
 use super::{Config, ConfigError};
 use crate::drivers::gx1::{FAST_BAUD, reply_len};
 use crate::drivers::sv203::{ServoAddress, SpeedLevel};
+use protocol::Framing;
+use protocol::message::{MAX_COMPETENCES, NAME_LEN, REASON_LEN};
 
 /// Baud rates the 3DM-GX1 can run at.
 const IMU_BAUDS: &[f64] = &[9600.0, 19_200.0, 38_400.0, 57_600.0, 115_200.0];
@@ -210,6 +216,45 @@ pub enum Problem {
     /// The driver can only switch a unit to 115200 baud.
     #[error("the driver can only switch a unit to 115200: set imu.baud = 115200")]
     SwitchNeedsFastBaud,
+    /// A name carried on the link is empty, too long or has other characters.
+    #[error(
+        "{0:?} must be 1 to {NAME_LEN} characters of A-Z, a-z, 0-9, '_' and '-' (it is carried on the link)"
+    )]
+    BadName(String),
+    /// A list carried on the link has more entries than a message holds.
+    #[error("lists {len} entries; a Hello carries at most {max}")]
+    TooMany {
+        /// Entries found.
+        len: usize,
+        /// Most allowed.
+        max: usize,
+    },
+    /// The base station's TCP address is not `host:port`.
+    #[error("{0:?} is not host:port (a port from 1 to 65535; an IPv6 host in brackets)")]
+    BadAddress(String),
+    /// Both a TCP address and a serial radio are given.
+    #[error("give either link.tcp or link.serial, not both")]
+    TwoEndpoints,
+    /// `run` needs a base station and none is given.
+    #[error("no base station: give tcp = \"host:port\" or serial = \"/dev/ttyUSB0\" (with baud)")]
+    NoEndpoint,
+    /// The text framing has no signatures.
+    #[error("the text framing cannot carry signatures: use framing = \"binary\" or drop key_file")]
+    SigningNeedsBinary,
+    /// A task entry gives none or several of its kinds.
+    #[error(
+        "give exactly one of routine = \"take_picture\", simulated = true or refused = \"reason\""
+    )]
+    TaskKind,
+    /// A refusal needs a reason the executive can show.
+    #[error("the refusal reason must be 1 to {REASON_LEN} characters")]
+    BadReason,
+    /// A picture task with no camera.
+    #[error("the take_picture routine needs a camera: set camera.backend = \"sim\" or \"v4l2\"")]
+    NeedsCamera,
+    /// The V4L2 camera backend is not built in.
+    #[error("this rover-fw was built without V4L2 support: build it with `--features v4l2`")]
+    NoV4l2,
 }
 
 /// One numeric key: its name, the value found, the values allowed, and the
@@ -300,7 +345,33 @@ impl Config {
         self.sv203.validate()?;
         self.imu.validate()?;
         self.counter.validate()?;
-        check(nav_rows(&self.nav, self.speed_level_cap()))
+        check(nav_rows(&self.nav, self.speed_level_cap()))?;
+        self.agent.validate(self.nav.goal.reach_radius_m)?;
+        self.link.validate()?;
+        self.energy.validate()?;
+        validate_tasks(&self.tasks)?;
+        self.camera.validate()
+    }
+
+    /// What `rover-fw run` needs beyond a valid config: a base station to call,
+    /// and a camera for every task that takes pictures.
+    pub fn validate_for_run(&self) -> Result<(), ConfigError> {
+        if self.link.endpoint().is_none() {
+            return Err(invalid("link", Problem::NoEndpoint));
+        }
+        for (name, task) in &self.tasks {
+            let pictures = task.kind() == Some(TaskKind::Routine(Routine::TakePicture));
+            if pictures && self.camera.backend == CameraBackend::None {
+                return Err(invalid(
+                    format!("tasks.{name}.routine"),
+                    Problem::NeedsCamera,
+                ));
+            }
+        }
+        if self.camera.backend == CameraBackend::V4l2 && !cfg!(feature = "v4l2") {
+            return Err(invalid("camera.backend", Problem::NoV4l2));
+        }
+        Ok(())
     }
 
     /// The speed controller must stay within the levels the servo adapter lets
@@ -522,6 +593,185 @@ impl CounterConfig {
     }
 }
 
+/// A name the link carries (agent id, competence, task type).
+fn check_name(key: &str, name: &str) -> Result<(), ConfigError> {
+    let plain = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == '-';
+    if name.is_empty() || name.len() > NAME_LEN || !name.chars().all(plain) {
+        return Err(invalid(key, Problem::BadName(name.to_owned())));
+    }
+    Ok(())
+}
+
+impl AgentConfig {
+    fn validate(&self, reach_radius_m: f64) -> Result<(), ConfigError> {
+        check_name("agent.name", &self.name)?;
+        if self.competences.len() > MAX_COMPETENCES {
+            return Err(invalid(
+                "agent.competences",
+                Problem::TooMany {
+                    len: self.competences.len(),
+                    max: MAX_COMPETENCES,
+                },
+            ));
+        }
+        for (i, competence) in self.competences.iter().enumerate() {
+            check_name(&format!("agent.competences[{i}]"), competence)?;
+        }
+        let field = Allowed::closed(-1e5, 1e5).note("metres in the mission frame");
+        let mut rows = list_rows("agent.start", &self.start, &field, Entries::Any);
+        rows.extend([
+            row(
+                "agent.start_heading_rad",
+                self.start_heading_rad,
+                Allowed::closed(-10.0, 10.0),
+            ),
+            row(
+                "agent.update_hz",
+                self.update_hz,
+                Allowed::closed(0.5, 30.0),
+            ),
+            // Goal management stops once within its reach radius: a tighter
+            // tolerance would leave the rover stopped short, never arriving.
+            row(
+                "agent.arrival_tolerance_m",
+                self.arrival_tolerance_m,
+                Allowed::closed(reach_radius_m, 10.0).note("at least nav.goal.reach_radius_m"),
+            ),
+        ]);
+        check(rows)
+    }
+}
+
+/// Serial baud rates a radio modem may run at.
+const LINK_BAUD: (f64, f64) = (300.0, 4_000_000.0);
+
+impl LinkConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        if self.tcp.is_some() && self.serial.is_some() {
+            return Err(invalid("link", Problem::TwoEndpoints));
+        }
+        if let Some(text) = &self.tcp
+            && parse_host_port(text).is_none()
+        {
+            return Err(invalid("link.tcp", Problem::BadAddress(text.clone())));
+        }
+        if let Some(path) = &self.serial {
+            check_path("link.serial", path)?;
+        }
+        if self.key_file.is_some() && self.framing == Framing::Text {
+            return Err(invalid("link.key_file", Problem::SigningNeedsBinary));
+        }
+        // A serial radio carries a tenth of its baud rate in bytes (8N1).
+        let image_rate = match self.serial {
+            Some(_) => Allowed::closed(64.0, f64::from(self.baud) / 10.0)
+                .note("at most the radio's byte rate, link.baud / 10"),
+            None => Allowed::closed(64.0, 1e8),
+        };
+        check(vec![
+            row(
+                "link.baud",
+                self.baud,
+                Allowed::closed(LINK_BAUD.0, LINK_BAUD.1),
+            ),
+            row(
+                "link.link_timeout_s",
+                self.link_timeout_s,
+                Allowed::closed(0.1, 60.0),
+            ),
+            row("link.retry_s", self.retry_s, Allowed::closed(0.05, 60.0)),
+            row(
+                "link.silent_reconnect_s",
+                self.silent_reconnect_s,
+                Allowed::closed(self.link_timeout_s, 3600.0).note("at least link.link_timeout_s"),
+            ),
+            row("link.image_bytes_per_s", self.image_bytes_per_s, image_rate),
+        ])
+    }
+}
+
+impl EnergyConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        check(vec![
+            row("energy.initial", self.initial, Allowed::closed(0.0, 1e9)),
+            row(
+                "energy.per_metre",
+                self.per_metre,
+                Allowed::closed(0.0, 1e6),
+            ),
+            row(
+                "energy.per_second",
+                self.per_second,
+                Allowed::closed(0.0, 1e6),
+            ),
+        ])
+    }
+}
+
+fn validate_tasks(
+    tasks: &std::collections::BTreeMap<String, TaskConfig>,
+) -> Result<(), ConfigError> {
+    for (name, task) in tasks {
+        let key = |field: &str| format!("tasks.{name}.{field}");
+        check_name(&format!("tasks.{name}"), name)?;
+        match task.kind() {
+            None => return Err(invalid(format!("tasks.{name}"), Problem::TaskKind)),
+            Some(TaskKind::Refused(reason)) if reason.is_empty() || reason.len() > REASON_LEN => {
+                return Err(invalid(key("refused"), Problem::BadReason));
+            }
+            Some(_) => {}
+        }
+        check(vec![
+            row(
+                key("duration_s"),
+                task.duration_s,
+                Allowed::closed(0.0, 3600.0),
+            ),
+            row(key("energy"), task.energy, Allowed::closed(0.0, 1e6)),
+        ])?;
+    }
+    Ok(())
+}
+
+/// Downscale factors the picture routine knows.
+const DOWNSCALES: &[f64] = &[1.0, 2.0, 4.0, 8.0];
+
+impl CameraConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        if self.backend != CameraBackend::None {
+            check_path("camera.path", &self.path)?;
+        }
+        check(vec![
+            row("camera.width", self.width, Allowed::closed(16.0, 4096.0)),
+            row("camera.height", self.height, Allowed::closed(16.0, 4096.0)),
+            row(
+                "camera.horizon_position",
+                self.horizon_position,
+                Allowed::closed(1.0, 255.0).note("0 switches the servo's pulses off"),
+            ),
+            row(
+                "camera.rest_position",
+                self.rest_position,
+                Allowed::closed(1.0, 255.0).note("0 switches the servo's pulses off"),
+            ),
+            row(
+                "camera.settle_ms",
+                self.settle_ms,
+                Allowed::closed(0.0, 10_000.0),
+            ),
+            row(
+                "camera.downscale",
+                self.downscale,
+                Allowed::one_of(DOWNSCALES),
+            ),
+            row(
+                "camera.timeout_ms",
+                self.timeout_ms,
+                Allowed::closed(100.0, 60_000.0),
+            ),
+        ])
+    }
+}
+
 /// Every `[nav]` row, in an order where a range only uses keys above it;
 /// `max_level` is what `nav.speed.max_level` may be.
 fn nav_rows(n: &NavConfig, max_level: Allowed) -> Vec<Row> {
@@ -545,6 +795,11 @@ fn nav_rows(n: &NavConfig, max_level: Allowed) -> Vec<Row> {
             "nav.failsafe_after_errors",
             n.failsafe_after_errors,
             Allowed::closed(1.0, 1000.0),
+        ),
+        row(
+            "nav.overrun_limit_s",
+            n.overrun_limit_s,
+            Allowed::closed(0.1, 600.0),
         ),
         row("nav.heading.rate_filter_nu", h.rate_filter_nu, nu()),
         row(
@@ -747,6 +1002,7 @@ mod tests {
             "nav.localisation_hz" => &mut n.localisation_hz,
             "nav.goal_hz" => &mut n.goal_hz,
             "nav.control_hz" => &mut n.control_hz,
+            "nav.overrun_limit_s" => &mut n.overrun_limit_s,
             "nav.heading.rate_filter_nu" => &mut n.heading.rate_filter_nu,
             "nav.heading.rate_filter_reference_hz" => &mut n.heading.rate_filter_reference_hz,
             "nav.heading.imu_yaw_sign" => &mut n.heading.imu_yaw_sign,

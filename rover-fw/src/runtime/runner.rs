@@ -23,6 +23,10 @@ pub struct LoopTimer {
     last_start: Option<Duration>,
     consecutive_errors: u32,
     failsafe_after_errors: u32,
+    /// A loop overrunning every cycle for this long triggers the failsafe.
+    overrun_limit: Option<Duration>,
+    /// Start of the cycle that began the current run of overruns.
+    overrunning_since: Option<Duration>,
     stats: LoopStats,
 }
 
@@ -38,6 +42,8 @@ impl LoopTimer {
             last_start: None,
             consecutive_errors: 0,
             failsafe_after_errors,
+            overrun_limit: None,
+            overrunning_since: None,
             stats: LoopStats {
                 name,
                 target_hz: hz,
@@ -72,6 +78,7 @@ impl LoopTimer {
         let clock_work_s = (clock.now() - start).as_secs_f64();
         let overrun = dt_s > 1.5 * period_s || clock_work_s > period_s || work_s > period_s;
         self.record(dt_s, work_s, overrun);
+        self.watch_overrun(overrun, start, clock.now(), shared);
         match result {
             Ok(()) => self.consecutive_errors = 0,
             Err(err) => {
@@ -99,6 +106,31 @@ impl LoopTimer {
             self.next_due = now;
         }
         shared.record_stats(&self.stats);
+    }
+
+    /// Sets how long the loop may overrun every cycle before the failsafe stops
+    /// the rover (`None`: never).
+    pub fn set_overrun_limit(&mut self, limit: Option<Duration>) {
+        self.overrun_limit = limit;
+    }
+
+    /// Triggers the failsafe once the loop has overrun in every cycle for longer
+    /// than its limit: its outputs are then too stale to steer by.
+    fn watch_overrun(&mut self, overrun: bool, start: Duration, now: Duration, shared: &Shared) {
+        if !overrun || self.stats.cycles < 2 {
+            self.overrunning_since = None;
+            return;
+        }
+        let since = *self.overrunning_since.get_or_insert(start);
+        if let Some(limit) = self.overrun_limit
+            && now.saturating_sub(since) > limit
+        {
+            shared.failsafe().trigger(FailsafeReason::Overrun {
+                loop_name: self.stats.name,
+                overrunning_s: (now - since).as_secs_f64(),
+                limit_s: limit.as_secs_f64(),
+            });
+        }
     }
 
     fn record(&mut self, dt_s: f64, work_s: f64, overrun: bool) {
@@ -139,6 +171,14 @@ impl NavLoops {
     pub fn add(&mut self, task: Box<dyn NavLoop>, hz: f64, failsafe_after_errors: u32) {
         let timer = LoopTimer::new(task.name(), hz, failsafe_after_errors);
         self.loops.push((task, timer));
+    }
+
+    /// Lets every loop overrun in every cycle for at most `limit` before the
+    /// failsafe stops the rover.
+    pub fn set_overrun_limit(&mut self, limit: Duration) {
+        for (_, timer) in &mut self.loops {
+            timer.set_overrun_limit(Some(limit));
+        }
     }
 
     /// Runs every loop on this thread, always the one due first (ties in the
@@ -224,5 +264,74 @@ impl Drop for PanicStop<'_> {
                 .trigger(FailsafeReason::Panicked(self.name));
             self.shared.shut_down();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::{Arc, Mutex};
+
+    use super::*;
+    use crate::runtime::clock::ManualClock;
+    use crate::runtime::hardware::{DriveActuator, DriveCommand, HardwareError};
+    use crate::runtime::shared::Failsafe;
+
+    struct NoServos;
+
+    impl DriveActuator for NoServos {
+        fn apply(&mut self, _command: &DriveCommand) -> Result<(), HardwareError> {
+            Ok(())
+        }
+
+        fn stop_all(&mut self) -> Result<(), HardwareError> {
+            Ok(())
+        }
+    }
+
+    /// A loop whose work takes `work` on the manual clock, every cycle from the
+    /// second second on.
+    struct Stalling {
+        clock: Arc<ManualClock>,
+        work: Duration,
+    }
+
+    impl NavLoop for Stalling {
+        fn name(&self) -> &'static str {
+            "control"
+        }
+
+        fn cycle(&mut self, _dt_s: f64, _shared: &Shared) -> Result<(), HardwareError> {
+            if self.clock.now() >= Duration::from_secs(1) {
+                self.clock.advance(self.work);
+            }
+            Ok(())
+        }
+    }
+
+    fn run(work: Duration) -> Option<FailsafeReason> {
+        let clock = Arc::new(ManualClock::new());
+        let shared = Shared::new(Failsafe::new(Arc::new(Mutex::new(NoServos))));
+        let mut loops = NavLoops::new();
+        let task = Stalling {
+            clock: Arc::clone(&clock),
+            work,
+        };
+        loops.add(Box::new(task), 10.0, 5);
+        loops.set_overrun_limit(Duration::from_secs(2));
+        loops.run_lockstep(clock.as_ref(), &shared, |shared, now| {
+            now > Duration::from_secs(6) || shared.failsafe().is_triggered()
+        });
+        shared.failsafe().reason()
+    }
+
+    #[test]
+    fn a_loop_overrunning_longer_than_its_limit_triggers_the_failsafe() {
+        let reason = run(Duration::from_millis(150)).expect("failsafe");
+        assert!(
+            matches!(reason, FailsafeReason::Overrun { loop_name: "control", overrunning_s, .. } if overrunning_s > 2.0),
+            "{reason:?}"
+        );
+        // Work inside the period is no overrun.
+        assert_eq!(run(Duration::from_millis(60)), None);
     }
 }

@@ -42,6 +42,7 @@ impl NavStack {
             config.control_hz,
             errors,
         );
+        loops.set_overrun_limit(std::time::Duration::from_secs_f64(config.overrun_limit_s));
         Self { loops, shared }
     }
 }
