@@ -8,7 +8,7 @@
 use rover_fw::config::NavConfig;
 use rover_fw::config::nav::LevelQuantiser;
 use rover_fw::nav::Point;
-use tests::nav_world::{WorldRun, drive_in_world, out_and_back, square};
+use tests::nav_world::{WorldRun, drive_in, drive_in_world, out_and_back, square};
 
 const SEEDS: std::ops::RangeInclusive<u64> = 1..=8;
 
@@ -62,7 +62,14 @@ fn straight_run(quantiser: LevelQuantiser, target: f64, seed: u64) -> WorldRun {
     let mut config = NavConfig::default();
     config.speed.quantiser = quantiser;
     config.goal.cruise_speed_mps = target;
-    drive_in_world(&config, &[Point::new(3.0, 0.0)], seed)
+    // Open ground: the built-in world's beacon ball stands on (3, 0), and hal-sim's
+    // objects are solid.
+    drive_in(
+        &hal_sim::World::empty(),
+        &config,
+        &[Point::new(3.0, 0.0)],
+        seed,
+    )
 }
 
 fn speed_tracking() {

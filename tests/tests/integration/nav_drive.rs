@@ -61,7 +61,9 @@ fn config(rig: &Rig) -> Config {
 
 #[test]
 fn drive_follows_a_turning_path_on_the_simulator_and_reports_believed_and_true_poses() {
-    let rig = start("turn");
+    // Open ground: the built-in world's cup at (1.5, 0.3) stands on this path, and
+    // hal-sim's objects are solid.
+    let rig = start_in("turn", World::empty());
     let goals = [Point::new(1.0, 0.0), Point::new(1.8, 0.6)];
     let summary = run_drive(&config(&rig), Some(&rig.dir), &goals).expect("drive runs");
     let report = summary.report;
