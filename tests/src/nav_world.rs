@@ -28,11 +28,44 @@ pub const COMMAND_LATENCY: Duration = Duration::from_millis(60);
 /// Truth is sampled this often for the path metrics.
 const TRUTH_SAMPLE_S: f64 = 0.05;
 
+/// Simulated time each hardware call holds the loop that makes it: the call
+/// advances the simulated clock, so a loop body takes time and can overrun.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct HardwareCosts {
+    /// One IMU poll.
+    pub imu_read: Duration,
+    /// One read of the six wheel counters.
+    pub odometry_read: Duration,
+    /// Handing one drive command to the servo line.
+    pub actuator_apply: Duration,
+}
+
+impl HardwareCosts {
+    /// Hardware that answers at once (the clock moves only when a loop sleeps).
+    pub const NONE: HardwareCosts = HardwareCosts {
+        imu_read: Duration::ZERO,
+        odometry_read: Duration::ZERO,
+        actuator_apply: Duration::ZERO,
+    };
+
+    /// The lines' own times: a 3DM-GX1 0x31 poll at 115200 baud is 1 byte out
+    /// and 23 back (2.1 ms); the counter board's save and twelve hold-register
+    /// reads are port I/O (0.1 ms); a drive command is written to the serial
+    /// driver's buffer (0.5 ms), while the SV203 line's own 60 ms is
+    /// [`COMMAND_LATENCY`], which the control loop does not wait for.
+    pub const LINES: HardwareCosts = HardwareCosts {
+        imu_read: Duration::from_micros(2_100),
+        odometry_read: Duration::from_micros(100),
+        actuator_apply: Duration::from_micros(500),
+    };
+}
+
 /// The simulated rover and what was recorded while it drove.
 pub struct SimRover {
     world: RoverWorld,
     imu: ImuModel,
     clock: Arc<ManualClock>,
+    costs: HardwareCosts,
     t_s: f64,
     targets: ServoTargets,
     pending: VecDeque<(f64, ServoTargets)>,
@@ -46,7 +79,7 @@ pub struct SimRover {
 }
 
 impl SimRover {
-    fn new(world: &World, seed: u64, clock: Arc<ManualClock>) -> Self {
+    fn new(world: &World, seed: u64, clock: Arc<ManualClock>, costs: HardwareCosts) -> Self {
         let mut imu = ImuModel::new(world.imu, seed);
         // The drive command captures the IMU's own bias first (3DM-GX1 0x06).
         imu.capture_bias();
@@ -54,6 +87,7 @@ impl SimRover {
             world: RoverWorld::new(world, seed),
             imu,
             clock,
+            costs,
             t_s: 0.0,
             targets: ServoTargets::default(),
             pending: VecDeque::new(),
@@ -63,6 +97,12 @@ impl SimRover {
             truth_track: Vec::new(),
             level_log: Vec::new(),
         }
+    }
+
+    /// The hardware call takes `cost` of simulated time, then the world catches up.
+    fn spend(&mut self, cost: Duration) {
+        self.clock.advance(cost);
+        self.advance();
     }
 
     fn advance(&mut self) {
@@ -112,7 +152,8 @@ struct WorldImu(Arc<Mutex<SimRover>>);
 impl ImuSource for WorldImu {
     fn read(&mut self) -> Result<ImuSample, HardwareError> {
         let mut rover = lock(&self.0);
-        rover.advance();
+        let cost = rover.costs.imu_read;
+        rover.spend(cost);
         let kinematics = rover.world.kinematics();
         let reading = rover.imu.reading(&kinematics);
         Ok(ImuSample {
@@ -130,7 +171,8 @@ struct WorldOdometry {
 impl WheelOdometry for WorldOdometry {
     fn read_travel(&mut self) -> Result<[Option<f64>; 6], HardwareError> {
         let mut rover = lock(&self.rover);
-        rover.advance();
+        let cost = rover.costs.odometry_read;
+        rover.spend(cost);
         let metres = rover.metres_per_count;
         let travel =
             std::array::from_fn(|i| Some((rover.pulses[i] - self.last[i]) as f64 * metres));
@@ -155,7 +197,8 @@ impl DriveActuator for WorldActuator {
             *slot = self.steering.position(SteeringAngle(angle)).0;
         }
         let mut rover = lock(&self.rover);
-        rover.advance();
+        let cost = rover.costs.actuator_apply;
+        rover.spend(cost);
         let due = rover.t_s + COMMAND_LATENCY.as_secs_f64();
         let t = rover.t_s;
         rover
@@ -252,15 +295,33 @@ fn distance_to_polyline(p: Point, path: &[Point]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Drives `goals` in hal-sim's default world (default slip) with `seed`.
+/// Drives `goals` with `seed` in hal-sim's built-in world (default slip, gyro and
+/// encoders) with a clear floor: its cups and ball are solid, and this stack
+/// drives without the camera, so a path's turn could end against one.
 pub fn drive_in_world(config: &NavConfig, goals: &[Point], seed: u64) -> WorldRun {
-    drive_in(&World::default(), config, goals, seed)
+    drive_in(&World::empty(), config, goals, seed)
 }
 
-/// Drives `goals` in `world` with `seed`.
+/// Drives `goals` in `world` with `seed`, the hardware answering at once.
 pub fn drive_in(world: &World, config: &NavConfig, goals: &[Point], seed: u64) -> WorldRun {
+    drive_with_costs(world, config, goals, seed, HardwareCosts::NONE)
+}
+
+/// Drives `goals` in `world` with `seed`, each hardware call taking its `costs`.
+pub fn drive_with_costs(
+    world: &World,
+    config: &NavConfig,
+    goals: &[Point],
+    seed: u64,
+    costs: HardwareCosts,
+) -> WorldRun {
     let clock = Arc::new(ManualClock::new());
-    let rover = Arc::new(Mutex::new(SimRover::new(world, seed, Arc::clone(&clock))));
+    let rover = Arc::new(Mutex::new(SimRover::new(
+        world,
+        seed,
+        Arc::clone(&clock),
+        costs,
+    )));
     let imu = WorldImu(Arc::clone(&rover));
     let odometry = WorldOdometry {
         rover: Arc::clone(&rover),
@@ -305,4 +366,11 @@ pub fn square() -> Vec<Point> {
 /// Out 2 m and straight back: a 180-degree turn at the far end.
 pub fn out_and_back() -> Vec<Point> {
     vec![Point::new(2.0, 0.0), Point::new(0.0, 0.0)]
+}
+
+/// 2 m ahead, then a left turn and 1.5 m more: an open path, whose end shows an
+/// odometry scale error that a closed path cancels (its believed and true paths
+/// are the same shape at different sizes, both ending at the start).
+pub fn open_l() -> Vec<Point> {
+    vec![Point::new(2.0, 0.0), Point::new(2.0, 1.5)]
 }
