@@ -30,6 +30,59 @@ const AGENT_COLOURS: [RGBColor; 6] = [
     RGBColor(140, 86, 75),
 ];
 
+/// The farthest an axis reaches either way. Plotters steps its ticks through an axis's
+/// range: an infinite or overflowing range never ends that loop, and neither does one
+/// whose ticks are too close to tell apart at its magnitude.
+const AXIS_LIMIT: f64 = 1e12;
+
+/// An axis plotters can step through, covering `lo..hi` as far as [`AXIS_LIMIT`]
+/// allows: finite ends in order (NaN read as 0), at least `min_span` wide and wide
+/// enough that its ticks differ at its magnitude.
+fn axis(lo: f64, hi: f64, min_span: f64) -> std::ops::Range<f64> {
+    let clamp = |v: f64| {
+        if v.is_nan() {
+            0.0
+        } else {
+            v.clamp(-AXIS_LIMIT, AXIS_LIMIT)
+        }
+    };
+    let (lo, hi) = (clamp(lo), clamp(hi));
+    let (lo, hi) = (lo.min(hi), lo.max(hi));
+    let span = (hi - lo)
+        .max(min_span)
+        .max(lo.abs().max(hi.abs()) * 1e-6)
+        .max(f64::MIN_POSITIVE);
+    lo..lo + span
+}
+
+/// A chart's coordinate ranges. Plotters turns a point into pixels by adding its
+/// offset to the area's as `i32`, which overflows for a point far outside the chart,
+/// so every point drawn is first brought within one chart width of its edges.
+struct Frame {
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+}
+
+impl Frame {
+    fn new(x: std::ops::Range<f64>, y: std::ops::Range<f64>) -> Self {
+        Frame { x, y }
+    }
+
+    /// `(x, y)` as drawn: beyond the chart by at most its own size (NaN at its start).
+    fn at(&self, x: f64, y: f64) -> (f64, f64) {
+        (clip(x, &self.x), clip(y, &self.y))
+    }
+}
+
+fn clip(v: f64, r: &std::ops::Range<f64>) -> f64 {
+    let span = r.end - r.start;
+    if v.is_nan() {
+        r.start
+    } else {
+        v.clamp(r.start - span, r.end + span)
+    }
+}
+
 fn colour(i: usize) -> RGBColor {
     AGENT_COLOURS[i % AGENT_COLOURS.len()]
 }
@@ -69,8 +122,13 @@ where
         ),
         |(a, b, c, d), p| (a.min(p.x), b.max(p.x), c.min(p.y), d.max(p.y)),
     );
-    let pad = ((x1 - x0).max(y1 - y0) * 0.05).max(1.0);
-    (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
+    if points.is_empty() {
+        (x0, x1, y0, y1) = (0.0, 0.0, 0.0, 0.0);
+    }
+    let (xs, ys) = (axis(x0, x1, 0.0), axis(y0, y1, 0.0));
+    let pad = ((xs.end - xs.start).max(ys.end - ys.start) * 0.05).max(1.0);
+    (x0, x1, y0, y1) = (xs.start - pad, xs.end + pad, ys.start - pad, ys.end + pad);
+    let frame = Frame::new(x0..x1, y0..y1);
     let mut chart = ChartBuilder::on(area)
         .caption(
             format!("{}: map and traverses", plan.scenario),
@@ -88,17 +146,18 @@ where
         .draw()
         .map_err(err)?;
     for (i, agent) in model.agents.iter().enumerate() {
-        let mut route = vec![(agent.start.x, agent.start.y)];
+        let mut route = vec![frame.at(agent.start.x, agent.start.y)];
         for a in plan
             .actions
             .iter()
             .filter(|a| a.agents().contains(&agent.id))
         {
             match a {
-                Action::Goto { to, .. } => route.push((to[0], to[1])),
+                Action::Goto { to, .. } => route.push(frame.at(to[0], to[1])),
                 Action::Rescue { target, .. } => {
                     if let Some(t) = model.agent_index(target) {
-                        route.push((model.agents[t].start.x, model.agents[t].start.y));
+                        let at = model.agents[t].start;
+                        route.push(frame.at(at.x, at.y));
                     }
                 }
                 _ => {}
@@ -111,7 +170,7 @@ where
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], colour(i)));
         chart
             .draw_series(std::iter::once(TriangleMarker::new(
-                (agent.start.x, agent.start.y),
+                frame.at(agent.start.x, agent.start.y),
                 7,
                 colour(i).filled(),
             )))
@@ -125,14 +184,14 @@ where
             } else {
                 RGBColor(170, 170, 170).filled()
             };
-            Circle::new((t.position.x, t.position.y), 4, style)
+            Circle::new(frame.at(t.position.x, t.position.y), 4, style)
         }))
         .map_err(err)?;
     chart
         .draw_series(model.tasks.iter().map(|t| {
             Text::new(
                 t.id.clone(),
-                (t.position.x, t.position.y),
+                frame.at(t.position.x, t.position.y),
                 ("sans-serif", 11),
             )
         }))
@@ -154,7 +213,7 @@ where
     DB::ErrorType: 'static,
 {
     let n = model.agents.len() as f64;
-    let horizon = plan.makespan_s.max(1.0) * 1.02;
+    let horizon = axis(0.0, plan.makespan_s * 1.02, 1.0).end;
     let mut chart = ChartBuilder::on(area)
         .caption(
             "schedule (grey: traverse, colour: task, red: rescue)",
@@ -165,6 +224,7 @@ where
         .y_label_area_size(90)
         .build_cartesian_2d(0.0..horizon, 0.0..n)
         .map_err(err)?;
+    let frame = Frame::new(0.0..horizon, 0.0..n);
     let names: Vec<String> = model.agents.iter().map(|a| a.id.clone()).collect();
     chart
         .configure_mesh()
@@ -193,7 +253,7 @@ where
             let y = i as f64;
             chart
                 .draw_series(std::iter::once(Rectangle::new(
-                    [(a.start_s(), y + 0.2), (a.end_s(), y + 0.8)],
+                    [frame.at(a.start_s(), y + 0.2), frame.at(a.end_s(), y + 0.8)],
                     style,
                 )))
                 .map_err(err)?;
@@ -201,7 +261,7 @@ where
                 chart
                     .draw_series(std::iter::once(Text::new(
                         task.to_string(),
-                        (a.start_s(), y + 0.9),
+                        frame.at(a.start_s(), y + 0.9),
                         ("sans-serif", 10),
                     )))
                     .map_err(err)?;
@@ -220,8 +280,13 @@ where
     DB::ErrorType: 'static,
 {
     let series = energy_profile(model, plan);
-    let top = model.agents.iter().map(|a| a.energy).fold(1.0, f64::max) * 1.05;
-    let horizon = plan.makespan_s.max(1.0) * 1.02;
+    let top = axis(
+        0.0,
+        model.agents.iter().map(|a| a.energy).fold(1.0, f64::max) * 1.05,
+        1.0,
+    )
+    .end;
+    let horizon = axis(0.0, plan.makespan_s * 1.02, 1.0).end;
     let mut chart = ChartBuilder::on(area)
         .caption("expected energy per agent", ("sans-serif", 18))
         .margin(10)
@@ -229,6 +294,7 @@ where
         .y_label_area_size(50)
         .build_cartesian_2d(0.0..horizon, 0.0..top)
         .map_err(err)?;
+    let frame = Frame::new(0.0..horizon, 0.0..top);
     chart
         .configure_mesh()
         .x_desc("time (s)")
@@ -236,7 +302,7 @@ where
         .draw()
         .map_err(err)?;
     for (i, points) in series.into_iter().enumerate() {
-        let mut line = points;
+        let mut line: Vec<(f64, f64)> = points.into_iter().map(|(t, e)| frame.at(t, e)).collect();
         if let Some(&(_, e)) = line.last() {
             line.push((horizon, e));
         }

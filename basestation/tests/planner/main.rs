@@ -7,6 +7,7 @@ mod emergency;
 mod exhaustive;
 mod large_teams;
 mod optimality;
+mod plot;
 mod properties;
 mod reasons;
 mod scenario_files;
