@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use super::mission::Observation;
 use crate::config::NavConfig;
-use crate::nav::goal::Plan;
+use crate::nav::goal::{GoalMode, Plan};
 use crate::nav::pose::{Point, Pose};
 use crate::runtime::shared::Shared;
 
@@ -78,9 +78,14 @@ impl NavBody {
 
 impl RoverBody for NavBody {
     fn observe(&self, now: Duration) -> Observation {
-        let (pose, speed_mps, odometer_m) = {
+        let (pose, speed_mps, odometer_m, plan_done) = {
             let state = self.shared.state();
-            (state.pose, state.speed_mps, state.odometer_m)
+            // Goal management's Arrived speaks of the plan it holds: not yet of one
+            // still waiting to be taken.
+            let done = state.mode == GoalMode::Arrived
+                && state.new_plan.is_none()
+                && !self.release_when_taken;
+            (state.pose, state.speed_mps, state.odometer_m, done)
         };
         let failsafe = self.shared.failsafe();
         let fault = failsafe.reason().map(|reason| {
@@ -96,6 +101,7 @@ impl RoverBody for NavBody {
             pose: self.frame.to_mission(pose),
             speed_mps,
             odometer_m,
+            plan_done,
             fault,
         }
     }

@@ -92,6 +92,8 @@ pub struct Observation {
     pub speed_mps: f64,
     /// Signed distance driven since start, m.
     pub odometer_m: f64,
+    /// Goal management has done the current plan (its last waypoint reached).
+    pub plan_done: bool,
     /// Why the failsafe stopped the rover, once it has.
     pub fault: Option<String>,
 }
@@ -315,7 +317,8 @@ impl Mission {
         }
         self.watch_link(obs.now, &mut out);
         if let Activity::Driving { goal } = self.activity
-            && obs.pose.position().distance_to(goal) <= self.rules.arrival_tolerance_m
+            && (obs.plan_done
+                || obs.pose.position().distance_to(goal) <= self.rules.arrival_tolerance_m)
         {
             tracing::info!(?goal, pose = ?obs.pose, "arrived");
             self.activity = Activity::Idle;

@@ -79,6 +79,7 @@ impl RoverBody for FakeBody {
             pose: state.pose,
             speed_mps: 0.0,
             odometer_m: state.pose.x,
+            plan_done: false,
             fault: state.fault.clone(),
         }
     }
@@ -310,9 +311,9 @@ fn a_new_goto_replaces_the_old_one_at_once() {
     rig.body.place(2.0, 0.0);
     rig.run_for(Duration::from_millis(100));
     assert!(rig.arrivals().is_empty());
-    rig.body.place(0.05, 1.9);
+    rig.body.place(0.05, 1.95);
     rig.run_for(Duration::from_millis(50));
-    assert_eq!(rig.arrivals(), [(0.05, 1.9)]);
+    assert_eq!(rig.arrivals(), [(0.05, 1.95)]);
     assert_eq!(rig.body.commands().last(), Some(&BodyCommand::Hold));
 }
 

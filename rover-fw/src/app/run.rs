@@ -35,7 +35,7 @@ use crate::runtime::servo_writer::ServoHandle;
 use crate::runtime::stack::NavStack;
 
 /// How often the agent steps: messages are taken and Updates paced at this rate.
-const AGENT_PERIOD: Duration = Duration::from_millis(10);
+const AGENT_PERIOD: Duration = Duration::from_millis(5);
 /// How often the loops' statistics are logged.
 const STATUS_PERIOD: Duration = Duration::from_secs(30);
 

@@ -37,7 +37,7 @@ impl Default for AgentConfig {
             start: [0.0, 0.0],
             start_heading_rad: 0.0,
             update_hz: 30.0,
-            arrival_tolerance_m: 0.15,
+            arrival_tolerance_m: 0.10,
         }
     }
 }

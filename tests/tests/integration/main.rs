@@ -14,3 +14,5 @@ mod executive_tool_help;
 mod hal_sim_serialport;
 mod nav_drive;
 mod nav_world;
+mod rover_agent;
+mod rover_agent_unplugged_line;
