@@ -539,12 +539,15 @@ async fn a_signed_radio_reopened_under_a_talking_agent_is_taken_up_at_its_next_h
     let said = written.lock().unwrap_or_else(PoisonError::into_inner).len();
     rover.write_message(&arrived(1.0)).await.unwrap();
     let old_session = copy(&written)[said..].to_vec();
-    drop((rover, outbox));
+    // Only the rover goes: with the outbox dropped too the server could end the link
+    // for that before it reads the frame already on the line.
+    drop(rover);
     assert!(matches!(next(&mut rx).await, LinkEvent::Message { .. }));
     assert!(matches!(
         next(&mut rx).await,
         LinkEvent::Disconnected { .. }
     ));
+    drop(outbox);
 
     // The radio is opened again while the rover goes on in its old session: that is
     // not taken up, as the new link has no session; the rover's next Hello is.
