@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use tokio::net::TcpListener;
-use tokio::sync::broadcast;
+use tokio::sync::{broadcast, watch};
 
 use crate::executive::{ExecEvent, MissionSummary, Observers, TimedEvent, run_mission};
 use crate::mission::{Mission, SimEvent, SimEventKind};
@@ -33,6 +33,9 @@ pub struct DemoOptions {
     pub verbose: bool,
     /// Give up after this much wall time.
     pub wall_limit: Duration,
+    /// Ends the mission early when it turns true, as Ctrl-C ends `run`: the summary
+    /// is logged and the log closed. `None`: the mission runs to its end.
+    pub stop: Option<watch::Receiver<bool>>,
 }
 
 impl Default for DemoOptions {
@@ -45,6 +48,7 @@ impl Default for DemoOptions {
             log: None,
             verbose: true,
             wall_limit: Duration::from_secs(120),
+            stop: None,
         }
     }
 }
@@ -137,8 +141,25 @@ pub async fn run_demo_mission(
         opts.speedup,
         opts.seed
     ));
-    let log = opts.log.as_deref();
-    run_with_sim_agents_observed(listener, mission, log, opts.wall_limit, on_ready, |e| {
+    let stop = opts.stop.clone().map(|mut rx| async move {
+        // A closed channel is no request to stop.
+        if rx.wait_for(|stop| *stop).await.is_err() {
+            std::future::pending::<()>().await;
+        }
+    });
+    let shutdown = async move {
+        match stop {
+            Some(stop) => stop.await,
+            None => std::future::pending().await,
+        }
+    };
+    let run = Run {
+        listener,
+        mission,
+        log_path: opts.log.as_deref(),
+        wall_limit: opts.wall_limit,
+    };
+    run.until(shutdown, on_ready, |e| {
         if opts.verbose
             || !matches!(
                 e.event,
@@ -184,34 +205,69 @@ pub async fn run_with_sim_agents_observed(
     log_path: Option<&std::path::Path>,
     wall_limit: Duration,
     on_ready: impl FnOnce(Observers),
-    mut on_event: impl FnMut(&TimedEvent),
+    on_event: impl FnMut(&TimedEvent),
 ) -> Result<MissionSummary, DemoError> {
-    let addr = listener.local_addr().map_err(DemoError::Listen)?;
-    let (log, writer) = match log_path {
-        Some(p) => {
-            let (l, w) = MissionLog::create(p)?;
-            (l, Some(w))
-        }
-        None => (MissionLog::disabled(), None),
-    };
-    let (events_tx, mut events_rx) = tokio::sync::mpsc::unbounded_channel();
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let mut agents = Vec::new();
-    for a in &mission.scenario.agents {
-        let (m, id, mut stop) = (mission.clone(), a.id.clone(), stop_rx.clone());
-        agents.push(tokio::spawn(async move {
-            sim_agent::run(&m, &id, addr, async move {
-                let _ = stop.changed().await;
-            })
-            .await
-        }));
-    }
-    let run = run_mission(
-        mission,
+    let run = Run {
         listener,
-        log.clone(),
-        std::future::pending(),
-        |obs| {
+        mission,
+        log_path,
+        wall_limit,
+    };
+    run.until(std::future::pending(), on_ready, on_event).await
+}
+
+/// A mission with a simulated agent for each of its agents, ready to run.
+struct Run<'a> {
+    listener: TcpListener,
+    mission: &'a Mission,
+    log_path: Option<&'a std::path::Path>,
+    wall_limit: Duration,
+}
+
+impl Run<'_> {
+    /// Runs until the mission ends, `shutdown` completes or the wall limit passes.
+    /// Each way the executive ends the mission itself, so the log gets its summary
+    /// and its footer; past the wall limit the result is [`DemoError::Timeout`].
+    async fn until(
+        self,
+        shutdown: impl std::future::Future<Output = ()>,
+        on_ready: impl FnOnce(Observers),
+        mut on_event: impl FnMut(&TimedEvent),
+    ) -> Result<MissionSummary, DemoError> {
+        let Run {
+            listener,
+            mission,
+            log_path,
+            wall_limit,
+        } = self;
+        let addr = listener.local_addr().map_err(DemoError::Listen)?;
+        let (log, writer) = match log_path {
+            Some(p) => {
+                let (l, w) = MissionLog::create(p)?;
+                (l, Some(w))
+            }
+            None => (MissionLog::disabled(), None),
+        };
+        let (events_tx, mut events_rx) = tokio::sync::mpsc::unbounded_channel();
+        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let mut agents = Vec::new();
+        for a in &mission.scenario.agents {
+            let (m, id, mut stop) = (mission.clone(), a.id.clone(), stop_rx.clone());
+            agents.push(tokio::spawn(async move {
+                sim_agent::run(&m, &id, addr, async move {
+                    let _ = stop.changed().await;
+                })
+                .await
+            }));
+        }
+        let (timed_out_tx, mut timed_out) = watch::channel(false);
+        let shutdown = async move {
+            tokio::select! {
+                () = shutdown => {}
+                _ = timed_out.changed() => {}
+            }
+        };
+        let run = run_mission(mission, listener, log.clone(), shutdown, |obs| {
             let mut rx = obs.events.subscribe();
             on_ready(obs);
             tokio::spawn(async move {
@@ -230,30 +286,37 @@ pub async fn run_with_sim_agents_observed(
                     }
                 }
             });
-        },
-    );
-    tokio::pin!(run);
-    let deadline = tokio::time::sleep(wall_limit);
-    tokio::pin!(deadline);
-    let result = loop {
-        tokio::select! {
-            r = &mut run => break r.map_err(DemoError::from),
-            Some(e) = events_rx.recv() => on_event(&e),
-            () = &mut deadline => break Err(DemoError::Timeout(wall_limit)),
+        });
+        tokio::pin!(run);
+        let deadline = tokio::time::sleep(wall_limit);
+        tokio::pin!(deadline);
+        let result = loop {
+            tokio::select! {
+                r = &mut run => break r.map_err(DemoError::from),
+                Some(e) = events_rx.recv() => on_event(&e),
+                () = &mut deadline, if !*timed_out_tx.borrow() => {
+                    let _ = timed_out_tx.send(true);
+                }
+            }
+        };
+        let result = if *timed_out_tx.borrow() {
+            result.and(Err(DemoError::Timeout(wall_limit)))
+        } else {
+            result
+        };
+        while let Ok(e) = events_rx.try_recv() {
+            on_event(&e);
         }
-    };
-    while let Ok(e) = events_rx.try_recv() {
-        on_event(&e);
+        let _ = stop_tx.send(true);
+        for a in agents {
+            let _ = a.await;
+        }
+        drop(log);
+        if let Some(w) = writer {
+            w.finish()?;
+        }
+        result
     }
-    let _ = stop_tx.send(true);
-    for a in agents {
-        let _ = a.await;
-    }
-    drop(log);
-    if let Some(w) = writer {
-        w.finish()?;
-    }
-    result
 }
 
 /// One event as a terminal line.

@@ -54,7 +54,44 @@ fn init_tracing() {
         .try_init();
 }
 
-/// `run --mission FILE`: serves the mission until it ends or Ctrl-C.
+/// Completes on Ctrl-C (SIGINT) or SIGTERM, which `timeout`, `kill` and systemd send,
+/// so each ends a mission the same clean way: summary logged, log footer written.
+/// The handlers are installed at the call (inside the runtime), not when the future
+/// is first polled, so a signal that comes before then is not lost to the default
+/// action, which would kill the process.
+pub(super) fn interrupted() -> impl std::future::Future<Output = ()> {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        let watch = |kind: SignalKind, name: &str| {
+            signal(kind)
+                .inspect_err(|e| tracing::warn!("cannot watch for {name}: {e}"))
+                .ok()
+        };
+        let mut int = watch(SignalKind::interrupt(), "SIGINT");
+        let mut term = watch(SignalKind::terminate(), "SIGTERM");
+        async move {
+            async fn next(s: &mut Option<tokio::signal::unix::Signal>) {
+                match s {
+                    Some(s) => {
+                        s.recv().await;
+                    }
+                    None => std::future::pending::<()>().await,
+                }
+            }
+            tokio::select! {
+                () = next(&mut int) => {}
+                () = next(&mut term) => {}
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    async {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+/// `run --mission FILE`: serves the mission until it ends, Ctrl-C or SIGTERM.
 pub(super) fn run_mission(path: &Path, ui: &basestation::ui::UiArgs) -> anyhow::Result<()> {
     init_tracing();
     let mission = Mission::load(path)?;
@@ -70,13 +107,14 @@ pub(super) fn run_mission(path: &Path, ui: &basestation::ui::UiArgs) -> anyhow::
             }
             None => (MissionLog::disabled(), None),
         };
-        tracing::info!("listening for agents on {}", mission.listen);
-        let interrupted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let flag = std::sync::Arc::clone(&interrupted);
+        let stopped = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = std::sync::Arc::clone(&stopped);
+        let signal = interrupted();
         let shutdown = async move {
-            let _ = tokio::signal::ctrl_c().await;
+            signal.await;
             flag.store(true, std::sync::atomic::Ordering::SeqCst);
         };
+        tracing::info!("listening for agents on {}", mission.listen);
         let ui_addr = ui.as_ref().map(super::web_ui::RunUi::addr);
         let summary = executive::run_mission(&mission, listener, log, shutdown, |obs| {
             if let Some(ui) = ui {
@@ -103,16 +141,14 @@ pub(super) fn run_mission(path: &Path, ui: &basestation::ui::UiArgs) -> anyhow::
         if let Some(w) = writer {
             w.finish()?;
         }
-        if let Some(addr) =
-            ui_addr.filter(|_| !interrupted.load(std::sync::atomic::Ordering::SeqCst))
-        {
+        if let Some(addr) = ui_addr.filter(|_| !stopped.load(std::sync::atomic::Ordering::SeqCst)) {
             super::web_ui::hold(addr).await;
         }
         Ok(())
     })
 }
 
-/// `sim-agent --mission FILE --agent ID`: one simulated agent until Ctrl-C.
+/// `sim-agent --mission FILE --agent ID`: one simulated agent until Ctrl-C or SIGTERM.
 pub(super) fn sim_agent(
     path: &Path,
     agent: &str,
@@ -122,9 +158,8 @@ pub(super) fn sim_agent(
     let mission = Mission::load(path)?;
     let addr = connect.unwrap_or(mission.listen);
     runtime()?.block_on(async {
-        let stop = async {
-            let _ = tokio::signal::ctrl_c().await;
-        };
+        let stop = interrupted();
+        tracing::info!("{agent}: connecting to {addr}");
         let exit = sim_agent::run(&mission, agent, addr, stop).await?;
         tracing::info!("{agent}: {exit:?}");
         Ok(())
@@ -149,6 +184,7 @@ pub(super) fn demo(args: &DemoArgs) -> anyhow::Result<()> {
         } else {
             Duration::from_secs(300)
         },
+        stop: None,
     };
     if !(opts.speedup.is_finite() && opts.speedup >= 0.1 && opts.speedup <= 1000.0) {
         bail!("--speedup must be between 0.1 and 1000");
@@ -160,6 +196,18 @@ pub(super) fn demo(args: &DemoArgs) -> anyhow::Result<()> {
         }
     };
     let rt = runtime()?;
+    // Ctrl-C or SIGTERM ends the mission early, its summary logged; the UI then
+    // does not stay up either.
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let mut opts = opts;
+    opts.stop = Some(stop_rx.clone());
+    rt.block_on(async {
+        let signal = interrupted();
+        tokio::spawn(async move {
+            signal.await;
+            let _ = stop_tx.send(true);
+        });
+    });
     let (summary, served) = match ui {
         None => (rt.block_on(demo::run_demo(&opts, out))?, None),
         Some(addr) => {
@@ -173,7 +221,7 @@ pub(super) fn demo(args: &DemoArgs) -> anyhow::Result<()> {
     if json {
         println!("{}", demo::summary_json(&summary));
     }
-    if let Some(addr) = served.filter(|_| watched) {
+    if let Some(addr) = served.filter(|_| watched && !*stop_rx.borrow()) {
         // The UI keeps showing the final state until the person is done with it.
         rt.block_on(super::web_ui::hold(addr));
     }

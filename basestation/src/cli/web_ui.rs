@@ -76,10 +76,11 @@ pub(super) async fn demo(
     Ok((summary, bound))
 }
 
-/// Says the UI stays up, then waits for Ctrl-C.
+/// Says the UI stays up, then waits for Ctrl-C (or SIGTERM).
 pub(super) async fn hold(addr: SocketAddr) {
+    let signal = super::mission::interrupted();
     println!(
         "mission over: the UI at http://{addr}/ keeps showing its final state - press Ctrl-C to exit"
     );
-    let _ = tokio::signal::ctrl_c().await;
+    signal.await;
 }

@@ -1,0 +1,183 @@
+//! `run`, `demo` and `sim-agent` end on SIGTERM (what `timeout`, `kill` and systemd
+//! send) as they do on Ctrl-C: the mission log gets its end record and its footer,
+//! and the process exits cleanly.
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStderr, ChildStdout, Command, ExitStatus, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+/// Longest a command may take to show it is up, or to end after the signal.
+const PATIENCE: Duration = Duration::from_secs(60);
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("basestation-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a scratch directory");
+    dir
+}
+
+fn start(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_basestation"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("basestation starts")
+}
+
+/// Reads `from` line by line on a thread; the lines arrive on the receiver.
+fn lines(from: impl Read + Send + 'static) -> mpsc::Receiver<String> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(from).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    rx
+}
+
+/// Waits for a line containing `needle`; every line seen so far on failure.
+fn wait_for(rx: &mpsc::Receiver<String>, needle: &str) -> Result<String, Vec<String>> {
+    let mut seen = Vec::new();
+    while let Ok(line) = rx.recv_timeout(PATIENCE) {
+        if line.contains(needle) {
+            return Ok(line);
+        }
+        seen.push(line);
+    }
+    Err(seen)
+}
+
+fn terminate(child: &Child) {
+    let ok = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill runs")
+        .success();
+    assert!(ok, "SIGTERM was delivered");
+}
+
+/// The exit status within [`PATIENCE`], or `None` (the child is then killed).
+fn exit_within(child: &mut Child) -> Option<ExitStatus> {
+    let deadline = std::time::Instant::now() + PATIENCE;
+    while std::time::Instant::now() < deadline {
+        if let Some(status) = child.try_wait().expect("wait") {
+            return Some(status);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    None
+}
+
+/// `log summary` of `log`: it must read the end record, and not report a cut file.
+fn assert_log_ends_cleanly(log: &Path) {
+    let out = Command::new(env!("CARGO_BIN_EXE_basestation"))
+        .args(["log", "summary", log.to_str().expect("utf-8 path")])
+        .output()
+        .expect("log summary runs");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("\nend: {"), "no end record:\n{text}");
+    assert!(
+        !text.contains("ends early"),
+        "the log is cut short:\n{text}"
+    );
+}
+
+fn pipes(child: &mut Child) -> (ChildStdout, ChildStderr) {
+    (
+        child.stdout.take().expect("stdout"),
+        child.stderr.take().expect("stderr"),
+    )
+}
+
+#[test]
+fn run_ends_on_sigterm_with_the_log_footer_written() {
+    let dir = scratch("sigterm-run");
+    let mission = dir.join("mission.toml");
+    std::fs::write(
+        &mission,
+        "scenario = \"thesis-base\"\nlisten = \"127.0.0.1:0\"\nlog = \"mission.mcap\"\n",
+    )
+    .expect("mission file");
+    let mut child = start(&["run", "--mission", mission.to_str().unwrap(), "--ui", "off"]);
+    let (_out, err) = pipes(&mut child);
+    let err = lines(err);
+    if let Err(seen) = wait_for(&err, "listening for agents on") {
+        let _ = child.kill();
+        panic!("run never listened: {seen:#?}");
+    }
+    terminate(&child);
+    let status = exit_within(&mut child).expect("run ends after SIGTERM");
+    assert!(status.success(), "{status:?}");
+    assert_log_ends_cleanly(&dir.join("mission.mcap"));
+}
+
+#[test]
+fn demo_ends_on_sigterm_with_the_log_footer_written() {
+    let dir = scratch("sigterm-demo");
+    let log = dir.join("demo.mcap");
+    // At real-time speed the mission lasts minutes: the signal comes first.
+    let mut child = start(&[
+        "demo",
+        "--speedup",
+        "1",
+        "--ui",
+        "off",
+        "--log",
+        log.to_str().unwrap(),
+    ]);
+    let (out, _err) = pipes(&mut child);
+    let out = lines(out);
+    if let Err(seen) = wait_for(&out, "plan (Initial)") {
+        let _ = child.kill();
+        panic!("the demo never planned: {seen:#?}");
+    }
+    terminate(&child);
+    let status = exit_within(&mut child).expect("demo ends after SIGTERM");
+    assert!(status.success(), "{status:?}");
+    assert!(
+        wait_for(&out, "tasks done:").is_ok(),
+        "the demo prints its summary"
+    );
+    assert_log_ends_cleanly(&log);
+}
+
+#[test]
+fn sim_agent_ends_on_sigterm_as_on_ctrl_c() {
+    let dir = scratch("sigterm-sim");
+    let mission = dir.join("mission.toml");
+    std::fs::write(&mission, "scenario = \"thesis-base\"\n").expect("mission file");
+    // Nothing listens there: the agent keeps trying to connect.
+    let mut child = start(&[
+        "sim-agent",
+        "--mission",
+        mission.to_str().unwrap(),
+        "--agent",
+        "rover1",
+        "--connect",
+        "127.0.0.1:9",
+    ]);
+    let (_out, err) = pipes(&mut child);
+    let err = lines(err);
+    if let Err(seen) = wait_for(&err, "rover1: connecting to 127.0.0.1:9") {
+        let _ = child.kill();
+        panic!("sim-agent never started: {seen:#?}");
+    }
+    terminate(&child);
+    let status = exit_within(&mut child).expect("sim-agent ends after SIGTERM");
+    assert!(status.success(), "{status:?}");
+    assert!(
+        wait_for(&err, "rover1: Stopped").is_ok(),
+        "it says it stopped"
+    );
+}
