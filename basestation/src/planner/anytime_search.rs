@@ -8,6 +8,8 @@
 //! plan so far and prune every node whose optimistic bound cannot beat it, so a
 //! finished walk proves the plan optimal for its width. With one worker, dives are
 //! interleaved into the walk so the seed still matters and the run stays reproducible.
+//! The walk also runs bursts of the improvement phase (`crate::improve`) between its
+//! slices, counted in expansions.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Condvar, Mutex};
@@ -30,7 +32,7 @@ const DIVE_BURST: u64 = 1024;
 /// The clock is read every `CHECK_SIZE / (tasks x agents)` expansions (at most
 /// [`CHECK_EVERY`]): an expansion's cost grows with both.
 const CHECK_SIZE: u64 = 6400;
-/// With one worker: walk expansions between improvement bursts are
+/// Walk expansions between improvement bursts are
 /// `IMPROVE_SLICE_SIZE / (tasks x agents)` (at most [`WALK_SLICE`]), and a burst does
 /// `slice x tasks x agents / IMPROVE_WORK_RATIO` tasks' worth of forward passes. That
 /// gives the improvement phase about two thirds of the time on the 24-task case and
@@ -102,7 +104,8 @@ pub(crate) struct Worker<'s, 'a> {
     /// Expansions between clock checks: fewer on a large model, whose expansions are
     /// slow, so the time limit holds whatever the team.
     check_every: u64,
-    /// With one worker: the improvement phase, run in bursts between walk slices.
+    /// The improvement phase, run in bursts between slices of the walk (beside the
+    /// improver's own thread when there are two or more).
     improver: Option<Improver<'s>>,
     /// Expansion count of the next improvement burst, and the bursts' spacing and work.
     improve_at: u64,
@@ -130,7 +133,8 @@ impl<'s, 'a> Worker<'s, 'a> {
             levels: Vec::new(),
             dive_children: Vec::new(),
             check_every: (CHECK_SIZE / size).clamp(1, CHECK_EVERY),
-            improver: interleave.then(|| Improver::new(shared, seed ^ IMPROVER_SEED)),
+            // Built on first use: only the walk runs improvement bursts.
+            improver: Some(Improver::new(shared, seed ^ IMPROVER_SEED)),
             improve_at: improve_slice / 4,
             improve_slice,
             improve_work: improve_slice.saturating_mul(size) / IMPROVE_WORK_RATIO,
@@ -317,8 +321,8 @@ impl<'s, 'a> Worker<'s, 'a> {
         false
     }
 
-    /// A burst of the improvement phase inside the walk (one worker only); true when
-    /// the search must stop.
+    /// A burst of the improvement phase inside the walk; true when the search must
+    /// stop.
     fn improve_burst(&mut self) -> bool {
         let Some(improver) = self.improver.as_mut() else {
             return false;

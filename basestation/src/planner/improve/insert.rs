@@ -5,9 +5,11 @@
 //! slot: its arrival there and the push it gives to the member's next task follow
 //! from the current times in constant time. Combinations of slots (one per member) are
 //! ranked by that estimate: the task starts at the latest arrival and the end of its
-//! `after` tasks (thesis 3.3.2). The few best are then timed exactly by the forward
-//! pass, which also rejects combinations that would make routes wait on each other in
-//! a cycle, and the best exact one is kept.
+//! `after` tasks (thesis 3.3.2). The best ranked are then timed exactly by the forward
+//! pass, in order, until one is feasible: the pass also rejects combinations that would
+//! make routes wait on each other in a cycle.
+
+use std::time::Instant;
 
 use crate::planner::improve::solution::{Context, ORIGIN, Scheduler, Solution, Timing};
 use crate::planner::model::{AgentSet, members};
@@ -73,9 +75,20 @@ pub(crate) struct Inserter {
     candidates: Vec<Candidate>,
     trial: Timing,
     chosen: Timing,
+    /// Past this instant an insertion stops ranking and fails: on a large model one
+    /// insertion is long enough to matter to the time limit.
+    deadline: Option<Instant>,
 }
 
 impl Inserter {
+    /// An inserter that stops ranking at `deadline`.
+    pub fn until(deadline: Instant) -> Self {
+        Inserter {
+            deadline: Some(deadline),
+            ..Inserter::default()
+        }
+    }
+
     /// Inserts `t` into `sol` where `criterion` likes it best; false (and `sol`
     /// unchanged) when no coalition can do it. `noise` randomises the ranking.
     #[allow(clippy::too_many_arguments)]
@@ -138,6 +151,10 @@ impl Inserter {
             .map(|&p| sol.timing.end[p])
             .fold(0.0f64, f64::max);
         for &c in &ctx.coalitions[t] {
+            if self.deadline.is_some_and(|d| Instant::now() >= d) {
+                self.candidates.clear();
+                return;
+            }
             let n = c.count_ones() as usize;
             if self.slots.len() < n {
                 self.slots.resize_with(n, Vec::new);

@@ -208,7 +208,7 @@ impl<'m> Lns<'m> {
             roots,
             ctx,
             sched: Scheduler::default(),
-            inserter: Inserter::default(),
+            inserter: Inserter::until(halt.deadline),
             rng: SplitMix64::new(seed),
             best: empty.clone(),
             best_score: None,
@@ -407,6 +407,9 @@ impl<'m> Lns<'m> {
     ) {
         let mut keyed: Vec<(f64, usize)> = Vec::with_capacity(removed.len());
         for &t in removed {
+            if self.halt.now() {
+                return;
+            }
             let key = self.inserter.estimate(&self.ctx, sol, t, criterion);
             keyed.push((key.unwrap_or(f64::INFINITY) / self.model.tasks[t].value, t));
         }

@@ -97,9 +97,15 @@ impl<'m> Context<'m> {
                 }
             }
         }
-        let from_origin = (root.timelines.iter())
-            .flat_map(|tl| model.tasks.iter().map(move |t| tl.pos.distance(t.position)))
-            .collect();
+        let mut from_origin = Vec::with_capacity(root.timelines.len() * n);
+        for (m, tl) in root.timelines.iter().enumerate() {
+            if m % 16 == 15 && halt() {
+                // Out of time: the rest are never asked for, as nothing is inserted.
+                from_origin.resize(root.timelines.len() * n, f64::INFINITY);
+                break;
+            }
+            from_origin.extend(model.tasks.iter().map(|t| tl.pos.distance(t.position)));
+        }
         Context {
             model,
             root,
