@@ -298,6 +298,8 @@ async fn one_mission(
     let timed_out = Arc::clone(&hung);
     let events = Arc::new(AtomicU64::new(0));
     let refusals = Arc::clone(&events);
+    let watched = Arc::new(Mutex::new(None));
+    let snapshot = Arc::clone(&watched);
     let summary = run_mission(
         &mission,
         base,
@@ -307,6 +309,7 @@ async fn one_mission(
             timed_out.store(true, Ordering::Relaxed);
         },
         |obs| {
+            *lock(&snapshot) = Some(obs.snapshot.clone());
             let mut rx = obs.events.subscribe();
             tokio::spawn(async move {
                 loop {
@@ -323,6 +326,11 @@ async fn one_mission(
     )
     .await?;
     let wall = started.elapsed();
+    if hung.load(Ordering::Relaxed)
+        && let Some(snapshot) = lock(&watched).as_ref()
+    {
+        explain_hang(&snapshot.borrow());
+    }
     let _ = stop_tx.send(true);
     for t in tasks {
         let _ = tokio::time::timeout(Duration::from_secs(10), t).await;
@@ -342,6 +350,37 @@ async fn one_mission(
         log_bytes,
         refusal_events: events.load(Ordering::Relaxed),
     })
+}
+
+/// What keeps a mission open that should have ended: agents with a step under way or
+/// queued, and the last events.
+fn explain_hang(s: &basestation::executive::Snapshot) {
+    println!(
+        "  not finished at {:.0} mission s (planning: {})",
+        s.mission_s, s.planning
+    );
+    for a in s
+        .agents
+        .iter()
+        .filter(|a| a.current.is_some() || !a.queue.is_empty())
+    {
+        println!(
+            "  {}: link {:?}, current {:?}, {} queued, help {:?}, left {}",
+            a.id,
+            a.link,
+            a.current,
+            a.queue.len(),
+            a.help,
+            a.left
+        );
+    }
+    for e in s.events.iter().rev().take(12).rev() {
+        println!(
+            "  [{:.1}] {}",
+            e.t_s,
+            serde_json::to_string(&e.event).unwrap_or_default()
+        );
+    }
 }
 
 /// Runs every TCP agent, killing one at random every ~[`KILL_EVERY`] and restarting
