@@ -340,6 +340,26 @@ mod tests {
         assert_eq!(config.camera, CameraConfig::default());
     }
 
+    /// The example `/etc/rover-fw/rover.toml` of the deploy kit must start a rover
+    /// as it stands: a broken example is the first thing a lab would meet.
+    #[test]
+    fn the_deploy_example_is_ready_to_run() {
+        let text = include_str!("../../deploy/rover.toml");
+        let config = Config::parse(text).expect("the deploy example parses and validates");
+        assert_eq!(config.camera.backend, CameraBackend::V4l2);
+        assert_eq!(
+            config.link.key_file.as_deref(),
+            Some(std::path::Path::new("/etc/rover-fw/rover1.key"))
+        );
+        match config.validate_for_run() {
+            Ok(()) => assert!(cfg!(feature = "v4l2"), "V4L2 accepted without the feature"),
+            Err(e) => {
+                assert!(!cfg!(feature = "v4l2"), "{e}");
+                assert!(e.to_string().contains("--features v4l2"), "{e}");
+            }
+        }
+    }
+
     #[test]
     fn host_port_addresses_parse_and_bad_ones_do_not() {
         assert_eq!(parse_host_port("base:7070"), Some(("base".into(), 7070)));

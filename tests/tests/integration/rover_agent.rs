@@ -1,6 +1,7 @@
 //! `rover-fw run` as a process against hal-sim on ptys, with a tiny executive in
 //! the test: a TCP listener speaking protocol's link core. Real time, real
-//! drivers, the real binary (built in this package as `rover-fw-under-test`).
+//! drivers, the real binary (built in this package as `rover-fw-under-test`, or
+//! the one `ROVER_FW_BIN` names, e.g. a static release build to measure).
 
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -219,7 +220,12 @@ impl Rig {
         let path = self.dir.join("rover.toml");
         std::fs::write(&path, config).expect("config written");
         let log = std::fs::File::create(self.dir.join("rover.log")).expect("log file");
-        let child = Command::new(env!("CARGO_BIN_EXE_rover-fw-under-test"))
+        // ROVER_FW_BIN runs another build of the binary (a release or musl one,
+        // to measure it) through the same mission.
+        let binary = std::env::var_os("ROVER_FW_BIN")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_rover-fw-under-test")));
+        let child = Command::new(binary)
             .args(["run", "--config"])
             .arg(&path)
             .arg("--device-dir")
