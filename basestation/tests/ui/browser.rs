@@ -1,7 +1,8 @@
 //! The pages in headless Chromium over WebDriver, against a running `basestation demo`:
 //! agents move on the map, the panel's Yes completes an approval, its Help brings an
 //! emergency re-plan and a rescuer, and a stopped server shows as a lost connection.
-//! Screenshots go to `docs/`.
+//! Screenshots go to `CARGO_TARGET_TMPDIR/screenshots/`, so a test run leaves the
+//! tree as it was; `ROVER_UPDATE_SCREENSHOTS=1` writes them over the ones in `docs/`.
 //!
 //! Needs Debian's `chromium` and `chromium-driver` (`/usr/bin/chromium`,
 //! `/usr/bin/chromedriver`). Without them the test fails, unless
@@ -148,14 +149,21 @@ async fn until(c: &Client, secs: u64, what: &str, script: &str) -> Value {
     }
 }
 
-fn docs() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs")
+/// Where the screenshots go: `docs/` when asked to update them, else scratch space.
+fn screenshots() -> PathBuf {
+    if std::env::var_os("ROVER_UPDATE_SCREENSHOTS").is_some_and(|v| v == "1") {
+        return Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs");
+    }
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("screenshots");
+    std::fs::create_dir_all(&dir).expect("a folder for the screenshots");
+    dir
 }
 
 async fn screenshot(c: &Client, name: &str) {
     let png = c.screenshot().await.expect("a screenshot");
     assert!(png.starts_with(b"\x89PNG"), "a PNG");
-    std::fs::write(docs().join(name), png).expect("the screenshot is written under docs/");
+    let path = screenshots().join(name);
+    std::fs::write(&path, png).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
 }
 
 const AGENT_POSES: &str = "return [...document.querySelectorAll('#map .agent')]\
