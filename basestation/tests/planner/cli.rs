@@ -157,3 +157,44 @@ fn plan_refuses_a_duration_no_field_team_could_mean_instead_of_printing_null() {
         "{err}"
     );
 }
+
+#[test]
+fn check_plan_refuses_a_plan_for_another_scenario_and_prints_a_plain_zero() {
+    let (ok, stdout, stderr) = basestation(&[
+        "plan",
+        "--scenario",
+        "thesis-two-rovers",
+        "--time-limit-ms",
+        "100",
+        "--json",
+    ]);
+    assert!(ok, "{stderr}");
+    let dir = std::env::temp_dir().join(format!("basestation-other-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let plan_path = dir.join("plan.json");
+    std::fs::write(&plan_path, &stdout).unwrap();
+    let plan_arg = plan_path.to_str().unwrap();
+    let check =
+        |scenario: &str| basestation(&["check-plan", "--scenario", scenario, "--plan", plan_arg]);
+    let (ok, out, err) = check("thesis-two-rovers");
+    assert!(ok, "its own scenario accepts it: {out}{err}");
+    let (ok, out, _) = check("thesis-base");
+    assert!(!ok, "{out}");
+    assert!(
+        out.contains("the plan is for scenario \"thesis-two-rovers\", not \"thesis-base\""),
+        "{out}"
+    );
+    // A plan doing nothing is worth 0, never "-0".
+    let mut empty: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    empty["actions"] = serde_json::json!([]);
+    empty["unassigned"] = serde_json::json!([]);
+    empty["tasks_done"] = 0.into();
+    empty["value"] = 0.0.into();
+    empty["makespan_s"] = 0.0.into();
+    std::fs::write(&plan_path, empty.to_string()).unwrap();
+    let (ok, out, err) = check("thesis-two-rovers");
+    assert!(
+        ok && out.starts_with("valid: 0 tasks, value 0,"),
+        "{out}{err}"
+    );
+}

@@ -27,6 +27,14 @@ const SUMMARY_TIME_TOL: f64 = 1e-3;
 /// Checks `plan` against `model`; its score, or every rule it breaks in plan order.
 pub fn check_plan(model: &Model, plan: &Plan) -> Result<Score, Vec<Violation>> {
     let mut replay = Replay::new(model);
+    if plan.scenario != model.name {
+        // Task and agent ids repeat across scenarios (t1, rover1): a plan for another
+        // one could otherwise pass, judged against the wrong positions and state.
+        replay.broke(Violation::OtherScenario {
+            plan: plan.scenario.clone(),
+            scenario: model.name.clone(),
+        });
+    }
     for (n, action) in plan.actions.iter().enumerate() {
         replay.action(n, action);
     }
@@ -418,7 +426,14 @@ impl<'m> Replay<'m> {
                 });
             }
         }
-        let value: f64 = self.task_end.keys().map(|&t| model.tasks[t].value).sum();
+        // An empty float sum is -0.0; adding 0.0 makes it the 0 a person expects.
+        let value: f64 = self
+            .task_end
+            .keys()
+            .map(|&t| model.tasks[t].value)
+            .sum::<f64>()
+            + 0.0;
+        self.check_unassigned(plan);
         self.check_summary(plan, value);
         if self.violations.is_empty() {
             Ok(Score {
@@ -428,6 +443,28 @@ impl<'m> Replay<'m> {
             })
         } else {
             Err(self.violations)
+        }
+    }
+
+    /// Every task `unassigned` lists is a task of the scenario that is still to do:
+    /// not done before the plan (`state.done`), not done by it, listed once.
+    fn check_unassigned(&mut self, plan: &Plan) {
+        let model = self.model;
+        let mut seen: Vec<usize> = Vec::new();
+        for u in &plan.unassigned {
+            let task = u.task.clone();
+            let Some(t) = model.task_index(&u.task) else {
+                self.broke(Violation::UnassignedUnknownTask { task });
+                continue;
+            };
+            if seen.contains(&t) {
+                self.broke(Violation::UnassignedTwice { task });
+            } else if model.tasks[t].already_done {
+                self.broke(Violation::UnassignedAlreadyDone { task });
+            } else if self.task_end.contains_key(&t) {
+                self.broke(Violation::UnassignedButPlanned { task });
+            }
+            seen.push(t);
         }
     }
 

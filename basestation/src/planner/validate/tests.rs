@@ -528,3 +528,73 @@ fn the_reasons_read_as_check_plan_prints_them() {
         "action 1 (execute by rover1): the agents lack DRILL for task \"core\""
     );
 }
+
+#[test]
+fn a_plan_for_another_scenario_is_refused_by_name() {
+    let plan = Plan {
+        scenario: "thesis-base".into(),
+        ..valid_plan()
+    };
+    assert_eq!(
+        violations(&plain_model(), &plan),
+        vec![Violation::OtherScenario {
+            plan: "thesis-base".into(),
+            scenario: "validator".into()
+        }]
+    );
+}
+
+#[test]
+fn unassigned_lists_only_tasks_still_to_do() {
+    let model = plain_model();
+    let listing = |tasks: &[&str]| {
+        let mut plan = valid_plan();
+        plan.unassigned = tasks
+            .iter()
+            .map(|t| crate::planner::plan::Unassigned {
+                task: (*t).to_string(),
+                reason: "time limit".into(),
+            })
+            .collect();
+        plan
+    };
+    let task = |t: &str| t.to_string();
+    assert_eq!(
+        violations(&model, &listing(&["old"])),
+        vec![Violation::UnassignedAlreadyDone { task: task("old") }]
+    );
+    assert_eq!(
+        violations(&model, &listing(&["drill"])),
+        vec![Violation::UnassignedButPlanned {
+            task: task("drill")
+        }]
+    );
+    assert_eq!(
+        violations(&model, &listing(&["nope"])),
+        vec![Violation::UnassignedUnknownTask { task: task("nope") }]
+    );
+    // A plan that leaves the photo undone may say so, once.
+    let mut plan = listing(&["photo", "photo"]);
+    plan.actions.pop();
+    plan.tasks_done = 2;
+    plan.value = 2.0;
+    plan.makespan_s = 7.0;
+    assert_eq!(
+        violations(&model, &plan),
+        vec![Violation::UnassignedTwice {
+            task: task("photo")
+        }]
+    );
+    plan.unassigned.pop();
+    assert!(check_plan(&model, &plan).is_ok());
+}
+
+#[test]
+fn a_plan_doing_nothing_is_worth_plus_zero() {
+    let score = check_plan(&plain_model(), &plan_of(Vec::new())).expect("an empty plan is valid");
+    assert!(
+        score.value == 0.0 && score.value.is_sign_positive(),
+        "{}",
+        score.value
+    );
+}

@@ -289,6 +289,40 @@ pub enum Violation {
         /// The task.
         task: String,
     },
+    /// The plan names another scenario than the one it is checked against.
+    #[error(
+        "the plan is for scenario \"{plan}\", not \"{scenario}\" - check it against the scenario it was made for"
+    )]
+    OtherScenario {
+        /// The plan's `scenario`.
+        plan: String,
+        /// The scenario's `name`.
+        scenario: String,
+    },
+    /// `unassigned` names a task the scenario does not have.
+    #[error("unassigned names unknown task \"{task}\"")]
+    UnassignedUnknownTask {
+        /// The id it names.
+        task: String,
+    },
+    /// `unassigned` names a task twice.
+    #[error("unassigned lists task \"{task}\" twice")]
+    UnassignedTwice {
+        /// The task.
+        task: String,
+    },
+    /// `unassigned` names a task in `state.done`, which is not to do.
+    #[error("unassigned lists task \"{task}\", which is already done (state.done)")]
+    UnassignedAlreadyDone {
+        /// The task.
+        task: String,
+    },
+    /// `unassigned` names a task an action of the plan does.
+    #[error("unassigned lists task \"{task}\", which an action of the plan does")]
+    UnassignedButPlanned {
+        /// The task.
+        task: String,
+    },
     /// `tasks_done` differs from the tasks the actions do.
     #[error("tasks_done says {says} but the actions do {actual}")]
     TasksDoneMismatch {
