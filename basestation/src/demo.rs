@@ -69,6 +69,9 @@ pub enum DemoError {
     /// The log could not be created.
     #[error(transparent)]
     Log(#[from] crate::mission_log::LogError),
+    /// The scenario's `[state]` disables every agent.
+    #[error("state.disabled names every agent of the scenario: nobody is left to simulate")]
+    EveryAgentDisabled,
     /// The mission did not end in time.
     #[error("the mission did not end within {0:?} of wall time")]
     Timeout(Duration),
@@ -89,20 +92,87 @@ pub fn load_scenario(arg: &str) -> Result<Scenario, DemoError> {
     Ok(Scenario::load(path)?)
 }
 
-/// The demo's mission: loopback TCP, short planner budgets, the scripted emergency.
+/// A scenario's `[state]` as a fresh mission starts from it: what [`demo_mission`]
+/// runs. The executive plans from the mission as it sees it, so each part of the
+/// state becomes something it sees.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StartState {
+    /// The scenario without its tasks done (the `after` they satisfied dropped) and
+    /// without its disabled agents, its `[state]` empty.
+    pub scenario: Scenario,
+    /// Each open help request as the astronaut's call at mission time 0.
+    pub events: Vec<SimEvent>,
+    /// What was applied, for the person watching; `None` when `[state]` is empty.
+    pub note: Option<String>,
+}
+
+impl StartState {
+    /// `scenario`'s state applied: a task done is not done again, a disabled agent
+    /// takes no part, an open request for help is asked for from the start.
+    pub fn of(mut scenario: Scenario) -> Self {
+        let state = std::mem::take(&mut scenario.state);
+        let done = &state.done;
+        scenario.tasks.retain(|t| !done.contains(&t.id));
+        for t in &mut scenario.tasks {
+            t.after.retain(|p| !done.contains(p));
+        }
+        scenario.agents.retain(|a| !state.disabled.contains(&a.id));
+        let events: Vec<SimEvent> = state
+            .help
+            .iter()
+            .filter(|h| !state.disabled.contains(&h.astronaut))
+            .map(|h| SimEvent {
+                agent: h.astronaut.clone(),
+                at_s: 0.0,
+                kind: if h.is_emergency() {
+                    SimEventKind::Emergency
+                } else {
+                    SimEventKind::ToolHelp(h.kind.clone())
+                },
+            })
+            .collect();
+        let mut parts = Vec::new();
+        if !done.is_empty() {
+            parts.push(format!("done, not planned again: {}", done.join(", ")));
+        }
+        if !state.disabled.is_empty() {
+            parts.push(format!("disabled, left out: {}", state.disabled.join(", ")));
+        }
+        for e in &events {
+            let what = match &e.kind {
+                SimEventKind::ToolHelp(c) => format!("asks for {c}"),
+                _ => "has an emergency".to_string(),
+            };
+            parts.push(format!("{} {what} from the start", e.agent));
+        }
+        let note = (!state.is_empty()).then(|| format!("demo: from [state]: {}", parts.join("; ")));
+        StartState {
+            scenario,
+            events,
+            note,
+        }
+    }
+}
+
+/// The demo's mission: loopback TCP, short planner budgets, the scenario's `[state]`
+/// applied ([`StartState`]) and the scripted emergency, which goes to the first
+/// astronaut without a request open already.
 pub fn demo_mission(opts: &DemoOptions, scenario: Scenario) -> Mission {
-    let mut mission = Mission::loopback(scenario, opts.speedup);
+    let start = StartState::of(scenario);
+    let mut mission = Mission::loopback(start.scenario, opts.speedup);
     mission.planner.initial_s = 1.0;
     mission.planner.replan_s = 1.0;
     mission.planner.seed = opts.seed;
     mission.sim.seed = opts.seed;
+    mission.sim.events.extend(start.events);
+    let asking: Vec<String> = mission.sim.events.iter().map(|e| e.agent.clone()).collect();
     if let (Some(at_s), Some(astronaut)) = (
         opts.emergency_at_s,
         mission
             .scenario
             .agents
             .iter()
-            .find(|a| a.kind == AgentKind::Astronaut),
+            .find(|a| a.kind == AgentKind::Astronaut && !asking.contains(&a.id)),
     ) {
         mission.sim.events.push(SimEvent {
             agent: astronaut.id.clone(),
@@ -118,8 +188,26 @@ pub async fn run_demo(
     opts: &DemoOptions,
     out: impl FnMut(&str),
 ) -> Result<MissionSummary, DemoError> {
-    let mission = demo_mission(opts, load_scenario(&opts.scenario)?);
+    let mut out = out;
+    let mission = prepare_mission(opts, &mut out)?;
     run_demo_mission(opts, &mission, |_| {}, out).await
+}
+
+/// The mission of `opts.scenario` by [`demo_mission`], refused when its `[state]`
+/// leaves nobody to act; what the state changes goes to `out`.
+pub fn prepare_mission(
+    opts: &DemoOptions,
+    out: &mut impl FnMut(&str),
+) -> Result<Mission, DemoError> {
+    let scenario = load_scenario(&opts.scenario)?;
+    let start = StartState::of(scenario.clone());
+    if start.scenario.agents.is_empty() {
+        return Err(DemoError::EveryAgentDisabled);
+    }
+    if let Some(note) = start.note {
+        out(&note);
+    }
+    Ok(demo_mission(opts, scenario))
 }
 
 /// [`run_demo`] of a mission the caller prepared from [`demo_mission`] (the web UI

@@ -1,6 +1,7 @@
-//! `run`, `demo` and `sim-agent` end on SIGTERM (what `timeout`, `kill` and systemd
-//! send) as they do on Ctrl-C: the mission log gets its end record and its footer,
-//! and the process exits cleanly.
+//! `run`, `demo` and `sim-agent` as processes. They end on SIGTERM (what `timeout`,
+//! `kill` and systemd send) as they do on Ctrl-C: the mission log gets its end record
+//! and its footer, and the process exits cleanly. `run` on port 0 tells the port the
+//! system picked.
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -120,6 +121,47 @@ fn run_ends_on_sigterm_with_the_log_footer_written() {
     let status = exit_within(&mut child).expect("run ends after SIGTERM");
     assert!(status.success(), "{status:?}");
     assert_log_ends_cleanly(&dir.join("mission.mcap"));
+}
+
+#[test]
+fn run_on_port_0_prints_the_port_it_bound_and_agents_reach_it() {
+    let dir = scratch("listen-0");
+    let mission = dir.join("mission.toml");
+    std::fs::write(
+        &mission,
+        "scenario = \"thesis-base\"\nlisten = \"127.0.0.1:0\"\n",
+    )
+    .expect("mission file");
+    let mut child = start(&["run", "--mission", mission.to_str().unwrap(), "--ui", "off"]);
+    let (_out, err) = pipes(&mut child);
+    let err = lines(err);
+    let line = match wait_for(&err, "listening for agents on") {
+        Ok(line) => line,
+        Err(seen) => {
+            let _ = child.kill();
+            panic!("run never listened: {seen:#?}");
+        }
+    };
+    let addr = line
+        .rsplit(' ')
+        .next()
+        .and_then(|a| a.parse::<std::net::SocketAddr>().ok());
+    let reached = addr
+        .filter(|a| a.port() != 0)
+        .map(std::net::TcpStream::connect);
+    terminate(&child);
+    let status = exit_within(&mut child).expect("run ends after SIGTERM");
+    assert!(status.success(), "{status:?}");
+    let addr = addr.unwrap_or_else(|| panic!("no address at the end of {line:?}"));
+    assert_ne!(
+        addr.port(),
+        0,
+        "the port bound, not the one asked for: {line}"
+    );
+    assert!(
+        reached.is_some_and(|r| r.is_ok()),
+        "an agent connects to {addr}"
+    );
 }
 
 #[test]

@@ -23,9 +23,9 @@ pub(super) struct DemoArgs {
     /// else 10].
     #[arg(long)]
     speedup: Option<f64>,
-    /// Mission time of the astronaut's emergency, s (negative: none).
-    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
-    emergency_at: f64,
+    /// Mission time of the astronaut's emergency in seconds, or `none`.
+    #[arg(long, default_value = "20", value_parser = emergency_at, allow_negative_numbers = true)]
+    emergency_at: EmergencyAt,
     /// Write the mission log (MCAP) here.
     #[arg(long)]
     log: Option<PathBuf>,
@@ -34,6 +34,24 @@ pub(super) struct DemoArgs {
     json: bool,
     #[command(flatten)]
     ui: basestation::ui::UiArgs,
+}
+
+/// `--emergency-at`: a mission time in seconds, or none.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct EmergencyAt(Option<f64>);
+
+/// Parses `--emergency-at`: `none`, or a finite number of seconds from 0; the upper
+/// bound depends on the demo's pace and is checked by [`demo`].
+fn emergency_at(arg: &str) -> Result<EmergencyAt, String> {
+    if arg.trim().eq_ignore_ascii_case("none") {
+        return Ok(EmergencyAt(None));
+    }
+    match arg.trim().parse::<f64>() {
+        Ok(s) if s.is_finite() && s >= 0.0 => Ok(EmergencyAt(Some(s))),
+        _ => Err(format!(
+            "must be a mission time in seconds from 0, or `none` for no emergency, not {arg:?}"
+        )),
+    }
 }
 
 /// A multi-threaded runtime with timers and I/O.
@@ -114,7 +132,11 @@ pub(super) fn run_mission(path: &Path, ui: &basestation::ui::UiArgs) -> anyhow::
             signal.await;
             flag.store(true, std::sync::atomic::Ordering::SeqCst);
         };
-        tracing::info!("listening for agents on {}", mission.listen);
+        // With port 0 the system picks the port: tell the one agents must use.
+        let bound = listener
+            .local_addr()
+            .with_context(|| format!("cannot read the address bound for {}", mission.listen))?;
+        tracing::info!("listening for agents on {bound}");
         let ui_addr = ui.as_ref().map(super::web_ui::RunUi::addr);
         let summary = executive::run_mission(&mission, listener, log, shutdown, |obs| {
             if let Some(ui) = ui {
@@ -176,7 +198,7 @@ pub(super) fn demo(args: &DemoArgs) -> anyhow::Result<()> {
         seed: args.seed,
         // A person watching sees the mission at its own pace.
         speedup: args.speedup.unwrap_or(if watched { 1.0 } else { 10.0 }),
-        emergency_at_s: (args.emergency_at >= 0.0).then_some(args.emergency_at),
+        emergency_at_s: args.emergency_at.0,
         log: args.log.clone(),
         verbose: !args.json,
         wall_limit: if watched {
@@ -188,6 +210,16 @@ pub(super) fn demo(args: &DemoArgs) -> anyhow::Result<()> {
     };
     if !(opts.speedup.is_finite() && opts.speedup >= 0.1 && opts.speedup <= 1000.0) {
         bail!("--speedup must be between 0.1 and 1000");
+    }
+    // The demo gives up after its wall-time limit: an emergency later than that
+    // much mission time would never come.
+    let horizon_s = opts.wall_limit.as_secs_f64() * opts.speedup;
+    if let Some(at_s) = opts.emergency_at_s.filter(|&s| s > horizon_s) {
+        bail!(
+            "--emergency-at {at_s} is beyond the demo's mission horizon of {horizon_s} s              ({} s of wall time at {}x) - give an earlier time or a higher --speedup",
+            opts.wall_limit.as_secs(),
+            opts.speedup
+        );
     }
     let json = args.json;
     let out = |line: &str| {

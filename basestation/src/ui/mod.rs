@@ -182,9 +182,9 @@ pub async fn demo_with_ui(
     listener: UiListener,
     stop_ui: impl std::future::Future<Output = ()> + Send + 'static,
     announce: impl FnOnce(&[String]),
-    out: impl FnMut(&str),
+    mut out: impl FnMut(&str),
 ) -> Result<MissionSummary, DemoError> {
-    let mut mission = demo::demo_mission(opts, demo::load_scenario(&opts.scenario)?);
+    let mut mission = demo::prepare_mission(opts, &mut out)?;
     let keys = key_astronauts(&mut mission);
     mission.sim.answer_delay_s = PANEL_ANSWER_DELAY_S;
     announce(&addresses(listener.local_addr(), &mission.scenario, &keys));

@@ -67,7 +67,7 @@ fn start_demo() -> (Reaped, mpsc::Receiver<String>) {
             "--speedup",
             "2",
             "--emergency-at",
-            "-1",
+            "none",
         ])
         .stdout(Stdio::piped())
         .stderr(Stdio::null())

@@ -65,3 +65,97 @@ fn the_demo_without_its_ui_still_ends_by_itself() {
         "{stdout}"
     );
 }
+
+#[test]
+fn an_emergency_time_that_is_no_mission_time_is_refused_before_the_demo_starts() {
+    for bad in ["nan", "inf", "-1", "1e308"] {
+        let (ok, stdout, stderr) = run(&["demo", "--ui", "off", "--emergency-at", bad], 20);
+        assert!(!ok, "--emergency-at {bad} was accepted: {stdout}");
+        assert!(
+            stderr.contains("--emergency-at") && !stdout.contains("demo: scenario"),
+            "--emergency-at {bad}: {stderr}{stdout}"
+        );
+    }
+    let (_, _, stderr) = run(&["demo", "--ui", "off", "--emergency-at", "nan"], 20);
+    assert!(stderr.contains("or `none` for no emergency"), "{stderr}");
+    // 300 s of wall time at 10x: the demo would end before 3001 s of mission time.
+    let (ok, _, stderr) = run(&["demo", "--ui", "off", "--emergency-at", "3001"], 20);
+    assert!(
+        !ok && stderr.contains("beyond the demo's mission horizon of 3000 s"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn the_demo_starts_from_the_scenarios_state() {
+    use basestation::planner::scenario::{AgentKind, HelpRequest};
+    let mut scenario = basestation::planner::builtin::scenario("thesis-base").expect("built-in");
+    let done = scenario.tasks[0].id.clone();
+    let rovers: Vec<String> = scenario
+        .agents
+        .iter()
+        .filter(|a| a.kind == AgentKind::Rover)
+        .map(|a| a.id.clone())
+        .collect();
+    let disabled = rovers[1].clone();
+    let astronaut = scenario
+        .agents
+        .iter()
+        .find(|a| a.kind == AgentKind::Astronaut)
+        .expect("an astronaut")
+        .id
+        .clone();
+    scenario.state.done = vec![done.clone()];
+    scenario.state.disabled = vec![disabled.clone()];
+    scenario.state.help = vec![HelpRequest {
+        astronaut: astronaut.clone(),
+        kind: HelpRequest::EMERGENCY.into(),
+    }];
+    let dir = std::env::temp_dir().join(format!("basestation-state-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("a scratch directory");
+    let file = dir.join("state.toml");
+    std::fs::write(&file, scenario.to_toml_string()).expect("scenario file");
+    let (ok, stdout, stderr) = run(
+        &[
+            "demo",
+            "--ui",
+            "off",
+            "--speedup",
+            "40",
+            "--scenario",
+            file.to_str().expect("utf-8"),
+        ],
+        60,
+    );
+    assert!(ok, "{stderr}{stdout}");
+    assert!(
+        stdout.contains(&format!(
+            "demo: from [state]: done, not planned again: {done}"
+        )),
+        "{stdout}"
+    );
+    let total = scenario.tasks.len() - 1;
+    assert!(
+        stdout.contains(&format!(" of {total}\n")),
+        "the done task is not counted again: {stdout}"
+    );
+    assert!(
+        stdout.contains(&format!("sent to {astronaut}")),
+        "the open emergency is served: {stdout}"
+    );
+    for line in stdout.lines() {
+        assert!(
+            !line.contains(&format!("] {disabled}:"))
+                && !line.contains(&format!("\"agent\":\"{disabled}\"")),
+            "the disabled {disabled} takes part: {line}"
+        );
+        assert!(
+            !line.contains(&format!("\"task\":\"{done}\"")),
+            "the done {done} is done again: {line}"
+        );
+    }
+    assert!(
+        stdout.contains("\"kind\":\"task_done\""),
+        "the other tasks are done: {stdout}"
+    );
+}
