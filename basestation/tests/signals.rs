@@ -168,11 +168,14 @@ fn run_on_port_0_prints_the_port_it_bound_and_agents_reach_it() {
 fn demo_ends_on_sigterm_with_the_log_footer_written() {
     let dir = scratch("sigterm-demo");
     let log = dir.join("demo.mcap");
-    // At real-time speed the mission lasts minutes: the signal comes first.
+    // At a fifth of real time and without the scripted emergency (which ends the
+    // mission early) the mission lasts minutes: only the signal can end it in time.
     let mut child = start(&[
         "demo",
         "--speedup",
-        "1",
+        "0.2",
+        "--emergency-at",
+        "none",
         "--ui",
         "off",
         "--log",
