@@ -41,7 +41,8 @@ pub(crate) struct Context<'m> {
     /// Distances between tasks, row-major, when the model is small enough to keep
     /// them (the same `Point::distance` values, so times still replay to the bit).
     between: Vec<f64>,
-    /// Distance from each agent's root position to each task, agent-major.
+    /// Distance from each agent's root position to each task, agent-major; empty
+    /// when the call ran out of time while filling it.
     from_origin: Vec<f64>,
 }
 
@@ -52,8 +53,9 @@ const DISTANCE_TABLE_TASKS: usize = 1000;
 pub(crate) const ORIGIN: usize = usize::MAX;
 
 impl<'m> Context<'m> {
-    /// The context of root `root_index`; the table of distances between tasks is
-    /// left out if `halt` says to stop while it is being filled.
+    /// The context of root `root_index`; a table of distances (between tasks, or
+    /// from the agents' root positions) is left out if `halt` says to stop while it
+    /// is being filled, and its distances are then computed when asked for.
     pub fn new(
         model: &'m Model,
         roots: &'m [Root],
@@ -100,8 +102,10 @@ impl<'m> Context<'m> {
         let mut from_origin = Vec::with_capacity(root.timelines.len() * n);
         for (m, tl) in root.timelines.iter().enumerate() {
             if m % 16 == 15 && halt() {
-                // Out of time: the rest are never asked for, as nothing is inserted.
-                from_origin.resize(root.timelines.len() * n, f64::INFINITY);
+                // Out of time: distances are then computed when asked for. A plan of
+                // the walk is still adopted (replayed) after the halt, so no entry may
+                // be left unknown.
+                from_origin = Vec::new();
                 break;
             }
             from_origin.extend(model.tasks.iter().map(|t| tl.pos.distance(t.position)));
@@ -123,7 +127,12 @@ impl<'m> Context<'m> {
     pub fn distance(&self, m: usize, prev: usize, t: usize) -> f64 {
         let n = self.model.tasks.len();
         if prev == ORIGIN {
-            self.from_origin[m * n + t]
+            match self.from_origin.get(m * n + t) {
+                Some(&d) => d,
+                None => self.root.timelines[m]
+                    .pos
+                    .distance(self.model.tasks[t].position),
+            }
         } else if self.between.is_empty() {
             self.model.tasks[prev]
                 .position
