@@ -8,7 +8,7 @@ use crate::drivers::sv203::SpeedLevel;
 
 use super::clock::{Clock, ManualClock};
 use super::hardware::DriveCommand;
-use super::hardware::{HardwareError, ImuSource, WheelOdometry};
+use super::hardware::{DriveActuator, HardwareError, ImuSource, WheelOdometry};
 use super::shared::{LoopStats, NavStatus, Shared};
 use super::stack::NavStack;
 use super::tasks::NavLoop;
@@ -28,15 +28,92 @@ struct Run {
     plant: Arc<Mutex<Plant>>,
 }
 
+/// Simulated time each hardware call holds the loop that makes it.
+#[derive(Debug, Clone, Copy)]
+struct Costs {
+    imu: Duration,
+    odometry: Duration,
+    actuator: Duration,
+}
+
+/// Hardware that answers at once: the clock moves only when a loop sleeps.
+const NO_COSTS: Costs = Costs {
+    imu: Duration::ZERO,
+    odometry: Duration::ZERO,
+    actuator: Duration::ZERO,
+};
+
+/// The rover's lines: a 3DM-GX1 0x31 poll at 115200 baud (1 byte out, 23 back),
+/// the counter board's port reads, a servo command into the serial buffer.
+const LINE_COSTS: Costs = Costs {
+    imu: Duration::from_micros(2_100),
+    odometry: Duration::from_micros(100),
+    actuator: Duration::from_micros(500),
+};
+
+/// A hardware call that takes `cost` of simulated time before it answers, so a
+/// loop body advances the manual clock and can overrun.
+struct Costly<T> {
+    inner: T,
+    clock: Arc<ManualClock>,
+    cost: Duration,
+}
+
+impl<T> Costly<T> {
+    fn new(inner: T, clock: &Arc<ManualClock>, cost: Duration) -> Self {
+        Self {
+            inner,
+            clock: Arc::clone(clock),
+            cost,
+        }
+    }
+}
+
+impl<T: ImuSource> ImuSource for Costly<T> {
+    fn read(&mut self) -> Result<ImuSample, HardwareError> {
+        self.clock.advance(self.cost);
+        self.inner.read()
+    }
+}
+
+impl<T: WheelOdometry> WheelOdometry for Costly<T> {
+    fn read_travel(&mut self) -> Result<[Option<f64>; 6], HardwareError> {
+        self.clock.advance(self.cost);
+        self.inner.read_travel()
+    }
+}
+
+impl<T: DriveActuator> DriveActuator for Costly<T> {
+    fn apply(&mut self, command: &DriveCommand) -> Result<(), HardwareError> {
+        self.clock.advance(self.cost);
+        self.inner.apply(command)
+    }
+
+    fn stop_all(&mut self) -> Result<(), HardwareError> {
+        self.clock.advance(self.cost);
+        self.inner.stop_all()
+    }
+}
+
 fn drive(config: &NavConfig, plant_config: PlantConfig, goals: &[Point], limit_s: f64) -> Run {
+    drive_costing(config, plant_config, goals, limit_s, NO_COSTS)
+}
+
+fn drive_costing(
+    config: &NavConfig,
+    plant_config: PlantConfig,
+    goals: &[Point],
+    limit_s: f64,
+    costs: Costs,
+) -> Run {
     let clock = Arc::new(ManualClock::new());
     let plant = Plant::new(plant_config, Arc::clone(&clock));
     let mut stack = NavStack::new(
         config,
         Pose::default(),
-        PlantImu(Arc::clone(&plant)),
-        PlantOdometry(Arc::clone(&plant)),
-        PlantActuator(Arc::clone(&plant)),
+        Costly::new(PlantImu(Arc::clone(&plant)), &clock, costs.imu),
+        Costly::new(PlantOdometry(Arc::clone(&plant)), &clock, costs.odometry),
+        Costly::new(PlantActuator(Arc::clone(&plant)), &clock, costs.actuator),
     );
     let speed = config.goal.cruise_speed_mps;
     stack.shared.publish_plan(Plan::through(
@@ -102,21 +179,51 @@ fn the_stack_drives_a_two_metre_square_and_reaches_every_corner() {
 }
 
 #[test]
-fn the_loops_run_at_their_configured_rates_on_the_simulated_clock() {
-    let run = drive(
+fn the_loops_keep_their_rates_without_overruns_while_their_hardware_calls_take_time() {
+    let run = drive_costing(
         &NavConfig::default(),
         PlantConfig::default(),
         &[Point::new(1.0, 0.0)],
         60.0,
+        LINE_COSTS,
     );
+    assert_eq!(run.status.loops.len(), 3);
     for stats in &run.stats {
+        assert!(stats.cycles > 100, "{stats:?}");
+        // Scheduled from the previous due time, not from the end of the body:
+        // the localisation cycle's 2.2 ms would otherwise stretch 50 ms by 4 %.
         assert!(
-            (stats.mean_period_s * stats.target_hz - 1.0).abs() < 1e-6,
+            (stats.mean_period_s * stats.target_hz - 1.0).abs() < 1e-3,
             "{stats:?}"
         );
         assert_eq!(stats.overruns, 0, "{stats:?}");
     }
-    assert_eq!(run.status.loops.len(), 3);
+    // Checked after the loops: an overrunning loop stops the rover short.
+    assert_eq!(run.status.mode, GoalMode::Arrived);
+}
+
+#[test]
+fn an_imu_poll_longer_than_the_localisation_period_is_counted_as_an_overrun() {
+    let costs = Costs {
+        imu: Duration::from_millis(60),
+        ..LINE_COSTS
+    };
+    let run = drive_costing(
+        &NavConfig::default(),
+        PlantConfig::default(),
+        &[Point::new(0.5, 0.0)],
+        10.0,
+        costs,
+    );
+    let localisation = &run.stats[0];
+    assert_eq!(localisation.name, "localisation");
+    assert!(localisation.cycles > 20, "{localisation:?}");
+    // The first cycle has no period to compare; every later one overran.
+    assert_eq!(
+        localisation.overruns + 1,
+        localisation.cycles,
+        "{localisation:?}"
+    );
 }
 
 #[test]
