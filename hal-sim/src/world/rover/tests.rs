@@ -313,6 +313,9 @@ fn same_seed_gives_the_same_trajectory() {
 /// Largest believed-vs-true error of the U-turn dead reckoning below, metres.
 const DEAD_RECKONING_ERROR_M: f64 = 0.55;
 
+/// Largest error of the same dead reckoning at the end of its first, straight leg.
+const FIRST_LEG_ERROR_M: f64 = 0.10;
+
 #[test]
 fn dead_reckoning_from_encoders_and_gyro_drifts_after_u_turns() {
     // Indoors-style dead reckoning (thesis §6.3): heading from the integrated gyro,
@@ -337,6 +340,7 @@ fn dead_reckoning_from_encoders_and_gyro_drifts_after_u_turns() {
         (None, 40.0),
         (Some(0.45), 17.7),
     ];
+    let mut first_leg_error = None;
     for (radius, seconds) in legs {
         t.positions[1][..4].copy_from_slice(&radius.map_or([128; 4], ackermann_positions));
         for _ in 0..(seconds / DT) as usize {
@@ -346,7 +350,18 @@ fn dead_reckoning_from_encoders_and_gyro_drifts_after_u_turns() {
             x += d * heading.cos();
             y += d * heading.sin();
         }
+        let truth = rover.truth();
+        first_leg_error.get_or_insert((x - truth.x).hypot(y - truth.y));
     }
+    // The out-and-back path cancels a scale error of the odometry (both paths
+    // end near the start); the first, open leg shows it. This seed is 0.050 m off
+    // after those 3.15 m; the bound is twice that. A 5 % scale error gives 0.21 m.
+    let first_leg_error = first_leg_error.unwrap_or(f64::INFINITY);
+    assert!(
+        first_leg_error < FIRST_LEG_ERROR_M,
+        "dead reckoning {first_leg_error} m off after the first leg, more than twice the 0.050 m \
+         this seed gives"
+    );
     let truth = rover.truth();
     let error = (x - truth.x).hypot(y - truth.y);
     assert!(
