@@ -1,6 +1,6 @@
 //! The counter-board driver against hal-sim's AM9513A board on its port-bus socket.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use rover_fw::drivers::counter::{
     CounterId, Direction, EncoderConfig, EncoderWheels, WHEELS, Wheel, WheelCounter,
@@ -59,7 +59,19 @@ fn counted_travel_matches_the_simulated_wheels_while_driving_and_reversing() {
             .map(|n| (servo(1, n), cal.position(level)))
             .collect();
         boards.move_servos(&moves).expect("drive servos set");
-        std::thread::sleep(Duration::from_millis(1500));
+        // Drive until every wheel has turned a good number of counts (about 1.5 s
+        // at these levels), however slowly this thread is scheduled.
+        let turned = wait_until(|| {
+            let truth = rig.sim.truth();
+            (0..WHEELS)
+                .all(|i| truth.wheels[i].encoder_count - truth_before.wheels[i].encoder_count >= 40)
+        });
+        assert!(
+            turned,
+            "not every wheel turned 40 counts: {:?}, servo line {:?}",
+            rig.sim.truth().wheels,
+            rig.sim.sv203_stats()
+        );
         let stop: Vec<_> = (1..=6)
             .map(|n| (servo(1, n), cal.position(SpeedLevel::STOP)))
             .collect();
@@ -68,9 +80,28 @@ fn counted_travel_matches_the_simulated_wheels_while_driving_and_reversing() {
         for wheel in Wheel::ALL {
             wheels.set_direction(wheel, Direction::Stopped);
         }
-        std::thread::sleep(Duration::from_millis(700));
+        // The exact count below needs every pulse in: wait until the servos have
+        // slewed back into the stop band and no wheel turns.
+        let stopped = wait_until(|| {
+            rig.sim
+                .truth()
+                .wheels
+                .iter()
+                .all(|w| w.rim_speed_mps == 0.0)
+        });
+        assert!(
+            stopped,
+            "a wheel still turns after the stop: {:?}, servo line {:?}",
+            rig.sim.truth().wheels,
+            rig.sim.sv203_stats()
+        );
         let counted = wheels.sample().expect("sample after the leg");
         let truth = rig.sim.truth();
+        assert!(
+            truth.wheels.iter().all(|w| w.rim_speed_mps == 0.0),
+            "a wheel turned again after the stop: {:?}",
+            truth.wheels
+        );
         for i in 0..WHEELS {
             let pulses =
                 (truth.wheels[i].encoder_count - truth_before.wheels[i].encoder_count) as i64;
@@ -88,4 +119,17 @@ fn counted_travel_matches_the_simulated_wheels_while_driving_and_reversing() {
         truth_before = truth;
         counted_before = counted;
     }
+}
+
+/// Waits until `cond` holds, for at most ten seconds (the machine may be loaded);
+/// whether it came to hold.
+fn wait_until(mut cond: impl FnMut() -> bool) -> bool {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !cond() {
+        if Instant::now() >= deadline {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    true
 }

@@ -83,7 +83,12 @@ fn sv203_read_answers_in_decimal_with_cr_and_reopening_the_port_works() {
     {
         let mut port = open(&sim.paths().sv203, 9600);
         port.write_all(b"BD1SV1M77\r").expect("write");
-        std::thread::sleep(Duration::from_millis(20));
+        // The board takes a line 3 ms after the last one took effect: wait for the
+        // effect, then keep three times that gap, however late this thread runs.
+        wait_until("the servo line took effect", || {
+            sim.servo_position(1, 1) == Some(77)
+        });
+        std::thread::sleep(Duration::from_millis(10));
         port.write_all(b"RR51\r").expect("write");
         assert_eq!(read_n(port.as_mut(), 3, Duration::from_secs(2)), b"77\r");
     }
@@ -179,14 +184,18 @@ fn an_unplugged_gx1_disappears_and_comes_back_under_the_same_link() {
     wait_until("the link is gone", || !link.exists());
     let mut buf = [0u8; 8];
     // serialport reports the pty's hang-up (POLLHUP) as BrokenPipe, at once; a
-    // port that merely stayed quiet would give TimedOut after the 200 ms timeout.
+    // port that merely stayed quiet would give TimedOut after its timeout. A long
+    // timeout keeps the two far apart on a loaded machine: "at once" is under a
+    // fifth of it.
+    let quiet_timeout = Duration::from_secs(5);
+    port.set_timeout(quiet_timeout).expect("timeout set");
     let asked = Instant::now();
     let err = port
         .read(&mut buf)
         .expect_err("the open port should hang up");
     assert_eq!(err.kind(), std::io::ErrorKind::BrokenPipe, "{err}");
     assert!(
-        asked.elapsed() < Duration::from_millis(100),
+        asked.elapsed() < quiet_timeout / 5,
         "hang-up reported after {:?}",
         asked.elapsed()
     );
