@@ -10,7 +10,7 @@ use protocol::frame::{self, Envelope};
 use protocol::{AgentKind, Framing, Hello, Key, NONCE_LEN, SessionId, Signer, ToExecutive};
 use tokio::io::AsyncWriteExt;
 
-use super::executive_harness::{WALL_LIMIT, mission, run};
+use super::executive_harness::{WALL_LIMIT, done_tasks, log_path, mission, run, tasks_of};
 
 #[test]
 fn legacy_text_agents_and_framed_agents_fly_the_same_mission() {
@@ -22,14 +22,30 @@ fn legacy_text_agents_and_framed_agents_fly_the_same_mission() {
             .expect("agent")
             .framing = Framing::Text;
     }
-    let (summary, events) = run(&m, None);
+    let log = log_path("text-and-framed");
+    let (summary, events) = run(&m, Some(&log));
+    let plans = basestation::mission_log::summarize_file(&log)
+        .expect("the log reads back")
+        .plans;
+    let _ = std::fs::remove_file(&log);
+    let [plan] = plans.as_slice() else {
+        panic!("one plan, nothing re-planned: {plans:#?}")
+    };
+    // Every task the plan gives an agent, text-framed or binary, is done: a
+    // framing that loses a Done or an Arrived leaves one open.
+    let done = done_tasks(&events);
     for id in ["rover1", "astronaut0", "rover2"] {
-        let got_work = events
-            .iter()
-            .any(|e| matches!(&e.event, ExecEvent::Dispatched { agent, .. } if agent == id));
-        assert!(got_work, "{id} was dispatched work");
+        let tasks = tasks_of(plan, id);
+        assert!(!tasks.is_empty(), "the plan gives {id} work: {plan:#}");
+        for task in &tasks {
+            assert!(
+                done.iter().any(|(_, d)| d == task),
+                "{id}'s {task} is never done: {events:#?}"
+            );
+        }
     }
-    assert!(summary.tasks_done > 0);
+    assert_eq!(summary.tasks_done, summary.tasks_total, "{summary:?}");
+    assert_eq!(summary.tasks_done, done.len());
 }
 
 /// A Hello signed as an agent opens a session: over its nonce.

@@ -4,7 +4,9 @@
 use basestation::executive::{ExecEvent, ReplanReason};
 use basestation::mission::SimEventKind;
 
-use super::executive_harness::{having, mission, replanned_for, run, script};
+use super::executive_harness::{
+    distance, done_tasks, goto_target, having, mission, replanned_for, run, script, standing_at,
+};
 
 /// The competence asked for; the astronaut does not have it.
 const TOOL: &str = "DRILLING";
@@ -47,6 +49,42 @@ fn a_tool_help_request_brings_an_agent_with_that_competence_and_the_mission_goes
     assert!(
         !replanned_for(&events, &ReplanReason::Emergency),
         "a tool request is not an emergency"
+    );
+    // The premise of the scripted 28.5 s: rover2's drilling is behind it, and the
+    // astronaut stands at a task it is working on. A timing shift that breaks
+    // either would test something else.
+    let done = done_tasks(&events);
+    let drilling: Vec<&str> = m
+        .scenario
+        .tasks
+        .iter()
+        .filter(|t| t.competences.iter().any(|c| c == TOOL))
+        .map(|t| t.id.as_str())
+        .collect();
+    assert!(!drilling.is_empty(), "the scenario has {TOOL} tasks");
+    for task in &drilling {
+        assert!(
+            done.iter().any(|(at, d)| d == task && *at < asked_at),
+            "{task} ({TOOL}) is not done before the request at {asked_at} s: {events:#?}"
+        );
+    }
+    assert!(
+        standing_at(&events, "astronaut0", asked_at).is_some(),
+        "the astronaut walks when it asks at {asked_at} s: {events:#?}"
+    );
+    let working_on = events
+        .iter()
+        .filter(|e| e.t_s <= asked_at)
+        .rev()
+        .find_map(|e| match &e.event {
+            ExecEvent::TaskStarted { task, agents } if agents.iter().any(|a| a == "astronaut0") => {
+                Some(task.as_str())
+            }
+            _ => None,
+        });
+    assert!(
+        working_on.is_some_and(|t| !done.iter().any(|(at, d)| *d == t && *at <= asked_at)),
+        "the astronaut is on no task when it asks ({working_on:?}): {events:#?}"
     );
 
     let arrived = having(
@@ -132,6 +170,11 @@ fn an_astronaut_asking_for_a_tool_while_walking_waits_for_the_helper_where_it_st
     .first()
     .map(|e| e.t_s)
     .unwrap_or_else(|| panic!("no tool-help request in {events:#?}"));
+    // The premise: the request comes on a walk, not where a goto ended.
+    assert!(
+        standing_at(&events, "astronaut0", asked_at).is_none(),
+        "the astronaut stands still when it asks at {asked_at} s: {events:#?}"
+    );
     let arrived_at = having(
         &events,
         |e| matches!(e, ExecEvent::HelpArrived { agent, target, .. } if agent == "rover2" && target == "astronaut0"),
@@ -159,15 +202,4 @@ fn only_rover2_drills(m: &mut basestation::mission::Mission) {
     for a in m.scenario.agents.iter_mut().filter(|a| a.id == "rover3") {
         a.competences.retain(|c| c != TOOL);
     }
-}
-
-/// The point of a `goto (x, y)` command as the executive describes it.
-fn goto_target(command: &str) -> Option<[f64; 2]> {
-    let inner = command.strip_prefix("goto (")?.strip_suffix(')')?;
-    let (x, y) = inner.split_once(',')?;
-    Some([x.trim().parse().ok()?, y.trim().parse().ok()?])
-}
-
-fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
 }
