@@ -19,9 +19,7 @@ impl Executive {
             HelpType::Emergency => "emergency".to_string(),
             HelpType::Competence(c) => c.to_string(),
         };
-        if let HelpType::Competence(c) = &help
-            && let Some(reason) = self.tool_refusal(i, c)
-        {
+        if let Some(reason) = self.help_refusal(i, &help) {
             self.refuse_help(i, label, reason);
             return;
         }
@@ -68,14 +66,25 @@ impl Executive {
         self.request_plan(ReplanReason::Emergency);
     }
 
-    /// Why astronaut `i`'s request for `competence` cannot be served at all, if it
-    /// cannot: the name is no competence name, or no other agent of the team holds it.
-    /// (A holder that is lost or busy may come back; the planner judges that.)
-    fn tool_refusal(&self, i: usize, competence: &str) -> Option<String> {
-        if !is_competence_name(competence) {
+    /// Why agent `i`'s request for `help` cannot be served at all, if it cannot: only an
+    /// astronaut can ask for help, and a tool must be a competence name that some other
+    /// agent of the team holds. (A holder that is lost or busy may come back; the
+    /// planner judges that.) A request refused here never reaches the planner, so it
+    /// cannot make a re-plan's scenario invalid.
+    fn help_refusal(&self, i: usize, help: &HelpType) -> Option<String> {
+        let asker = &self.agents[i];
+        if !asker.is_astronaut() {
             return Some(format!(
-                "\"{competence}\" is not a competence name (upper-case A-Z 0-9 _): no agent can bring it"
+                "only an astronaut can ask for help, and {} is not one",
+                asker.spec.id
             ));
+        }
+        let HelpType::Competence(competence) = help else {
+            return None;
+        };
+        let competence = competence.as_str();
+        if let Some(problem) = tool_problem(competence) {
+            return Some(problem);
         }
         let held = (self.agents.iter().enumerate())
             .any(|(j, a)| j != i && a.spec.competences.iter().any(|c| c == competence));
@@ -310,14 +319,15 @@ impl Executive {
         s.state.help = self
             .agents
             .iter()
-            .filter(|a| !a.holding && !a.left && !s.state.disabled.contains(&a.spec.id))
+            .filter(|a| a.is_astronaut() && !a.holding && !a.left)
+            .filter(|a| !s.state.disabled.contains(&a.spec.id))
             .filter_map(|a| {
                 let (help, _) = a.help_open.as_ref()?;
                 let kind = match help {
                     HelpType::Emergency => HelpRequest::EMERGENCY.to_string(),
                     // Refused when asked; kept out here too, so no request can ever
                     // make the scenario unplannable.
-                    HelpType::Competence(c) if !is_competence_name(c) => return None,
+                    HelpType::Competence(c) if tool_problem(c).is_some() => return None,
                     HelpType::Competence(c) => c.to_string(),
                 };
                 Some(HelpRequest {
@@ -351,4 +361,20 @@ impl Executive {
             out.extend(more);
         }
     }
+}
+
+/// Why `competence` can never be a tool request the planner takes, if it cannot: it is
+/// no competence name, or it reads as the emergency kind (the scenario's help list
+/// would take it for a rescue, or refuse it).
+fn tool_problem(competence: &str) -> Option<String> {
+    if !is_competence_name(competence) {
+        return Some(format!(
+            "\"{competence}\" is not a competence name (upper-case A-Z 0-9 _): no agent can bring it"
+        ));
+    }
+    competence
+        .eq_ignore_ascii_case(HelpRequest::EMERGENCY)
+        .then(|| {
+            format!("\"{competence}\" names no tool: ask for a rescue with the emergency call")
+        })
 }

@@ -183,8 +183,10 @@ pub enum ExecEvent {
         /// `emergency` or the competence.
         help: String,
     },
-    /// A tool-help request was refused: its competence is no competence name, or no
-    /// other agent of the team holds it. The astronaut carries on with its plan.
+    /// A help request was refused: it came from an agent that is no astronaut, or the
+    /// tool asked for is no competence name, reads as the emergency kind, or no other
+    /// agent of the team holds it. The asker carries on with its plan, and the
+    /// request never reaches the planner.
     HelpRefused {
         /// Astronaut id.
         astronaut: String,

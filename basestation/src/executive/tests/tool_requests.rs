@@ -127,3 +127,83 @@ fn a_competence_nobody_else_holds_is_refused_and_the_astronaut_carries_on() {
         sends(&there)
     );
 }
+
+#[test]
+fn a_help_request_from_a_rover_is_refused_and_later_replans_still_work() {
+    for asked_for in [tool("C"), help(Some(HelpType::Emergency), false)] {
+        let mut e = two_astronauts();
+        let asked = msg(
+            &mut e,
+            1.0,
+            "rover1",
+            update([10.0, 1.0], asked_for.clone()),
+        );
+        let reason = events(&asked)
+            .into_iter()
+            .find_map(|ev| match ev {
+                ExecEvent::HelpRefused {
+                    astronaut, reason, ..
+                } if astronaut == "rover1" => Some(reason.clone()),
+                _ => None,
+            })
+            .unwrap_or_else(|| panic!("{asked_for:?} from a rover not refused"));
+        assert!(reason.contains("only an astronaut"), "{reason}");
+        assert!(
+            plan_request(&asked).is_none(),
+            "{asked_for:?} is not planned"
+        );
+        assert!(
+            sends(&asked).is_empty(),
+            "nobody is sent to the rover and it drives on: {:?}",
+            sends(&asked)
+        );
+        let emergency = msg(
+            &mut e,
+            3.0,
+            "astronaut3",
+            update([2.0, 0.0], help(Some(HelpType::Emergency), false)),
+        );
+        let r = plan_request(&emergency).expect("the emergency is planned");
+        assert_eq!(r.reason, ReplanReason::Emergency);
+        assert_plannable(&emergency);
+        assert_eq!(r.scenario.state.help.len(), 1, "{:?}", r.scenario.state);
+    }
+}
+
+#[test]
+fn a_tool_named_like_the_emergency_is_refused_even_when_an_agent_holds_it() {
+    let mut s = scenario();
+    s.agents[1].competences.push("EMERGENCY".into());
+    s.agents.push(agent(
+        "astronaut3",
+        AgentKind::Astronaut,
+        [2.0, 0.0],
+        &["A"],
+    ));
+    let mut e = Executive::new(s, config());
+    let connected = connect_all(&mut e, &["astronaut0", "rover1", "rover2", "astronaut3"]);
+    apply_first_plan(
+        &mut e,
+        &connected,
+        0.1,
+        vec![goto("rover1", [10.0, 90.0], 0.0, 90.0)],
+    );
+    let asked = msg(
+        &mut e,
+        1.0,
+        "astronaut0",
+        update([0.0, 0.0], tool("EMERGENCY")),
+    );
+    let reason = refusal(&asked).expect("a tool called EMERGENCY is refused");
+    assert!(reason.contains("emergency call"), "{reason}");
+    assert!(plan_request(&asked).is_none());
+    let emergency = msg(
+        &mut e,
+        3.0,
+        "astronaut3",
+        update([2.0, 0.0], help(Some(HelpType::Emergency), false)),
+    );
+    assert_plannable(&emergency);
+    let r = plan_request(&emergency).expect("the emergency is planned");
+    assert_eq!(r.scenario.state.help.len(), 1, "{:?}", r.scenario.state);
+}
