@@ -16,7 +16,7 @@ use super::state::{AgentState, LinkState, TaskState, TaskStatus};
 use crate::mission::{MonitorConfig, PlannerConfig};
 use crate::planner::plan::Plan;
 use crate::planner::scenario::{AgentSpec, Scenario};
-use crate::planner::{Branching, Budget, PlanOutcome};
+use crate::planner::{Branching, Budget, PlanError, PlanOutcome};
 
 /// Events kept for the snapshot.
 const RECENT_EVENTS: usize = 64;
@@ -66,8 +66,8 @@ pub enum Input {
     Planned {
         /// The request's generation.
         generation: u64,
-        /// The planner's result, or its error.
-        result: Result<PlanOutcome, String>,
+        /// The planner's result, or why it made none (logged as a failed plan).
+        result: Result<PlanOutcome, PlanError>,
     },
 }
 

@@ -10,7 +10,7 @@ use super::core::{Effect, Executive};
 use super::event::{ExecEvent, ReplanReason};
 use super::outgoing;
 use super::state::{Active, LinkState, Step, StepKind, TaskStatus, distance, steps_of};
-use crate::planner::PlanOutcome;
+use crate::planner::{PlanError, PlanOutcome};
 
 impl Executive {
     /// Sends every step whose preconditions hold.
@@ -235,7 +235,7 @@ impl Executive {
         }
     }
 
-    pub(super) fn on_planned(&mut self, generation: u64, result: Result<PlanOutcome, String>) {
+    pub(super) fn on_planned(&mut self, generation: u64, result: Result<PlanOutcome, PlanError>) {
         let Some((current, reason, origin_s)) = self.planning.clone() else {
             return;
         };
@@ -252,7 +252,9 @@ impl Executive {
         };
         match result {
             Ok(outcome) => self.apply_plan(outcome, reason, origin_s),
-            Err(error) => self.event(ExecEvent::PlanFailed { error }),
+            Err(error) => self.event(ExecEvent::PlanFailed {
+                error: error.to_string(),
+            }),
         }
         if let Some(next) = self.pending_replan.take() {
             self.start_planning(next);

@@ -253,8 +253,7 @@ impl Shell<'_> {
         self.cancel = Some(cancel.clone());
         let tx = self.plan_tx.clone();
         tokio::task::spawn_blocking(move || {
-            let result = Planner::plan(&request.scenario, &request.budget, &cancel, |_| {})
-                .map_err(|e| e.to_string());
+            let result = Planner::plan(&request.scenario, &request.budget, &cancel, |_| {});
             let _ = tx.blocking_send(Input::Planned {
                 generation: request.generation,
                 result,
