@@ -10,6 +10,8 @@
 //!   monitors the team and re-plans; a state machine plus the tokio tasks around it.
 //! - [`link`]: the agent link (`spec/protocol.md`): connections over TCP and serial
 //!   radios, the handshake, and the server that registers agents.
+//! - [`ids`]: [`AgentId`](ids::AgentId) and [`TaskId`](ids::TaskId), the names agents
+//!   and tasks go by in the executive, its events and the UI.
 //! - [`mission`]: the running mission's configuration file (`basestation run`).
 //! - [`mission_log`]: the running mission's MCAP log and its read-back summary.
 //! - [`sim_agent`]: simulated rovers and astronauts that speak the real protocol.
@@ -23,6 +25,7 @@
 
 pub mod demo;
 pub mod executive;
+pub mod ids;
 pub mod link;
 pub mod mission;
 pub mod mission_log;

@@ -1,20 +1,74 @@
 //! Unexpected events (thesis 4.2.4): help requests, lateness, and the scenario a
 //! re-plan starts from.
 
+use std::collections::HashSet;
+
 use protocol::HelpType;
 
 use super::core::Executive;
 use super::event::{ExecEvent, ReplanReason};
 use super::lateness::{Lateness, judge};
 use super::state::{LinkState, Step, StepKind, TaskStatus, distance};
+use crate::ids::{AgentId, TaskId};
 use crate::planner::scenario::{ENERGY, HelpRequest, Scenario, is_competence_name};
+
+/// What the contingency rules remember between inputs, beyond each agent's own state:
+/// the help each agent's updates last asked for (a request is an edge, not a level),
+/// why a request was refused while it stands, and when lateness last re-planned.
+#[derive(Debug)]
+pub(super) struct Contingencies {
+    /// The help of each agent's last update, by agent index.
+    last_help: Vec<Option<HelpType>>,
+    /// Why each agent's current request was refused, by agent index.
+    refused: Vec<Option<String>>,
+    /// Mission time of the last lateness re-plan, for the whole team.
+    last_late_replan_s: f64,
+}
+
+impl Contingencies {
+    /// Nothing asked and nothing late yet, for a team of `agents`.
+    pub(super) fn new(agents: usize) -> Self {
+        Self {
+            last_help: vec![None; agents],
+            refused: vec![None; agents],
+            last_late_replan_s: f64::NEG_INFINITY,
+        }
+    }
+
+    /// Takes the help that agent `i`'s update carries; whether it differs from the
+    /// last (a new request, or one withdrawn). A change ends any refusal.
+    pub(super) fn help_changed(&mut self, i: usize, help: &Option<HelpType>) -> bool {
+        if self.last_help[i] == *help {
+            return false;
+        }
+        self.last_help[i] = help.clone();
+        self.refused[i] = None;
+        true
+    }
+
+    /// Why agent `i`'s current request was refused, while it stands.
+    pub(super) fn refusal(&self, i: usize) -> Option<&str> {
+        self.refused[i].as_deref()
+    }
+
+    /// Whether a lateness re-plan may start at `now_s`: one per `period_s` for the
+    /// whole team, so several agents stuck at once do not queue one re-plan each.
+    /// A yes counts as the re-plan.
+    fn late_replan_due(&mut self, now_s: f64, period_s: f64) -> bool {
+        let due = now_s - self.last_late_replan_s > period_s;
+        if due {
+            self.last_late_replan_s = now_s;
+        }
+        due
+    }
+}
 
 impl Executive {
     /// A new help request. An emergency redirects the nearest life-support agent at
     /// once, before the emergency re-plan returns (thesis 4.2.4: the rescuer must not
     /// wait for the planner); a tool request is planned with the normal budget.
     pub(super) fn on_help(&mut self, i: usize, help: HelpType, at_s: f64) {
-        let id = self.agents[i].spec.id.clone();
+        let id = self.agents[i].id.clone();
         let label = match &help {
             HelpType::Emergency => "emergency".to_string(),
             HelpType::Competence(c) => c.to_string(),
@@ -56,7 +110,7 @@ impl Executive {
             };
             self.start_step(r, step);
             let latency_ms = (self.now_s - at_s).max(0.0) * 1e3;
-            let agent = self.agents[r].spec.id.clone();
+            let agent = self.agents[r].id.clone();
             self.event(ExecEvent::HelperSent {
                 agent,
                 target: id,
@@ -95,13 +149,13 @@ impl Executive {
     /// interface (the snapshot), and answered with its schedule, which brings no
     /// helper. A request it made before is withdrawn, as the new one replaces it.
     fn refuse_help(&mut self, i: usize, help: String, reason: String) {
-        let id = self.agents[i].spec.id.clone();
+        let id = self.agents[i].id.clone();
         self.event(ExecEvent::HelpRefused {
             astronaut: id,
             help,
             reason: reason.clone(),
         });
-        self.agents[i].help_refused = Some(reason);
+        self.contingencies.refused[i] = Some(reason);
         self.cancel_help(i);
         if self.agents[i].link == LinkState::Connected {
             self.send_schedule(i);
@@ -142,8 +196,8 @@ impl Executive {
         if !matches!(self.agents[i].help_open, Some((HelpType::Competence(_), _))) {
             return false;
         }
-        let id = &self.agents[i].spec.id;
-        self.planning.is_some()
+        let id = &self.agents[i].id;
+        self.dispatch.is_planning()
             || self.agents.iter().any(|a| {
                 a.current
                     .iter()
@@ -155,8 +209,8 @@ impl Executive {
 
     /// The helper `i` reached astronaut `t`.
     pub(super) fn help_arrived(&mut self, i: usize, t: usize) {
-        let helper = self.agents[i].spec.id.clone();
-        let target = self.agents[t].spec.id.clone();
+        let helper = self.agents[i].id.clone();
+        let target = self.agents[t].id.clone();
         let Some((help, since)) = self.agents[t].help_open.clone() else {
             return;
         };
@@ -177,7 +231,7 @@ impl Executive {
     }
 
     /// A help request was withdrawn: whoever was on the way stops.
-    pub(super) fn release_helpers_of(&mut self, astronaut: &str) {
+    pub(super) fn release_helpers_of(&mut self, astronaut: &AgentId) {
         for j in 0..self.agents.len() {
             let helping = matches!(
                 self.agents[j].current.as_ref().map(|c| &c.step.kind),
@@ -211,7 +265,7 @@ impl Executive {
                 threshold,
                 self.agents[i].spec.speed,
             );
-            let id = self.agents[i].spec.id.clone();
+            let id = self.agents[i].id.clone();
             match verdict {
                 Lateness::OnTime => {
                     if self.agents[i].delay_s != 0.0 {
@@ -232,15 +286,7 @@ impl Executive {
                 }
                 Lateness::Replan(d) => {
                     self.agents[i].delay_s = d;
-                    // One lateness re-plan per threshold period for the whole team:
-                    // several agents stuck at once must not queue one re-plan each.
-                    let last = self
-                        .agents
-                        .iter()
-                        .map(|a| a.late_replan_at_s)
-                        .fold(f64::NEG_INFINITY, f64::max);
-                    if now - last > threshold {
-                        self.agents[i].late_replan_at_s = now;
+                    if self.contingencies.late_replan_due(now, threshold) {
                         self.event(ExecEvent::Late {
                             agent: id,
                             delay_s: d,
@@ -259,7 +305,7 @@ impl Executive {
     /// traverse again) until it moves. A rescue it was on goes to another rescuer at
     /// the emergency's budget.
     fn plan_around_stalled(&mut self, i: usize, delay_s: f64) {
-        let id = self.agents[i].spec.id.clone();
+        let id = self.agents[i].id.clone();
         let rescuing = matches!(
             self.agents[i].current.as_ref().map(|c| &c.step.kind),
             Some(StepKind::Rescue { target })
@@ -288,7 +334,7 @@ impl Executive {
             return;
         }
         self.agents[i].stalled_at = None;
-        let id = self.agents[i].spec.id.clone();
+        let id = self.agents[i].id.clone();
         self.event(ExecEvent::MovingAgain { agent: id });
         self.request_plan(ReplanReason::AgentBack);
     }
@@ -307,15 +353,15 @@ impl Executive {
             }
         }
         let abandoned = self.abandoned_closure();
-        s.tasks.retain(|t| !abandoned.contains(&t.id));
+        s.tasks.retain(|t| !abandoned.contains(t.id.as_str()));
         s.state.done = self
             .tasks
             .iter()
             .filter(|t| !matches!(t.status, TaskStatus::Pending | TaskStatus::Abandoned))
             .filter(|t| !abandoned.contains(&t.id))
-            .map(|t| t.id.clone())
+            .map(|t| t.id.to_string())
             .collect();
-        s.state.disabled = self.disabled_ids().into_iter().collect();
+        s.state.disabled = self.disabled_ids().into_iter().map(String::from).collect();
         s.state.help = self
             .agents
             .iter()
@@ -340,20 +386,22 @@ impl Executive {
     }
 
     /// Abandoned tasks and every task that needs one of them.
-    fn abandoned_closure(&self) -> Vec<String> {
-        let mut out: Vec<String> = self
+    fn abandoned_closure(&self) -> HashSet<TaskId> {
+        let mut out: HashSet<TaskId> = self
             .tasks
             .iter()
             .filter(|t| t.status == TaskStatus::Abandoned)
             .map(|t| t.id.clone())
             .collect();
         loop {
-            let more: Vec<String> = self
+            let more: Vec<TaskId> = self
                 .scenario
                 .tasks
                 .iter()
-                .filter(|t| !out.contains(&t.id) && t.after.iter().any(|d| out.contains(d)))
-                .map(|t| t.id.clone())
+                .filter(|t| {
+                    !out.contains(t.id.as_str()) && t.after.iter().any(|d| out.contains(d.as_str()))
+                })
+                .map(|t| TaskId::from(&t.id))
                 .collect();
             if more.is_empty() {
                 return out;

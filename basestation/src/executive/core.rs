@@ -3,59 +3,59 @@
 //! the planner; every rule of thesis 3.3 and 4.2.4 lives here and in its sibling
 //! modules, and is unit-tested without sockets.
 
-use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
+use std::collections::{BTreeSet, HashMap, VecDeque};
 
-use protocol::image::Reassembler;
 use protocol::{FiniteValues, HelpType, Outcome, ToAgent, ToExecutive};
 
-use super::approval::{Approval, StoredImage};
-use super::dispatch::describe;
+use super::approval::Approvals;
+use super::contingency::Contingencies;
+use super::dispatch::{Dispatch, describe};
 use super::event::{ExecEvent, MissionSummary, ReplanReason, TimedEvent};
 use super::outgoing::MAX_COORD_M;
 use super::state::{AgentState, LinkState, TaskState, TaskStatus};
+use crate::ids::{AgentId, TaskId};
 use crate::mission::{MonitorConfig, PlannerConfig};
 use crate::planner::plan::Plan;
-use crate::planner::scenario::{AgentSpec, Scenario};
+use crate::planner::scenario::Scenario;
 use crate::planner::{Branching, Budget, PlanError, PlanOutcome};
 
 /// Events kept for the snapshot.
 const RECENT_EVENTS: usize = 64;
-/// Largest image accepted from an agent, bytes.
-const MAX_IMAGE: usize = 1 << 20;
 
 /// What the executive is told.
 #[derive(Debug)]
 pub enum Input {
     /// An agent registered.
     Connected {
-        /// Agent id.
-        agent: String,
-        /// Connection number.
+        /// The agent its Hello named.
+        agent: AgentId,
+        /// The link server's number for this connection: a later disconnection of an
+        /// older connection of the same agent is told apart by it.
         conn: u64,
-        /// Where from.
+        /// The peer's address (or serial device), for the log.
         peer: String,
     },
     /// An agent's connection closed.
     Disconnected {
-        /// Agent id.
-        agent: String,
-        /// Connection number.
+        /// The agent whose connection closed.
+        agent: AgentId,
+        /// The connection that closed (see [`Input::Connected`]).
         conn: u64,
-        /// Why.
+        /// Why it closed, for the log.
         reason: String,
     },
     /// A link was refused.
     Refused {
-        /// Where from.
+        /// The peer's address (or serial device).
         peer: String,
-        /// Why.
+        /// Why it was refused, for the log.
         reason: String,
     },
     /// A message from an agent, decoded at wall time `at_s`.
     Message {
-        /// Agent id.
-        agent: String,
-        /// The message.
+        /// The registered agent the link delivered it for.
+        agent: AgentId,
+        /// The message, decoded and verified by the link.
         message: ToExecutive,
         /// When it was decoded, wall s since the executive started.
         at_s: f64,
@@ -80,7 +80,7 @@ pub struct PlanRequest {
     pub scenario: Scenario,
     /// Time limit and search settings.
     pub budget: Budget,
-    /// Why.
+    /// Why the team is planned, which also sets the budget.
     pub reason: ReplanReason,
 }
 
@@ -91,9 +91,9 @@ pub struct PlanRequest {
 pub enum Effect {
     /// Send a message to an agent.
     Send {
-        /// Agent id.
-        agent: String,
-        /// The message.
+        /// The agent to send it to (dropped when it has no link).
+        agent: AgentId,
+        /// The message; finite by construction (see [`super::outgoing`]).
         message: ToAgent,
     },
     /// Start planning (cancelling any planning under way).
@@ -125,24 +125,20 @@ pub struct Executive {
     pub(super) cfg: ExecConfig,
     pub(super) scenario: Scenario,
     pub(super) agents: Vec<AgentState>,
+    /// Each agent's index in `agents` (the scenario's order).
+    agent_ids: HashMap<AgentId, usize>,
     pub(super) tasks: Vec<TaskState>,
-    pub(super) plan: Option<Plan>,
-    pub(super) planning: Option<(u64, ReplanReason, f64)>,
-    /// The agents as the planning under way was given them (positions, energies).
-    pub(super) planning_agents: Vec<AgentSpec>,
-    /// The agents as the plan applied last was made from.
-    pub(super) plan_agents: Vec<AgentSpec>,
-    pub(super) pending_replan: Option<ReplanReason>,
-    pub(super) generation: u64,
+    /// Each task's index in `tasks` and the scenario (its number on the link).
+    task_ids: HashMap<TaskId, usize>,
+    /// The plan carried out and the planning cycle.
+    pub(super) dispatch: Dispatch,
     pub(super) now_s: f64,
     pub(super) effects: Vec<Effect>,
     pub(super) recent: VecDeque<TimedEvent>,
-    pub(super) images: HashMap<String, Reassembler>,
-    pub(super) approvals: BTreeMap<usize, Approval>,
-    pub(super) planned_makespan_s: Option<f64>,
-    /// Mission time when the first plan was applied: the mission's start.
-    pub(super) started_s: Option<f64>,
-    pub(super) replans: Vec<(ReplanReason, f64)>,
+    /// Requests waiting for an astronaut's yes/no, and the images they carry.
+    pub(super) approvals: Approvals,
+    /// Help requests and lateness, as far as they outlive one input.
+    pub(super) contingencies: Contingencies,
     pub(super) finished: bool,
     last_heartbeat_s: f64,
 }
@@ -151,41 +147,42 @@ impl Executive {
     /// An executive for `scenario`, waiting for its team.
     pub fn new(scenario: Scenario, cfg: ExecConfig) -> Self {
         let window = cfg.monitor.late_window_s * cfg.speedup;
-        let agents = scenario
+        let agents: Vec<AgentState> = scenario
             .agents
             .iter()
             .map(|a| AgentState::new(a.clone(), window))
             .collect();
-        let tasks = scenario
+        let agent_ids = (agents.iter().enumerate())
+            .map(|(i, a)| (a.id.clone(), i))
+            .collect();
+        let tasks: Vec<TaskState> = scenario
             .tasks
             .iter()
             .map(|t| TaskState {
-                id: t.id.clone(),
+                id: TaskId::from(&t.id),
                 status: TaskStatus::Pending,
                 failures: 0,
                 planned_end_s: None,
                 actual_end_s: None,
             })
             .collect();
+        let task_ids = (tasks.iter().enumerate())
+            .map(|(k, t)| (t.id.clone(), k))
+            .collect();
+        let contingencies = Contingencies::new(agents.len());
         Self {
             cfg,
             scenario,
             agents,
+            agent_ids,
             tasks,
-            plan: None,
-            planning: None,
-            planning_agents: Vec::new(),
-            plan_agents: Vec::new(),
-            pending_replan: None,
-            generation: 0,
+            task_ids,
+            dispatch: Dispatch::default(),
             now_s: 0.0,
             effects: Vec::new(),
             recent: VecDeque::new(),
-            images: HashMap::new(),
-            approvals: BTreeMap::new(),
-            planned_makespan_s: None,
-            started_s: None,
-            replans: Vec::new(),
+            approvals: Approvals::default(),
+            contingencies,
             finished: false,
             last_heartbeat_s: 0.0,
         }
@@ -206,23 +203,23 @@ impl Executive {
     pub fn handle(&mut self, now_s: f64, input: Input) -> Vec<Effect> {
         self.now_s = self.now_s.max(now_s);
         match input {
-            Input::Connected { agent, conn, peer } => self.on_connected(&agent, conn, peer),
+            Input::Connected { agent, conn, peer } => self.on_connected(agent.as_str(), conn, peer),
             Input::Disconnected {
                 agent,
                 conn,
                 reason,
-            } => self.on_disconnected(&agent, conn, reason),
+            } => self.on_disconnected(agent.as_str(), conn, reason),
             Input::Refused { peer, reason } => self.event(ExecEvent::LinkRefused { peer, reason }),
             Input::Message {
                 agent,
                 message,
                 at_s,
-            } => self.on_message(&agent, message, at_s),
+            } => self.on_message(agent.as_str(), message, at_s),
             Input::Tick => self.on_tick(),
             Input::Planned { generation, result } => self.on_planned(generation, result),
         }
         if !self.finished {
-            self.dispatch();
+            self.dispatch_ready();
             self.check_finished();
         }
         std::mem::take(&mut self.effects)
@@ -243,22 +240,28 @@ impl Executive {
     /// Sends `message` to `agent`. The constructors in [`super::outgoing`] make every
     /// message finite; one that is not anyway is withheld and logged, never sent: a
     /// text-framed agent would lose its link over it.
-    pub(super) fn send(&mut self, agent: &str, message: ToAgent) {
+    pub(super) fn send(&mut self, agent: &AgentId, message: ToAgent) {
         if !message.is_finite() {
             self.event(ExecEvent::NotSent {
-                agent: agent.into(),
+                agent: agent.clone(),
                 reason: format!("{} holds a value that is not finite", describe(&message)),
             });
             return;
         }
         self.effects.push(Effect::Send {
-            agent: agent.to_string(),
+            agent: agent.clone(),
             message,
         });
     }
 
-    pub(super) fn agent_index(&self, id: &str) -> Option<usize> {
-        self.agents.iter().position(|a| a.spec.id == id)
+    /// The index in `agents` of the agent named `id`, if the scenario has it.
+    pub(super) fn agent_index(&self, id: &(impl AsRef<str> + ?Sized)) -> Option<usize> {
+        self.agent_ids.get(id.as_ref()).copied()
+    }
+
+    /// The index in `tasks` (and the scenario) of the task named `id`, if any.
+    pub(super) fn task_index(&self, id: &(impl AsRef<str> + ?Sized)) -> Option<usize> {
+        self.task_ids.get(id.as_ref()).copied()
     }
 
     fn on_connected(&mut self, agent: &str, conn: u64, peer: String) {
@@ -289,12 +292,12 @@ impl Executive {
             }
             // A latecomer to a mission already planned (or being planned) without it
             // joins the team.
-            LinkState::Absent if self.plan.is_some() || self.planning.is_some() => {
+            LinkState::Absent if !self.dispatch.is_unplanned() => {
                 self.request_plan(ReplanReason::AgentBack)
             }
             _ => {}
         }
-        if self.plan.is_none() && self.planning.is_none() && self.team_complete() {
+        if self.dispatch.is_unplanned() && self.team_complete() {
             self.request_plan(ReplanReason::Initial);
         }
     }
@@ -354,16 +357,7 @@ impl Executive {
             }
             ToExecutive::Image(chunk) => {
                 let now_ms = (self.now_s * 1e3) as u64;
-                let r = self
-                    .images
-                    .entry(agent.to_string())
-                    .or_insert_with(|| Reassembler::new(MAX_IMAGE, 30_000, 4));
-                if let Ok(Some(bytes)) = r.accept(&chunk, now_ms) {
-                    self.agents[i].last_image = Some(StoredImage {
-                        id: chunk.image,
-                        bytes: bytes.into(),
-                    });
-                }
+                (self.approvals).accept_chunk(&self.agents[i].id, &chunk, now_ms);
             }
             ToExecutive::Answer { task, yes } => self.on_answer(i, task as usize, yes),
             // A Hello on a live link: the agent restarted behind a link that stayed up
@@ -416,7 +410,7 @@ impl Executive {
     fn on_astronaut_status(&mut self, i: usize, help: Option<HelpType>, left: bool, at_s: f64) {
         if left && !self.agents[i].left {
             self.agents[i].left = true;
-            let id = self.agents[i].spec.id.clone();
+            let id = self.agents[i].id.clone();
             self.event(ExecEvent::AstronautLeft { astronaut: id });
             self.abort_current(i);
             self.agents[i].queue.clear();
@@ -425,15 +419,13 @@ impl Executive {
         if !left && self.agents[i].left {
             // Back in the plan (thesis 7.1, "Leave plan" undone): planned in again.
             self.agents[i].left = false;
-            let id = self.agents[i].spec.id.clone();
+            let id = self.agents[i].id.clone();
             self.event(ExecEvent::AstronautRejoined { astronaut: id });
             self.request_plan(ReplanReason::AstronautRejoined);
         }
-        if help == self.agents[i].last_help {
+        if !self.contingencies.help_changed(i, &help) {
             return;
         }
-        self.agents[i].last_help = help.clone();
-        self.agents[i].help_refused = None;
         match help {
             Some(h) => self.on_help(i, h, at_s),
             None => self.cancel_help(i),
@@ -444,7 +436,7 @@ impl Executive {
     /// and the team is re-planned.
     pub(super) fn cancel_help(&mut self, i: usize) {
         if self.agents[i].help_open.take().is_some() {
-            let id = self.agents[i].spec.id.clone();
+            let id = self.agents[i].id.clone();
             self.event(ExecEvent::HelpCancelled {
                 astronaut: id.clone(),
             });
@@ -457,17 +449,17 @@ impl Executive {
         if self.now_s - self.last_heartbeat_s >= self.cfg.monitor.heartbeat_s {
             self.last_heartbeat_s = self.now_s;
             let time_ms = (self.mission_s() * 1e3) as u64;
-            let live: Vec<String> = self
+            let live: Vec<AgentId> = self
                 .agents
                 .iter()
                 .filter(|a| a.link == LinkState::Connected)
-                .map(|a| a.spec.id.clone())
+                .map(|a| a.id.clone())
                 .collect();
             for id in live {
                 self.send(&id, ToAgent::Heartbeat { time_ms });
             }
         }
-        if self.plan.is_none() && self.planning.is_none() && self.now_s >= self.cfg.team_timeout_s {
+        if self.dispatch.is_unplanned() && self.now_s >= self.cfg.team_timeout_s {
             if self.agents.iter().any(|a| a.link == LinkState::Connected) {
                 self.request_plan(ReplanReason::Initial);
             }
@@ -486,7 +478,7 @@ impl Executive {
                 && silent > self.cfg.monitor.agent_timeout_s
             {
                 self.agents[i].link = LinkState::Lost;
-                let id = self.agents[i].spec.id.clone();
+                let id = self.agents[i].id.clone();
                 self.event(ExecEvent::AgentLost { agent: id.clone() });
                 self.abort_current(i);
                 self.agents[i].queue.clear();
@@ -504,8 +496,9 @@ impl Executive {
         if self.finished {
             return;
         }
-        if self.planning.is_some() && !reason.is_emergency() && reason != ReplanReason::Initial {
-            self.pending_replan = Some(reason);
+        if self.dispatch.is_planning() && !reason.is_emergency() && reason != ReplanReason::Initial
+        {
+            self.dispatch.defer(reason);
             return;
         }
         self.start_planning(reason);
@@ -517,10 +510,9 @@ impl Executive {
             ReplanReason::Emergency => self.cfg.planner.emergency_s,
             _ => self.cfg.planner.replan_s,
         };
-        self.generation += 1;
-        self.planning = Some((self.generation, reason.clone(), self.mission_s()));
         let scenario = self.replan_scenario();
-        self.planning_agents = scenario.agents.clone();
+        let generation =
+            (self.dispatch).begin(reason.clone(), self.mission_s(), scenario.agents.clone());
         self.event(ExecEvent::PlanStarted {
             reason: reason.clone(),
             budget_s: limit_s,
@@ -528,12 +520,12 @@ impl Executive {
         let budget = Budget {
             time_limit: crate::mission::Mission::budget(limit_s),
             branching: Branching::Widening { max: usize::MAX },
-            seed: self.cfg.planner.seed.wrapping_add(self.generation),
+            seed: self.cfg.planner.seed.wrapping_add(generation),
             threads: self.cfg.planner.threads,
             max_expansions: None,
         };
         self.effects.push(Effect::Plan(PlanRequest {
-            generation: self.generation,
+            generation,
             scenario,
             budget,
             reason,
@@ -541,7 +533,7 @@ impl Executive {
     }
 
     fn check_finished(&mut self) {
-        if self.plan.is_none() || self.planning.is_some() || self.pending_replan.is_some() {
+        if !self.dispatch.is_settled() {
             return;
         }
         let busy = self
@@ -576,22 +568,22 @@ impl Executive {
                 .filter(|t| t.status == TaskStatus::Done)
                 .count(),
             tasks_total: self.tasks.len(),
-            planned_makespan_s: self.planned_makespan_s.unwrap_or(0.0),
+            planned_makespan_s: self.dispatch.planned_makespan_s().unwrap_or(0.0),
             // From the first plan on, as the planned makespan counts.
-            actual_makespan_s: self.mission_s() - self.started_s.unwrap_or(0.0),
-            replans: self.replans.len(),
-            replan_budgets: self.replans.clone(),
+            actual_makespan_s: self.mission_s() - self.dispatch.started_s().unwrap_or(0.0),
+            replans: self.dispatch.replans().len(),
+            replan_budgets: self.dispatch.replans().to_vec(),
             abandoned: self
                 .tasks
                 .iter()
                 .filter(|t| t.status == TaskStatus::Abandoned)
-                .map(|t| t.id.clone())
+                .map(|t| t.id.to_string())
                 .collect(),
         }
     }
 
     pub(super) fn on_completion(&mut self, i: usize, task: usize, outcome: Outcome) {
-        let id = self.agents[i].spec.id.clone();
+        let id = self.agents[i].id.clone();
         let Some(state) = self.tasks.get_mut(task) else {
             return;
         };
@@ -617,7 +609,7 @@ impl Executive {
     }
 
     /// Members' steps end; the task waits for approval or is done.
-    fn task_finished(&mut self, task: usize, members: &[String]) {
+    fn task_finished(&mut self, task: usize, members: &[AgentId]) {
         for m in members {
             if let Some(j) = self.agent_index(m) {
                 self.agents[j].current = None;
@@ -645,7 +637,13 @@ impl Executive {
     /// A failed task goes back to pending (or is abandoned after the retries the
     /// mission allows) and the team is re-planned. The agent keeps its competences: the
     /// thesis's executive dropped them after one failure, which it names as a flaw.
-    pub(super) fn task_failed(&mut self, task: usize, members: &[String], who: &str, reason: &str) {
+    pub(super) fn task_failed(
+        &mut self,
+        task: usize,
+        members: &[AgentId],
+        who: &AgentId,
+        reason: &str,
+    ) {
         for m in members {
             if let Some(j) = self.agent_index(m) {
                 if self.agents[j].current.is_some() && m != who {
@@ -666,7 +664,7 @@ impl Executive {
         let id = t.id.clone();
         self.event(ExecEvent::TaskFailed {
             task: id.clone(),
-            agent: who.into(),
+            agent: who.clone(),
             reason: reason.into(),
             attempt,
         });
@@ -677,7 +675,7 @@ impl Executive {
     }
 
     /// Members of `task` that had started it, other than those listed as done.
-    pub(super) fn running_members(&self, task: usize) -> Vec<String> {
+    pub(super) fn running_members(&self, task: usize) -> Vec<AgentId> {
         match &self.tasks[task].status {
             TaskStatus::Running { members, reported } => members
                 .iter()
@@ -689,7 +687,7 @@ impl Executive {
     }
 
     /// The ids of agents that must not act in a re-plan.
-    pub(super) fn disabled_ids(&self) -> BTreeSet<String> {
+    pub(super) fn disabled_ids(&self) -> BTreeSet<AgentId> {
         self.agents
             .iter()
             .filter(|a| {
@@ -698,7 +696,7 @@ impl Executive {
                     || a.holding
                     || a.stalled_at.is_some()
             })
-            .map(|a| a.spec.id.clone())
+            .map(|a| a.id.clone())
             .collect()
     }
 }

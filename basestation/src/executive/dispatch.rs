@@ -10,11 +10,150 @@ use super::core::{Effect, Executive};
 use super::event::{ExecEvent, ReplanReason};
 use super::outgoing;
 use super::state::{Active, LinkState, Step, StepKind, TaskStatus, distance, steps_of};
+use crate::ids::AgentId;
+use crate::planner::plan::Plan;
+use crate::planner::scenario::AgentSpec;
 use crate::planner::{PlanError, PlanOutcome};
+
+/// The plan being carried out and the planning cycle that replaces it: what the
+/// dispatch rules below keep between inputs.
+#[derive(Debug, Default)]
+pub(super) struct Dispatch {
+    /// The plan applied last.
+    plan: Option<Plan>,
+    /// The planning under way, if any.
+    planning: Option<Planning>,
+    /// A re-plan asked for while planning was under way; it starts when that ends.
+    deferred: Option<ReplanReason>,
+    /// Generation of the newest planning request; results of older ones are ignored.
+    generation: u64,
+    /// The agents as the planning under way was given them (positions, energies).
+    planning_agents: Vec<AgentSpec>,
+    /// The agents as the plan applied last was made from.
+    plan_agents: Vec<AgentSpec>,
+    /// Makespan of the first plan, s.
+    planned_makespan_s: Option<f64>,
+    /// Mission time when the first plan was applied: the mission's start.
+    started_s: Option<f64>,
+    /// Every re-plan applied: its reason and time limit, s.
+    replans: Vec<(ReplanReason, f64)>,
+}
+
+/// A planning request under way.
+#[derive(Debug, Clone)]
+struct Planning {
+    /// Its generation.
+    generation: u64,
+    /// Why it was asked for.
+    reason: ReplanReason,
+    /// When it was asked for, mission s: a re-plan's steps start from there.
+    asked_s: f64,
+}
+
+impl Dispatch {
+    /// The plan applied last.
+    pub(super) fn plan(&self) -> Option<&Plan> {
+        self.plan.as_ref()
+    }
+
+    /// Whether planning is under way.
+    pub(super) fn is_planning(&self) -> bool {
+        self.planning.is_some()
+    }
+
+    /// Whether the team has neither a plan nor planning under way.
+    pub(super) fn is_unplanned(&self) -> bool {
+        self.plan.is_none() && self.planning.is_none()
+    }
+
+    /// Whether a plan stands and nothing is planned or waits to be: the mission can
+    /// end only then.
+    pub(super) fn is_settled(&self) -> bool {
+        self.plan.is_some() && self.planning.is_none() && self.deferred.is_none()
+    }
+
+    /// Remembers `reason` to re-plan for once the planning under way ends (the latest
+    /// reason wins).
+    pub(super) fn defer(&mut self, reason: ReplanReason) {
+        self.deferred = Some(reason);
+    }
+
+    /// Starts a planning request for `reason` at mission time `asked_s`, made from
+    /// `agents`; returns its generation.
+    pub(super) fn begin(
+        &mut self,
+        reason: ReplanReason,
+        asked_s: f64,
+        agents: Vec<AgentSpec>,
+    ) -> u64 {
+        self.generation += 1;
+        self.planning = Some(Planning {
+            generation: self.generation,
+            reason,
+            asked_s,
+        });
+        self.planning_agents = agents;
+        self.generation
+    }
+
+    /// Ends the planning under way if `generation` is its own: its reason and when it
+    /// was asked for. `None` for a result of an older request, which is ignored.
+    pub(super) fn finish(&mut self, generation: u64) -> Option<(ReplanReason, f64)> {
+        let planning = self.planning.as_ref()?;
+        if planning.generation != generation {
+            return None;
+        }
+        let done = self.planning.take()?;
+        Some((done.reason, done.asked_s))
+    }
+
+    /// The re-plan deferred while planning was under way, if any.
+    pub(super) fn take_deferred(&mut self) -> Option<ReplanReason> {
+        self.deferred.take()
+    }
+
+    /// Records a plan's figures: the first plan's makespan and start, or a re-plan's
+    /// reason and budget.
+    fn count(&mut self, reason: &ReplanReason, makespan_s: f64, origin_s: f64, budget_s: f64) {
+        if *reason == ReplanReason::Initial && self.planned_makespan_s.is_none() {
+            self.planned_makespan_s = Some(makespan_s);
+            self.started_s = Some(origin_s);
+        } else {
+            self.replans.push((reason.clone(), budget_s));
+        }
+    }
+
+    /// `plan` is the one carried out from now on, made from the agents the planning
+    /// was given.
+    fn adopt(&mut self, plan: Plan) {
+        self.plan = Some(plan);
+        self.plan_agents = std::mem::take(&mut self.planning_agents);
+    }
+
+    /// The agent `id` as the plan applied last found it.
+    pub(super) fn planned_agent(&self, id: &str) -> Option<&AgentSpec> {
+        self.plan_agents.iter().find(|b| b.id == id)
+    }
+
+    /// Makespan of the first plan, s.
+    pub(super) fn planned_makespan_s(&self) -> Option<f64> {
+        self.planned_makespan_s
+    }
+
+    /// Mission time when the first plan was applied.
+    pub(super) fn started_s(&self) -> Option<f64> {
+        self.started_s
+    }
+
+    /// Every re-plan applied: its reason and time limit, s.
+    pub(super) fn replans(&self) -> &[(ReplanReason, f64)] {
+        &self.replans
+    }
+}
 
 impl Executive {
     /// Sends every step whose preconditions hold.
-    pub(super) fn dispatch(&mut self) {
+    pub(super) fn dispatch_ready(&mut self) {
         // One pass may free preconditions for the next (a solo task after a goto).
         for _ in 0..4 {
             let mut progressed = false;
@@ -50,7 +189,7 @@ impl Executive {
                     self.agents[i].queue.pop_front();
                     return true;
                 }
-                if self.planning.is_some() || !self.task_ready(*task, members) {
+                if self.dispatch.is_planning() || !self.task_ready(*task, members) {
                     return false;
                 }
                 let members = members.clone();
@@ -79,12 +218,10 @@ impl Executive {
     }
 
     /// Prerequisites done, and every member idle at this very task.
-    fn task_ready(&self, task: usize, members: &[String]) -> bool {
+    fn task_ready(&self, task: usize, members: &[AgentId]) -> bool {
         let after_done = self.scenario.tasks[task].after.iter().all(|dep| {
-            self.tasks
-                .iter()
-                .find(|t| &t.id == dep)
-                .is_some_and(|t| t.status == TaskStatus::Done)
+            self.task_index(dep)
+                .is_some_and(|k| self.tasks[k].status == TaskStatus::Done)
         });
         after_done
             && members.iter().all(|m| {
@@ -99,7 +236,7 @@ impl Executive {
     }
 
     pub(super) fn start_step(&mut self, i: usize, step: Step) {
-        let id = self.agents[i].spec.id.clone();
+        let id = self.agents[i].id.clone();
         let message = self.command_for(&step);
         self.agents[i].progress.reset();
         self.agents[i].delay_s = 0.0;
@@ -157,7 +294,7 @@ impl Executive {
             return;
         };
         if let Some(m) = self.command_for(&active.step) {
-            let id = self.agents[i].spec.id.clone();
+            let id = self.agents[i].id.clone();
             self.send(&id, m);
         }
         self.send_schedule(i);
@@ -202,7 +339,7 @@ impl Executive {
             return;
         };
         self.agents[i].superseded_goal = None;
-        let id = self.agents[i].spec.id.clone();
+        let id = self.agents[i].id.clone();
         match target {
             None => self.event(ExecEvent::Arrived {
                 agent: id,
@@ -219,7 +356,7 @@ impl Executive {
             return;
         };
         self.remember_superseded(i, &active.step);
-        let id = self.agents[i].spec.id.clone();
+        let id = self.agents[i].id.clone();
         if let StepKind::Task { task, .. } = active.step.kind {
             let others = self.running_members(task);
             self.tasks[task].status = TaskStatus::Pending;
@@ -236,13 +373,9 @@ impl Executive {
     }
 
     pub(super) fn on_planned(&mut self, generation: u64, result: Result<PlanOutcome, PlanError>) {
-        let Some((current, reason, origin_s)) = self.planning.clone() else {
+        let Some((reason, origin_s)) = self.dispatch.finish(generation) else {
             return;
         };
-        if generation != current {
-            return;
-        }
-        self.planning = None;
         // The team waits, unmoving, for its first plan: that plan starts when it is
         // applied. A re-plan starts from the state it was given, when it was asked.
         let origin_s = if reason == ReplanReason::Initial {
@@ -256,18 +389,18 @@ impl Executive {
                 error: error.to_string(),
             }),
         }
-        if let Some(next) = self.pending_replan.take() {
+        if let Some(next) = self.dispatch.take_deferred() {
             self.start_planning(next);
         }
     }
 
     fn apply_plan(&mut self, outcome: PlanOutcome, reason: ReplanReason, origin_s: f64) {
         let plan = outcome.plan;
-        let index = |id: &str| self.scenario.tasks.iter().position(|t| t.id == id);
+        let index = |id: &str| self.task_index(id);
         let queues: Vec<_> = self
             .agents
             .iter()
-            .map(|a| steps_of(&plan, &a.spec.id, origin_s, index))
+            .map(|a| steps_of(&plan, a.id.as_str(), origin_s, index))
             .collect();
         for (i, mut queue) in queues.into_iter().enumerate() {
             let keep = match &self.agents[i].current {
@@ -308,29 +441,21 @@ impl Executive {
                 self.remember_superseded(i, &active.step);
             }
             if dropped.is_some() && queue.is_empty() {
-                let id = self.agents[i].spec.id.clone();
+                let id = self.agents[i].id.clone();
                 self.send(&id, ToAgent::Stop);
             }
             self.agents[i].queue = queue;
         }
         for action in &plan.actions {
-            if let Some(k) = action
-                .task()
-                .and_then(|id| self.scenario.tasks.iter().position(|t| t.id == id))
-            {
+            if let Some(k) = action.task().and_then(|id| self.task_index(id)) {
                 self.tasks[k].planned_end_s = Some(origin_s + action.end_s());
             }
         }
-        if reason == ReplanReason::Initial && self.planned_makespan_s.is_none() {
-            self.planned_makespan_s = Some(plan.makespan_s);
-            self.started_s = Some(origin_s);
-        } else {
-            let budget = match reason {
-                ReplanReason::Emergency => self.cfg.planner.emergency_s,
-                _ => self.cfg.planner.replan_s,
-            };
-            self.replans.push((reason.clone(), budget));
-        }
+        let budget_s = match reason {
+            ReplanReason::Emergency => self.cfg.planner.emergency_s,
+            _ => self.cfg.planner.replan_s,
+        };
+        (self.dispatch).count(&reason, plan.makespan_s, origin_s, budget_s);
         self.event(ExecEvent::PlanApplied {
             reason,
             tasks: plan.tasks_done,
@@ -342,8 +467,7 @@ impl Executive {
         }
         self.effects
             .push(Effect::PlanApplied(Box::new(plan.clone())));
-        self.plan = Some(plan);
-        self.plan_agents = std::mem::take(&mut self.planning_agents);
+        self.dispatch.adopt(plan);
         for i in 0..self.agents.len() {
             if self.agents[i].link == LinkState::Connected {
                 self.send_schedule(i);
@@ -394,7 +518,7 @@ impl Executive {
                 break;
             }
         }
-        let id = a.spec.id.clone();
+        let id = a.id.clone();
         self.send(&id, ToAgent::Schedule { actions });
     }
 }

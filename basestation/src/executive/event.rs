@@ -2,6 +2,8 @@
 
 use serde::Serialize;
 
+use crate::ids::{AgentId, TaskId};
+
 /// Why the team is (re-)planned (thesis 3.3 and 4.2.4).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -41,46 +43,46 @@ impl ReplanReason {
 pub enum ExecEvent {
     /// An agent registered on the link.
     AgentConnected {
-        /// Agent id.
-        agent: String,
-        /// Where from.
+        /// The agent its Hello named.
+        agent: AgentId,
+        /// The peer address (or serial device) it connected from.
         peer: String,
     },
     /// An agent's link closed.
     AgentDisconnected {
-        /// Agent id.
-        agent: String,
-        /// Why.
+        /// The agent whose connection closed.
+        agent: AgentId,
+        /// Why the connection closed, as the link server says.
         reason: String,
     },
     /// The step under way was sent to an agent again: it said Hello on a live link
     /// (a restart) or was silent past its own link timeout (it has stopped).
     Resent {
-        /// Agent id.
-        agent: String,
-        /// Why.
+        /// The agent sent its step again.
+        agent: AgentId,
+        /// What made the resend necessary.
         reason: String,
     },
     /// A message with an unusable value (a non-finite position, speed or energy)
     /// was dropped.
     MessageDropped {
-        /// Agent id.
-        agent: String,
-        /// Why.
+        /// The agent whose message was dropped.
+        agent: AgentId,
+        /// What made the message unusable.
         reason: String,
     },
     /// A link was refused at registration.
     LinkRefused {
-        /// Where from.
+        /// The peer address (or serial device) refused.
         peer: String,
-        /// Why.
+        /// Why registration refused it.
         reason: String,
     },
     /// Planning started.
     PlanStarted {
-        /// Why.
+        /// Why the team is planned.
         reason: ReplanReason,
-        /// Time limit, s.
+        /// The planner's time limit for this request, s.
         budget_s: f64,
     },
     /// A plan was applied.
@@ -101,8 +103,8 @@ pub enum ExecEvent {
     },
     /// A command was sent.
     Dispatched {
-        /// Agent id.
-        agent: String,
+        /// The agent the command went to.
+        agent: AgentId,
         /// What was sent.
         command: String,
         /// When the plan said it would start, mission s.
@@ -110,76 +112,76 @@ pub enum ExecEvent {
     },
     /// A traverse ended.
     Arrived {
-        /// Agent id.
-        agent: String,
+        /// The agent that reached its goal.
+        agent: AgentId,
         /// Planned arrival, mission s.
         planned_end_s: f64,
     },
     /// A task started.
     TaskStarted {
-        /// Task id.
-        task: String,
-        /// The coalition.
-        agents: Vec<String>,
+        /// The task started, by its scenario name.
+        task: TaskId,
+        /// The coalition that does it, as the plan names it.
+        agents: Vec<AgentId>,
     },
     /// A task was done (and approved when it needs it).
     TaskDone {
-        /// Task id.
-        task: String,
+        /// The task done, by its scenario name.
+        task: TaskId,
         /// Planned end, mission s.
         planned_end_s: f64,
     },
     /// A task failed.
     TaskFailed {
-        /// Task id.
-        task: String,
+        /// The task that failed, by its scenario name.
+        task: TaskId,
         /// Who reported it.
-        agent: String,
-        /// Why.
+        agent: AgentId,
+        /// Why, as the member reported it.
         reason: String,
         /// Failures of this task so far.
         attempt: u32,
     },
     /// A task failed more often than the retry policy allows and is given up.
     TaskAbandoned {
-        /// Task id.
-        task: String,
+        /// The task given up, by its scenario name.
+        task: TaskId,
     },
     /// An approval was asked of an astronaut.
     ApprovalRequested {
-        /// Task id.
-        task: String,
+        /// The task whose result is to be approved.
+        task: TaskId,
         /// Who was asked.
-        astronaut: String,
-        /// Image id.
+        astronaut: AgentId,
+        /// The image id sent with the request (0: none).
         image: u32,
     },
     /// No astronaut could be asked (all busy, rescued or gone): the result is accepted
     /// so the mission goes on, and the log says so.
     ApprovalSkipped {
-        /// Task id.
-        task: String,
+        /// The task accepted without an answer.
+        task: TaskId,
     },
     /// The astronaut asked can no longer answer; the request moves on.
     ApprovalWithdrawn {
-        /// Task id.
-        task: String,
+        /// The task whose approval moves on.
+        task: TaskId,
         /// Who had been asked.
-        astronaut: String,
+        astronaut: AgentId,
         /// Why: lost, left the plan, needs help.
         reason: String,
     },
     /// An astronaut answered.
     ApprovalAnswered {
-        /// Task id.
-        task: String,
-        /// The answer.
+        /// The task answered for.
+        task: TaskId,
+        /// Whether the astronaut accepted the result.
         yes: bool,
     },
     /// An astronaut asked for help.
     HelpRequested {
-        /// Astronaut id.
-        astronaut: String,
+        /// The astronaut asking.
+        astronaut: AgentId,
         /// `emergency` or the competence.
         help: String,
     },
@@ -188,8 +190,8 @@ pub enum ExecEvent {
     /// agent of the team holds it. The asker carries on with its plan, and the
     /// request never reaches the planner.
     HelpRefused {
-        /// Astronaut id.
-        astronaut: String,
+        /// The agent that asked (an astronaut, unless the refusal says otherwise).
+        astronaut: AgentId,
         /// The competence asked for, as received.
         help: String,
         /// Why, as the astronaut's interface shows it.
@@ -197,51 +199,51 @@ pub enum ExecEvent {
     },
     /// A helper was sent to an astronaut.
     HelperSent {
-        /// The helper.
-        agent: String,
-        /// The astronaut.
-        target: String,
+        /// The life-support agent sent.
+        agent: AgentId,
+        /// The astronaut it goes to.
+        target: AgentId,
         /// From the help message's arrival to the helper's new Goto, ms.
         latency_ms: f64,
     },
     /// The helper reached the astronaut.
     HelpArrived {
-        /// The helper.
-        agent: String,
-        /// The astronaut.
-        target: String,
+        /// The helper that arrived.
+        agent: AgentId,
+        /// The astronaut it reached.
+        target: AgentId,
         /// From the request to the arrival, mission s.
         wait_s: f64,
     },
     /// A help request was withdrawn.
     HelpCancelled {
-        /// Astronaut id.
-        astronaut: String,
+        /// The astronaut who no longer asks.
+        astronaut: AgentId,
     },
     /// An astronaut left the plan.
     AstronautLeft {
-        /// Astronaut id.
-        astronaut: String,
+        /// The astronaut who left.
+        astronaut: AgentId,
     },
     /// An astronaut who had left the plan is back in it.
     AstronautRejoined {
-        /// Astronaut id.
-        astronaut: String,
+        /// The astronaut back in the plan.
+        astronaut: AgentId,
     },
     /// An agent went silent for longer than the agent timeout.
     AgentLost {
-        /// Agent id.
-        agent: String,
+        /// The agent that went silent.
+        agent: AgentId,
     },
     /// A lost agent is back.
     AgentBack {
-        /// Agent id.
-        agent: String,
+        /// The agent heard from again.
+        agent: AgentId,
     },
     /// An agent runs late.
     Late {
-        /// Agent id.
-        agent: String,
+        /// The late agent.
+        agent: AgentId,
         /// Predicted delay of its current step against the plan, mission s.
         delay_s: f64,
         /// `shift` (dependent actions wait) or `replan`.
@@ -250,33 +252,33 @@ pub enum ExecEvent {
     /// An agent stood still on its traverse until it was later than the re-plan
     /// threshold: the team is re-planned without it until it moves again.
     Stalled {
-        /// Agent id.
-        agent: String,
+        /// The agent planned around.
+        agent: AgentId,
         /// Its predicted delay when it was planned around, mission s.
         delay_s: f64,
     },
     /// A stalled agent moved again and is planned back in.
     MovingAgain {
-        /// Agent id.
-        agent: String,
+        /// The agent planned in again.
+        agent: AgentId,
     },
     /// A command could not be sent: a value in it is no usable number (a goal that
     /// is not a point of the map), or it does not fit the link.
     NotSent {
-        /// Agent id.
-        agent: String,
+        /// The agent the command was for.
+        agent: AgentId,
         /// What could not be sent, and why.
         reason: String,
     },
     /// A message to an agent found its link too far behind: the link was closed, and
     /// the agent is sent its step afresh when it reconnects.
     OutboxFull {
-        /// Agent id.
-        agent: String,
+        /// The agent whose link was closed.
+        agent: AgentId,
     },
     /// The mission ended.
     MissionComplete {
-        /// Tasks done.
+        /// Tasks done (and approved where needed).
         tasks_done: usize,
         /// Tasks in the scenario.
         tasks_total: usize,
@@ -286,9 +288,9 @@ pub enum ExecEvent {
 /// An event with its mission time, as logged.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TimedEvent {
-    /// Mission time, s.
+    /// When it happened, mission s.
     pub t_s: f64,
-    /// The event.
+    /// What happened (flattened into the log record beside `t_s`).
     #[serde(flatten)]
     pub event: ExecEvent,
 }
@@ -296,7 +298,7 @@ pub struct TimedEvent {
 /// The end of a mission, as `demo --json` prints it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MissionSummary {
-    /// Tasks done.
+    /// Tasks done (and approved where needed).
     pub tasks_done: usize,
     /// Tasks in the scenario.
     pub tasks_total: usize,

@@ -17,6 +17,7 @@ use protocol::{AstronautStatus, HelpType, ToExecutive, Update};
 use tokio::sync::mpsc;
 
 use super::core::Input;
+use crate::ids::AgentId;
 
 /// Interface messages buffered for the executive.
 pub const INTERFACE_QUEUE: usize = 64;
@@ -47,15 +48,15 @@ pub enum InterfaceError {
 pub enum InterfaceMessage {
     /// A message as if from `agent`'s link.
     Message {
-        /// Agent id.
-        agent: String,
+        /// The astronaut whose interface it came from.
+        agent: AgentId,
         /// The message (boxed: most are small, an image chunk is not).
         message: Box<ToExecutive>,
     },
     /// `agent`'s flags changed: its latest Update goes in again with them.
     Flags {
-        /// Agent id.
-        agent: String,
+        /// The astronaut whose flags changed.
+        agent: AgentId,
     },
 }
 
@@ -63,7 +64,7 @@ pub enum InterfaceMessage {
 #[derive(Clone, Debug)]
 pub struct Interfaces {
     tx: mpsc::Sender<InterfaceMessage>,
-    flags: Arc<Mutex<HashMap<String, InterfaceFlags>>>,
+    flags: Arc<Mutex<HashMap<AgentId, InterfaceFlags>>>,
 }
 
 impl Interfaces {
@@ -95,7 +96,7 @@ impl Interfaces {
     ) -> Result<(), InterfaceError> {
         {
             let mut all = self.flags.lock().unwrap_or_else(PoisonError::into_inner);
-            change(all.entry(agent.to_string()).or_default());
+            change(all.entry(AgentId::from(agent)).or_default());
         }
         self.push(InterfaceMessage::Flags {
             agent: agent.into(),
@@ -121,9 +122,9 @@ impl Interfaces {
 #[derive(Debug)]
 pub struct InterfaceMerge {
     rx: mpsc::Receiver<InterfaceMessage>,
-    flags: Arc<Mutex<HashMap<String, InterfaceFlags>>>,
+    flags: Arc<Mutex<HashMap<AgentId, InterfaceFlags>>>,
     /// Each astronaut's latest Update from its link, as it came.
-    last: HashMap<String, Update>,
+    last: HashMap<AgentId, Update>,
 }
 
 impl InterfaceMerge {
@@ -142,7 +143,7 @@ impl InterfaceMerge {
                 at_s,
             } if u.astronaut.is_some() => {
                 self.last.insert(agent.clone(), u.clone());
-                let merged = self.merged(&agent, u);
+                let merged = self.merged(agent.as_str(), u);
                 Input::Message {
                     agent,
                     message: ToExecutive::Update(merged),
@@ -160,7 +161,7 @@ impl InterfaceMerge {
             InterfaceMessage::Message { agent, message } => (agent, *message),
             InterfaceMessage::Flags { agent } => {
                 let u = self.last.get(&agent)?.clone();
-                let merged = ToExecutive::Update(self.merged(&agent, u));
+                let merged = ToExecutive::Update(self.merged(agent.as_str(), u));
                 (agent, merged)
             }
         };

@@ -176,7 +176,11 @@ impl Shell<'_> {
                 outbox,
             } => {
                 self.outboxes.insert(agent.clone(), (conn, outbox));
-                Input::Connected { agent, conn, peer }
+                Input::Connected {
+                    agent: agent.into(),
+                    conn,
+                    peer,
+                }
             }
             LinkEvent::Disconnected {
                 agent,
@@ -187,7 +191,7 @@ impl Shell<'_> {
                     self.outboxes.remove(&agent);
                 }
                 Input::Disconnected {
-                    agent,
+                    agent: agent.into(),
                     conn,
                     reason,
                 }
@@ -196,7 +200,7 @@ impl Shell<'_> {
             LinkEvent::Message {
                 agent, message, at, ..
             } => Input::Message {
-                agent,
+                agent: agent.into(),
                 message,
                 at_s: at.saturating_duration_since(self.started).as_secs_f64(),
             },
@@ -206,7 +210,7 @@ impl Shell<'_> {
     fn apply(&mut self, effects: Vec<Effect>) {
         for effect in effects {
             match effect {
-                Effect::Send { agent, message } => self.send(&agent, message),
+                Effect::Send { agent, message } => self.send(agent.as_str(), message),
                 Effect::Plan(request) => self.plan(request),
                 Effect::Event(e) => {
                     self.log.record("/executive/event", &e);

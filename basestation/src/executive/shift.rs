@@ -26,7 +26,7 @@ impl Executive {
                 for step in &a.queue {
                     if let StepKind::Task { task, .. } = step.kind {
                         let deps = self.scenario.tasks[task].after.iter().filter_map(|d| {
-                            let k = self.scenario.tasks.iter().position(|t| &t.id == d)?;
+                            let k = self.task_index(d)?;
                             task_shift.get(&k).copied()
                         });
                         s = deps.fold(s, f64::max);

@@ -7,14 +7,15 @@ use super::approval::Approval;
 use super::core::Executive;
 use super::event::TimedEvent;
 use super::state::{LinkState, Step, TaskState};
+use crate::ids::AgentId;
 use crate::planner::plan::Plan;
 
 /// One agent as the UI shows it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AgentView {
-    /// Agent id.
-    pub id: String,
-    /// Link state.
+    /// The agent's name on the link and in the scenario.
+    pub id: AgentId,
+    /// Whether its link is up, dropped for a moment, or lost.
     pub link: LinkState,
     /// Last reported position, m.
     pub position: [f64; 2],
@@ -43,13 +44,13 @@ pub struct AgentView {
 /// Everything the UI needs at one instant.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Snapshot {
-    /// Mission time, s.
+    /// The mission time the snapshot was taken at, s.
     pub mission_s: f64,
     /// Planning under way.
     pub planning: bool,
     /// The mission is over.
     pub finished: bool,
-    /// Agents.
+    /// Every agent of the scenario, in its order.
     pub agents: Vec<AgentView>,
     /// Tasks with planned and actual ends.
     pub tasks: Vec<TaskState>,
@@ -71,16 +72,12 @@ impl Executive {
             .enumerate()
             .map(|(k, a)| {
                 // From where and with what energy the plan found the agent.
-                let basis = self
-                    .plan_agents
-                    .iter()
-                    .find(|b| b.id == a.spec.id)
-                    .unwrap_or(&a.spec);
-                let planned_end = self.plan.as_ref().map(|p| {
+                let basis = self.dispatch.planned_agent(&a.spec.id).unwrap_or(&a.spec);
+                let planned_end = self.dispatch.plan().map(|p| {
                     basis.energy - crate::executive::energy::planned_use(&self.scenario, p, basis)
                 });
                 AgentView {
-                    id: a.spec.id.clone(),
+                    id: a.id.clone(),
                     link: a.link,
                     position: a.pos,
                     heading: a.heading,
@@ -102,7 +99,7 @@ impl Executive {
                         protocol::HelpType::Emergency => "emergency".to_string(),
                         protocol::HelpType::Competence(c) => c.to_string(),
                     }),
-                    help_refused: a.help_refused.clone(),
+                    help_refused: self.contingencies.refusal(k).map(str::to_string),
                     left: a.left,
                     holding: a.holding,
                 }
@@ -110,11 +107,11 @@ impl Executive {
             .collect();
         Snapshot {
             mission_s: self.mission_s(),
-            planning: self.planning.is_some(),
+            planning: self.dispatch.is_planning(),
             finished: self.finished,
             agents,
             tasks: self.tasks.clone(),
-            plan: self.plan.clone(),
+            plan: self.dispatch.plan().cloned(),
             approvals: self.pending_approvals(),
             events: self.recent.iter().cloned().collect(),
         }

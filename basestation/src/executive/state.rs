@@ -5,13 +5,14 @@ use std::collections::{BTreeSet, VecDeque};
 use protocol::HelpType;
 use serde::Serialize;
 
+use crate::ids::{AgentId, TaskId};
 use crate::planner::plan::{Action, Plan};
 use crate::planner::scenario::{AgentKind, AgentSpec};
 
 /// One planned step of one agent, times in mission seconds.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Step {
-    /// What it is.
+    /// What the agent does in it: travel, a task, or a rescue.
     pub kind: StepKind,
     /// Planned start, mission s.
     pub planned_start_s: f64,
@@ -40,19 +41,19 @@ pub enum StepKind {
         /// Task index in the scenario (the task number on the link).
         task: usize,
         /// The coalition, this agent included.
-        members: Vec<String>,
+        members: Vec<AgentId>,
     },
     /// Go to an astronaut who asked for help.
     Rescue {
-        /// The astronaut.
-        target: String,
+        /// The astronaut asking, whose reported position is the goal.
+        target: AgentId,
     },
 }
 
 /// A step under way.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Active {
-    /// The step.
+    /// The step as planned (its times those of the plan it came from).
     pub step: Step,
     /// When it was sent, mission s.
     pub started_s: f64,
@@ -75,9 +76,11 @@ pub enum LinkState {
 /// One agent.
 #[derive(Debug, Clone)]
 pub struct AgentState {
-    /// The scenario's description.
+    /// The agent's name on the link and in the log (the scenario's `id`).
+    pub id: AgentId,
+    /// The scenario's description: kind, competences, speed, energy.
     pub spec: AgentSpec,
-    /// Link state.
+    /// Whether its link is up, dropped for a moment, or lost.
     pub link: LinkState,
     /// Last message, wall s.
     pub last_heard_s: f64,
@@ -89,12 +92,8 @@ pub struct AgentState {
     pub energy: f64,
     /// Whether a first update has arrived.
     pub reported: bool,
-    /// The help type of the last update (edge detection).
-    pub last_help: Option<HelpType>,
     /// An open help request and when it was made (mission s).
     pub help_open: Option<(HelpType, f64)>,
-    /// Why the astronaut's current tool request was refused, while it stands.
-    pub help_refused: Option<String>,
     /// The astronaut left the plan.
     pub left: bool,
     /// Out of the plan for good: a rescued astronaut, or its rescuer staying with it.
@@ -107,16 +106,12 @@ pub struct AgentState {
     pub progress: super::lateness::ProgressWindow,
     /// Current predicted delay against the plan, mission s.
     pub delay_s: f64,
-    /// Mission time of the last lateness re-plan caused by this agent.
-    pub late_replan_at_s: f64,
     /// Where it stood when it was found stalled and planned around; it is planned in
     /// again once it moves away from there.
     pub stalled_at: Option<[f64; 2]>,
     /// Goal of a Goto taken back while under way: an arrival report for it may
     /// still be on the link and must not end the Goto sent since.
     pub superseded_goal: Option<[f64; 2]>,
-    /// Last whole image received.
-    pub last_image: Option<super::approval::StoredImage>,
     /// Outbound link, when connected.
     pub conn: Option<u64>,
 }
@@ -125,6 +120,7 @@ impl AgentState {
     /// A fresh agent from its scenario entry.
     pub fn new(spec: AgentSpec, window_s: f64) -> Self {
         Self {
+            id: AgentId::from(&spec.id),
             pos: spec.position,
             heading: 0.0,
             energy: spec.energy,
@@ -132,19 +128,15 @@ impl AgentState {
             link: LinkState::Absent,
             last_heard_s: 0.0,
             reported: false,
-            last_help: None,
             help_open: None,
-            help_refused: None,
             left: false,
             holding: false,
             current: None,
             queue: VecDeque::new(),
             progress: super::lateness::ProgressWindow::new(window_s),
             delay_s: 0.0,
-            late_replan_at_s: f64::NEG_INFINITY,
             stalled_at: None,
             superseded_goal: None,
-            last_image: None,
             conn: None,
         }
     }
@@ -182,15 +174,15 @@ pub enum TaskStatus {
     Pending,
     /// Under way with these members; `reported` have finished it.
     Running {
-        /// The coalition.
-        members: Vec<String>,
+        /// The coalition doing it.
+        members: Vec<AgentId>,
         /// Members that reported success.
-        reported: BTreeSet<String>,
+        reported: BTreeSet<AgentId>,
     },
     /// Done, waiting for an astronaut's yes/no.
     AwaitingApproval {
-        /// Who was asked.
-        astronaut: String,
+        /// The astronaut asked; only its answer counts.
+        astronaut: AgentId,
     },
     /// Done.
     Done,
@@ -201,9 +193,9 @@ pub enum TaskStatus {
 /// One task.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TaskState {
-    /// Task id.
-    pub id: String,
-    /// Status.
+    /// The task's name in the scenario; its index there is its number on the link.
+    pub id: TaskId,
+    /// Where it stands: pending, under way, awaiting approval, done or abandoned.
     pub status: TaskStatus,
     /// Failures so far.
     pub failures: u32,
@@ -218,7 +210,8 @@ pub fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
-/// Splits a plan into each agent's steps, times shifted by `origin_s`.
+/// Splits a plan into `agent`'s steps, times shifted by `origin_s`; `task_index` maps
+/// a task's name to its index in the scenario.
 pub fn steps_of(
     plan: &Plan,
     agent: &str,
@@ -239,11 +232,11 @@ pub fn steps_of(
                 };
                 StepKind::Task {
                     task,
-                    members: agents.clone(),
+                    members: agents.iter().map(AgentId::from).collect(),
                 }
             }
             Action::Rescue { target, .. } => StepKind::Rescue {
-                target: target.clone(),
+                target: AgentId::from(target),
             },
         };
         out.push_back(Step {

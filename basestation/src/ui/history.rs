@@ -184,7 +184,7 @@ impl History {
                 Some(k) => k,
                 None => {
                     self.agents.push(AgentHistory {
-                        id: view.id.clone(),
+                        id: view.id.to_string(),
                         trail: Trail::new(TRAIL_POINTS, TRAIL_STEP_M),
                         energy: Series::new(ENERGY_SAMPLES, 0.25),
                         done: VecDeque::new(),

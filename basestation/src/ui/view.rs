@@ -9,6 +9,7 @@ use super::history::{History, StepRecord};
 use crate::executive::Snapshot;
 use crate::executive::snapshot::AgentView;
 use crate::executive::state::{LinkState, StepKind, TaskStatus};
+use crate::ids::AgentId;
 use crate::planner::plan::Plan;
 use crate::planner::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
 
@@ -220,7 +221,7 @@ fn label(kind: &StepKind, tasks: &[TaskSpec], me: &str) -> (String, Option<Strin
                 .map_or(("?", "?"), |t| (t.id.as_str(), t.kind.as_str()));
             let others: Vec<&str> = members
                 .iter()
-                .map(String::as_str)
+                .map(AgentId::as_str)
                 .filter(|m| *m != me)
                 .collect();
             let with = if others.is_empty() {
@@ -298,7 +299,7 @@ pub fn mission_view(
         let Some(spec) = scenario.agents.iter().find(|a| a.id == view.id) else {
             continue;
         };
-        let past = history.agent(&view.id);
+        let past = history.agent(view.id.as_str());
         let current = view.current.as_ref().map(|(step, started_s)| {
             // The history's record keeps the actual start of a step a re-plan kept.
             let actual = past
@@ -318,7 +319,7 @@ pub fn mission_view(
         steps.extend(current.iter().cloned());
         steps.extend(queue.iter().cloned());
         energy.push(EnergyRow {
-            agent: view.id.clone(),
+            agent: view.id.to_string(),
             planned: planned_energy(spec, tasks, &steps),
             actual: past.map_or_else(Vec::new, |p| {
                 p.energy
@@ -329,14 +330,14 @@ pub fn mission_view(
             }),
         });
         schedule.push(ScheduleRow {
-            agent: view.id.clone(),
+            agent: view.id.to_string(),
             steps: steps
                 .into_iter()
-                .map(|r| step_out(r, tasks, &view.id))
+                .map(|r| step_out(r, tasks, view.id.as_str()))
                 .collect(),
         });
         agents.push(AgentOut {
-            id: view.id.clone(),
+            id: view.id.to_string(),
             kind: spec.kind,
             state: agent_state(view),
             link: view.link,
@@ -351,10 +352,10 @@ pub fn mission_view(
             holding: view.holding,
             competences: spec.competences.clone(),
             life_support: spec.life_support,
-            current: current.map(|r| step_out(r, tasks, &view.id)),
+            current: current.map(|r| step_out(r, tasks, view.id.as_str())),
             queue: queue
                 .into_iter()
-                .map(|r| step_out(r, tasks, &view.id))
+                .map(|r| step_out(r, tasks, view.id.as_str()))
                 .collect(),
             trail: past.map_or_else(Vec::new, |p| {
                 p.trail
@@ -370,7 +371,7 @@ pub fn mission_view(
         .iter()
         .zip(tasks)
         .map(|(state, spec)| TaskOut {
-            id: state.id.clone(),
+            id: state.id.to_string(),
             kind: spec.kind.clone(),
             position: spec.position,
             competences: spec.competences.clone(),
@@ -386,13 +387,13 @@ pub fn mission_view(
         .approvals
         .iter()
         .map(|a| ApprovalOut {
-            task: a.task.clone(),
+            task: a.task.to_string(),
             kind: tasks
                 .iter()
                 .find(|t| t.id == a.task)
                 .map_or_else(String::new, |t| t.kind.clone()),
-            astronaut: a.astronaut.clone(),
-            image_from: a.image_from.clone(),
+            astronaut: a.astronaut.to_string(),
+            image_from: a.image_from.as_ref().map(AgentId::to_string),
             image_len: a.image_len,
             image_url: (a.image_len > 0).then(|| format!("/api/approvals/{}/image", a.task)),
         })

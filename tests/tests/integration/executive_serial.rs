@@ -176,7 +176,7 @@ fn fly_over_a_radio(key: Option<Key>) {
         Some(format!("serial {}", radio.display())),
         "{AGENT} registers over the radio"
     );
-    let mine: Vec<&String> = events
+    let mine: Vec<&basestation::ids::TaskId> = events
         .iter()
         .filter_map(|e| match &e.event {
             ExecEvent::TaskStarted { task, agents } if agents.iter().any(|a| a == AGENT) => {

@@ -54,7 +54,7 @@ fn a_tool_help_request_brings_an_agent_with_that_competence_and_the_mission_goes
         |e| matches!(e, ExecEvent::HelpArrived { target, .. } if target == "astronaut0"),
     );
     let Some((helper, arrived_at)) = arrived.first().and_then(|e| match &e.event {
-        ExecEvent::HelpArrived { agent, .. } => Some((agent.clone(), e.t_s)),
+        ExecEvent::HelpArrived { agent, .. } => Some((agent.to_string(), e.t_s)),
         _ => None,
     }) else {
         panic!("no helper reached the astronaut: {events:#?}")

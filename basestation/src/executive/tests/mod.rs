@@ -4,6 +4,7 @@ use protocol::{AstronautStatus, HelpType, Outcome, ToAgent, ToExecutive, Update}
 
 use super::state::TaskStatus;
 use super::*;
+use crate::ids::AgentId;
 use crate::mission::{MonitorConfig, PlannerConfig};
 use crate::planner::PlanOutcome;
 use crate::planner::plan::{Action, Plan};
@@ -110,7 +111,7 @@ fn work(who: &[&str], t: &str, start_s: f64, end_s: f64) -> Action {
     }
 }
 
-fn sends(effects: &[Effect]) -> Vec<(String, ToAgent)> {
+fn sends(effects: &[Effect]) -> Vec<(AgentId, ToAgent)> {
     effects
         .iter()
         .filter_map(|e| match e {
@@ -552,7 +553,10 @@ fn the_rovers_image_reaches_the_astronauts_interface_with_the_request() {
         (pending.task.as_str(), pending.astronaut.as_str()),
         ("t2", "astronaut0")
     );
-    assert_eq!(pending.image_from.as_deref(), Some("rover1"));
+    assert_eq!(
+        pending.image_from.as_ref().map(AgentId::as_str),
+        Some("rover1")
+    );
     assert_eq!(pending.image_len, image.len());
     assert_eq!(pending.image_bytes.as_deref(), Some(image.as_slice()));
     msg(
@@ -812,7 +816,10 @@ fn a_second_emergency_does_not_take_the_first_ones_rescuer() {
         "astronaut0",
         update([0.0, 0.0], help(Some(HelpType::Emergency), false)),
     );
-    assert_eq!(rescuer_of(&first).as_deref(), Some("rover1"));
+    assert_eq!(
+        rescuer_of(&first).as_ref().map(AgentId::as_str),
+        Some("rover1")
+    );
     // rover1 is also nearest to astronaut3, but it is on its way to astronaut0.
     let second = msg(
         &mut e,
@@ -820,7 +827,10 @@ fn a_second_emergency_does_not_take_the_first_ones_rescuer() {
         "astronaut3",
         update([2.0, 0.0], help(Some(HelpType::Emergency), false)),
     );
-    assert_eq!(rescuer_of(&second).as_deref(), Some("rover2"));
+    assert_eq!(
+        rescuer_of(&second).as_ref().map(AgentId::as_str),
+        Some("rover2")
+    );
     assert!(
         !sends(&second)
             .iter()
