@@ -49,9 +49,9 @@ pub struct PathQuery {
 #[non_exhaustive]
 pub enum PathCommandError {
     /// `--start` is not `x,y,heading` with finite, bounded numbers.
-    Start(String),
+    Start(NumberListError),
     /// `--goal` is not `x,y` with finite, bounded numbers.
-    Goal(String),
+    Goal(NumberListError),
     /// `--margin-cells` is out of range.
     Margin(MapError),
     /// `--time-limit-ms` is out of range.
@@ -125,20 +125,62 @@ impl std::error::Error for PathCommandError {
     }
 }
 
+/// Why a list of comma-separated numbers (a point or a pose) was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum NumberListError {
+    /// It has the wrong number of values.
+    #[error("{text:?} has {found} values, not {expected}")]
+    Count {
+        /// The list as given.
+        text: String,
+        /// Values found in it.
+        found: usize,
+        /// Values it must have.
+        expected: usize,
+    },
+    /// A value does not parse as a number.
+    #[error("{0:?} is not a number")]
+    NotANumber(String),
+    /// A value is infinite or NaN.
+    #[error("{0:?} is not a finite number")]
+    NotFinite(String),
+    /// A value is larger than any map holds.
+    #[error("{value:?} is beyond +-{bound}")]
+    Beyond {
+        /// The value as given.
+        value: String,
+        /// The largest magnitude allowed.
+        bound: f64,
+    },
+    /// A heading is more than a full turn either way, degrees.
+    #[error("heading {0} is beyond +-360 degrees")]
+    Heading(f64),
+}
+
 /// Parses `n` comma-separated numbers, each finite and within `bound`.
-fn numbers(text: &str, n: usize, bound: f64) -> Result<Vec<f64>, String> {
+fn numbers(text: &str, n: usize, bound: f64) -> Result<Vec<f64>, NumberListError> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     if parts.len() != n {
-        return Err(format!("{text:?} has {} values, not {n}", parts.len()));
+        return Err(NumberListError::Count {
+            text: text.to_string(),
+            found: parts.len(),
+            expected: n,
+        });
     }
     parts
         .iter()
         .map(|p| {
-            let v: f64 = p.parse().map_err(|_| format!("{p:?} is not a number"))?;
+            let v: f64 = p
+                .parse()
+                .map_err(|_| NumberListError::NotANumber(p.to_string()))?;
             if !v.is_finite() {
-                Err(format!("{p:?} is not a finite number"))
+                Err(NumberListError::NotFinite(p.to_string()))
             } else if v.abs() > bound {
-                Err(format!("{p:?} is beyond +-{bound}"))
+                Err(NumberListError::Beyond {
+                    value: p.to_string(),
+                    bound,
+                })
             } else {
                 Ok(v)
             }
@@ -150,10 +192,7 @@ fn numbers(text: &str, n: usize, bound: f64) -> Result<Vec<f64>, String> {
 pub fn parse_start(text: &str) -> Result<Pose, PathCommandError> {
     let v = numbers(text, 3, MAX_COORD_M).map_err(PathCommandError::Start)?;
     if v[2].abs() > 360.0 {
-        return Err(PathCommandError::Start(format!(
-            "heading {} is beyond +-360 degrees",
-            v[2]
-        )));
+        return Err(PathCommandError::Start(NumberListError::Heading(v[2])));
     }
     Ok(Pose {
         x: v[0],
