@@ -55,7 +55,7 @@ pub enum Input {
     Message {
         /// The registered agent the link delivered it for.
         agent: AgentId,
-        /// The message, decoded and verified by the link.
+        /// The message as the link decoded it.
         message: ToExecutive,
         /// When it was decoded, wall s since the executive started.
         at_s: f64,

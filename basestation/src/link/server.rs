@@ -45,7 +45,7 @@ pub const EXECUTIVE_ID: &str = "basestation";
 pub enum LinkEvent {
     /// An agent said Hello and was registered.
     Connected {
-        /// Agent id.
+        /// The agent its Hello named, as the mission lists it.
         agent: String,
         /// Connection number, unique for the server's life.
         conn: u64,
@@ -56,22 +56,22 @@ pub enum LinkEvent {
     },
     /// A message from a registered agent.
     Message {
-        /// Agent id.
+        /// The registered agent it came from.
         agent: String,
-        /// Connection number.
+        /// The connection it came over (see `Connected`).
         conn: u64,
-        /// The message.
+        /// The message as decoded from the frame.
         message: ToExecutive,
         /// When it was decoded.
         at: Instant,
     },
     /// A registered agent's connection ended.
     Disconnected {
-        /// Agent id.
+        /// The agent whose connection ended.
         agent: String,
-        /// Connection number.
+        /// The connection that ended (see `Connected`).
         conn: u64,
-        /// Why.
+        /// Why it ended, as the log and the terminal show it.
         reason: String,
     },
     /// A connection was refused at registration.
@@ -104,7 +104,7 @@ pub enum Refused {
     /// The agent is a rover in the mission and says astronaut, or the other way round.
     #[error("agent \"{agent}\" announced the wrong kind ({kind:?})")]
     WrongKind {
-        /// Agent id.
+        /// The agent the Hello named.
         agent: String,
         /// The kind its Hello says.
         kind: protocol::AgentKind,
@@ -114,7 +114,7 @@ pub enum Refused {
         "agent \"{agent}\" speaks protocol version {theirs}, this base station {PROTOCOL_VERSION}"
     )]
     WrongVersion {
-        /// Agent id.
+        /// The agent the Hello named.
         agent: String,
         /// The version its Hello says.
         theirs: u8,
@@ -122,7 +122,7 @@ pub enum Refused {
     /// The agent uses the other framing than the mission gives it.
     #[error("agent \"{agent}\" uses {theirs:?} framing, the mission says {mission:?}")]
     WrongFraming {
-        /// Agent id.
+        /// The agent the Hello named.
         agent: String,
         /// The framing it speaks.
         theirs: Framing,
@@ -132,7 +132,7 @@ pub enum Refused {
     /// The Hello did not pass the link's checks (signature, signing required).
     #[error("agent \"{agent}\": Hello refused ({drops})")]
     HelloRefused {
-        /// Agent id.
+        /// The agent the Hello named.
         agent: String,
         /// What was dropped.
         drops: DropStats,
@@ -144,7 +144,7 @@ pub enum Refused {
         .waited.as_secs_f64()
     )]
     NoSessionFrame {
-        /// Agent id.
+        /// The agent the Hello named.
         agent: String,
         /// How long the server waited.
         waited: Duration,
@@ -154,7 +154,7 @@ pub enum Refused {
     /// The link failed or closed before the agent's first frame in its session.
     #[error("agent \"{agent}\": link ended before its first frame in the session: {reason}")]
     EndedEarly {
-        /// Agent id.
+        /// The agent the Hello named.
         agent: String,
         /// What ended it.
         reason: String,

@@ -62,7 +62,7 @@ impl Default for SimConfig {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SimEvent {
-    /// Agent id.
+    /// The simulated agent the event happens to.
     pub agent: String,
     /// Mission time of the event, s.
     pub at_s: f64,

@@ -43,7 +43,7 @@ pub struct SimAgent {
     next_perturbation_s: f64,
     /// Mission time of the next unexpected event, s.
     next_event_s: f64,
-    /// Mission time, s.
+    /// The agent's own clock: mission time it has simulated up to, s.
     t_s: f64,
     pos: [f64; 2],
     heading: f64,
@@ -101,7 +101,7 @@ impl SimAgent {
         }
     }
 
-    /// Agent id.
+    /// The agent's name, as its Hello says it.
     pub fn id(&self) -> &str {
         &self.spec.id
     }
@@ -111,7 +111,7 @@ impl SimAgent {
         self.dead
     }
 
-    /// Mission time, s.
+    /// Mission time the agent has simulated up to, s.
     pub fn time_s(&self) -> f64 {
         self.t_s
     }

@@ -153,7 +153,7 @@ impl StepRecord {
 /// One agent's past.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AgentHistory {
-    /// Agent id.
+    /// The agent whose past it is.
     pub id: String,
     /// The path driven.
     pub trail: Trail,

@@ -43,12 +43,12 @@ pub enum PanelCommand {
     Rejoin,
     /// The astronaut's task under way is done.
     Done {
-        /// Task id.
+        /// The task the astronaut has finished, by its scenario name.
         task: String,
     },
     /// The answer to an approval request.
     Answer {
-        /// Task id.
+        /// The task whose result is answered, by its scenario name.
         task: String,
         /// Accepted or not.
         yes: bool,

@@ -18,7 +18,7 @@ use crate::planner::scenario::{AgentKind, AgentSpec, Scenario, TaskSpec};
 pub struct MissionView {
     /// Scenario name.
     pub scenario: String,
-    /// Mission time, s.
+    /// The mission time the view shows, s.
     pub mission_s: f64,
     /// Mission clock rate against the wall clock.
     pub speedup: f64,
@@ -47,7 +47,7 @@ pub struct MissionView {
 /// One agent.
 #[derive(Debug, Clone, Serialize)]
 pub struct AgentOut {
-    /// Agent id.
+    /// The agent's name in the scenario and on the link.
     pub id: String,
     /// `rover` or `astronaut`.
     pub kind: AgentKind,
@@ -88,7 +88,7 @@ pub struct AgentOut {
 /// One task.
 #[derive(Debug, Clone, Serialize)]
 pub struct TaskOut {
-    /// Task id.
+    /// The task's name in the scenario.
     pub id: String,
     /// Task type, e.g. `ROCK_SAMPLING`.
     #[serde(rename = "type")]
@@ -128,7 +128,7 @@ pub struct ScheduleStep {
 /// to come.
 #[derive(Debug, Clone, Serialize)]
 pub struct ScheduleRow {
-    /// Agent id.
+    /// The agent whose row it is.
     pub agent: String,
     /// Steps in time order.
     pub steps: Vec<ScheduleStep>,
@@ -137,7 +137,7 @@ pub struct ScheduleRow {
 /// One agent's energy curves (thesis Figure 4.6).
 #[derive(Debug, Clone, Serialize)]
 pub struct EnergyRow {
-    /// Agent id.
+    /// The agent whose curves they are.
     pub agent: String,
     /// Expected energy over mission time, from the agent's and tasks' definitions
     /// (`[s, energy]` points).
@@ -149,7 +149,7 @@ pub struct EnergyRow {
 /// A result waiting for an answer.
 #[derive(Debug, Clone, Serialize)]
 pub struct ApprovalOut {
-    /// Task id.
+    /// The task whose result waits for approval.
     pub task: String,
     /// Task type.
     #[serde(rename = "type")]
