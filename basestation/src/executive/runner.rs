@@ -14,6 +14,7 @@ use super::core::{Effect, ExecConfig, Executive, Input, PlanRequest};
 use super::event::{ExecEvent, MissionSummary, TimedEvent};
 use super::interface::{InterfaceMerge, Interfaces};
 use super::snapshot::Snapshot;
+use crate::ids::AgentId;
 use crate::link::{LinkEvent, LinkServer};
 use crate::mission::Mission;
 use crate::mission_log::MissionLog;
@@ -102,7 +103,7 @@ struct Shell<'a> {
     started: Instant,
     /// Mission clock rate, for the shell's own events.
     speedup: f64,
-    outboxes: HashMap<String, (u64, mpsc::Sender<ToAgent>)>,
+    outboxes: HashMap<AgentId, (u64, mpsc::Sender<ToAgent>)>,
     cancel: Option<CancelToken>,
     plan_tx: mpsc::Sender<Input>,
     log: &'a MissionLog,
@@ -176,11 +177,7 @@ impl Shell<'_> {
                 outbox,
             } => {
                 self.outboxes.insert(agent.clone(), (conn, outbox));
-                Input::Connected {
-                    agent: agent.into(),
-                    conn,
-                    peer,
-                }
+                Input::Connected { agent, conn, peer }
             }
             LinkEvent::Disconnected {
                 agent,
@@ -191,7 +188,7 @@ impl Shell<'_> {
                     self.outboxes.remove(&agent);
                 }
                 Input::Disconnected {
-                    agent: agent.into(),
+                    agent,
                     conn,
                     reason,
                 }
@@ -200,7 +197,7 @@ impl Shell<'_> {
             LinkEvent::Message {
                 agent, message, at, ..
             } => Input::Message {
-                agent: agent.into(),
+                agent,
                 message,
                 at_s: at.saturating_duration_since(self.started).as_secs_f64(),
             },
@@ -279,7 +276,7 @@ mod tests {
         let mut shell = Shell {
             started: Instant::now(),
             speedup: 1.0,
-            outboxes: HashMap::from([("rover1".to_string(), (7, outbox))]),
+            outboxes: HashMap::from([(AgentId::from("rover1"), (7, outbox))]),
             cancel: None,
             plan_tx,
             log: &log,

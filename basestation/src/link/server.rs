@@ -28,6 +28,7 @@ use tokio::sync::{mpsc, watch};
 
 use super::connection::{Connection, LinkError};
 use super::handshake::{Greeting, HandshakeError, Resume, read_greeting_or_resume};
+use crate::ids::AgentId;
 use crate::mission::{Mission, TransportKind};
 use crate::mission_log::MissionLog;
 use crate::planner::scenario;
@@ -46,7 +47,7 @@ pub enum LinkEvent {
     /// An agent said Hello and was registered.
     Connected {
         /// The agent its Hello named, as the mission lists it.
-        agent: String,
+        agent: AgentId,
         /// Connection number, unique for the server's life.
         conn: u64,
         /// Where it connected from.
@@ -57,7 +58,7 @@ pub enum LinkEvent {
     /// A message from a registered agent.
     Message {
         /// The registered agent it came from.
-        agent: String,
+        agent: AgentId,
         /// The connection it came over (see `Connected`).
         conn: u64,
         /// The message as decoded from the frame.
@@ -68,7 +69,7 @@ pub enum LinkEvent {
     /// A registered agent's connection ended.
     Disconnected {
         /// The agent whose connection ended.
-        agent: String,
+        agent: AgentId,
         /// The connection that ended (see `Connected`).
         conn: u64,
         /// Why it ended, as the log and the terminal show it.
@@ -369,7 +370,7 @@ impl LinkServer {
         let _ = self
             .events
             .send(LinkEvent::Connected {
-                agent: agent.clone(),
+                agent: AgentId::from(&agent),
                 conn,
                 peer: peer.clone(),
                 outbox,
@@ -412,7 +413,7 @@ impl LinkServer {
         let _ = self
             .events
             .send(LinkEvent::Disconnected {
-                agent,
+                agent: agent.into(),
                 conn,
                 reason,
             })
