@@ -10,6 +10,13 @@
 //! - [`outgoing`]: every message to an agent, finite by construction.
 //! - [`event`] and [`snapshot`]: what the log, the terminal and the UI see.
 //! - [`interface`]: astronaut interfaces beside the links (the web panel).
+//!
+//! [`Executive`] holds the team (agents and tasks, keyed by their ids) and three parts
+//! that own their state behind private fields: `Dispatch` (the plan carried out and the
+//! planning cycle), `Contingencies` (help asked and refused, the last lateness
+//! re-plan) and `Approvals` (requests awaiting an answer and their images). Each
+//! sibling file adds the rules of its part to `Executive`; the part's fields are
+//! private to that file, so the other files go through its methods.
 
 pub mod approval;
 pub mod contingency;
