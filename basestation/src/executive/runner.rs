@@ -14,6 +14,7 @@ use super::core::{Effect, ExecConfig, Executive, Input, PlanRequest};
 use super::event::{ExecEvent, MissionSummary, TimedEvent};
 use super::interface::{InterfaceMerge, Interfaces};
 use super::snapshot::Snapshot;
+use crate::ids::AgentId;
 use crate::link::{LinkEvent, LinkServer};
 use crate::mission::Mission;
 use crate::mission_log::MissionLog;
@@ -102,7 +103,7 @@ struct Shell<'a> {
     started: Instant,
     /// Mission clock rate, for the shell's own events.
     speedup: f64,
-    outboxes: HashMap<String, (u64, mpsc::Sender<ToAgent>)>,
+    outboxes: HashMap<AgentId, (u64, mpsc::Sender<ToAgent>)>,
     cancel: Option<CancelToken>,
     plan_tx: mpsc::Sender<Input>,
     log: &'a MissionLog,
@@ -206,7 +207,7 @@ impl Shell<'_> {
     fn apply(&mut self, effects: Vec<Effect>) {
         for effect in effects {
             match effect {
-                Effect::Send { agent, message } => self.send(&agent, message),
+                Effect::Send { agent, message } => self.send(agent.as_str(), message),
                 Effect::Plan(request) => self.plan(request),
                 Effect::Event(e) => {
                     self.log.record("/executive/event", &e);
@@ -253,8 +254,7 @@ impl Shell<'_> {
         self.cancel = Some(cancel.clone());
         let tx = self.plan_tx.clone();
         tokio::task::spawn_blocking(move || {
-            let result = Planner::plan(&request.scenario, &request.budget, &cancel, |_| {})
-                .map_err(|e| e.to_string());
+            let result = Planner::plan(&request.scenario, &request.budget, &cancel, |_| {});
             let _ = tx.blocking_send(Input::Planned {
                 generation: request.generation,
                 result,
@@ -276,7 +276,7 @@ mod tests {
         let mut shell = Shell {
             started: Instant::now(),
             speedup: 1.0,
-            outboxes: HashMap::from([("rover1".to_string(), (7, outbox))]),
+            outboxes: HashMap::from([(AgentId::from("rover1"), (7, outbox))]),
             cancel: None,
             plan_tx,
             log: &log,

@@ -153,7 +153,7 @@ impl StepRecord {
 /// One agent's past.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AgentHistory {
-    /// Agent id.
+    /// The agent whose past it is.
     pub id: String,
     /// The path driven.
     pub trail: Trail,
@@ -184,7 +184,7 @@ impl History {
                 Some(k) => k,
                 None => {
                     self.agents.push(AgentHistory {
-                        id: view.id.clone(),
+                        id: view.id.to_string(),
                         trail: Trail::new(TRAIL_POINTS, TRAIL_STEP_M),
                         energy: Series::new(ENERGY_SAMPLES, 0.25),
                         done: VecDeque::new(),
