@@ -3,7 +3,7 @@
 
 use std::collections::HashSet;
 
-use protocol::HelpType;
+use protocol::{HelpType, ToAgent};
 
 use super::core::Executive;
 use super::event::{ExecEvent, ReplanReason};
@@ -252,7 +252,12 @@ impl Executive {
             let Some(active) = &self.agents[i].current else {
                 continue;
             };
-            if matches!(active.step.kind, StepKind::Task { .. }) {
+            if let StepKind::Task { task, .. } = active.step.kind {
+                let planned_s = active.step.planned_end_s - active.step.planned_start_s;
+                let overdue_at = active.started_s + 2.0 * planned_s + threshold;
+                if now > overdue_at {
+                    self.task_overdue(i, task, now - active.started_s);
+                }
                 continue;
             }
             // Judged on the step's own duration from when it actually started, so a
@@ -298,6 +303,24 @@ impl Executive {
                 Lateness::Stalled(d) => self.plan_around_stalled(i, d),
             }
         }
+    }
+
+    /// Agent `i` has not reported `task` done `running_s` after it started, twice its
+    /// planned duration and the re-plan threshold later: the agent has lost it (a
+    /// restart that forgot the step, a report lost with a link). Waiting on would hold
+    /// the mission open for ever, so the task fails, with that reason, and is planned
+    /// again; the agent is told to stop what it may still be doing.
+    fn task_overdue(&mut self, i: usize, task: usize, running_s: f64) {
+        let id = self.agents[i].id.clone();
+        let members = match &self.tasks[task].status {
+            TaskStatus::Running { members, .. } => members.clone(),
+            _ => vec![id.clone()],
+        };
+        if self.agents[i].link == LinkState::Connected {
+            self.send(&id, ToAgent::Stop);
+        }
+        let reason = format!("no report of the task {running_s:.0} s after it started");
+        self.task_failed(task, &members, &id, &reason);
     }
 
     /// Agent `i` stands still on its traverse, `delay_s` late: its traverse ends, and

@@ -958,3 +958,52 @@ fn replan_after_tool_request(e: &mut Executive, t: f64, actions: Vec<Action>) ->
 mod panel_inputs;
 mod stalled;
 mod tool_requests;
+
+#[test]
+fn a_task_never_reported_done_fails_once_overdue_and_is_planned_again() {
+    // rover1 starts t0 (2 s planned) and then says nothing of it, as an agent that
+    // restarted and forgot its step would: the mission must not wait on it for ever.
+    let (mut e, started) = running(vec![work(&["rover1"], "t0", 0.0, 2.0)]);
+    assert!(
+        sends(&started)
+            .iter()
+            .any(|(a, m)| a == "rover1" && matches!(m, ToAgent::Execute { task: 0, .. })),
+        "t0 is under way: {started:?}"
+    );
+    let threshold = config().monitor.late_replan_s;
+    let mut failed_at = None;
+    let mut t = 0.1;
+    while t < 2.0 * 2.0 + threshold + 10.0 && failed_at.is_none() {
+        t += 0.5;
+        // The others keep reporting, so none is lost and planned without.
+        let mut effects = msg(&mut e, t, "rover1", update([10.0, 5.0], None));
+        effects.extend(msg(&mut e, t, "astronaut0", update([0.0, 0.0], None)));
+        effects.extend(msg(&mut e, t, "rover2", update([30.0, 0.0], None)));
+        effects.extend(e.handle(t, Input::Tick));
+        for ev in events(&effects) {
+            if let ExecEvent::TaskFailed { task, reason, .. } = ev {
+                assert_eq!(task, "t0");
+                assert!(reason.contains("no report"), "{reason}");
+                failed_at = Some(t);
+            }
+        }
+        if failed_at.is_some() {
+            assert!(
+                sends(&effects)
+                    .iter()
+                    .any(|(a, m)| a == "rover1" && *m == ToAgent::Stop),
+                "rover1 is told to stop"
+            );
+            let request = plan_request(&effects)
+                .unwrap_or_else(|| panic!("a re-plan: {:?}", events(&effects)));
+            assert_eq!(request.reason, ReplanReason::TaskFailed);
+            assert!(request.scenario.tasks.iter().any(|t| t.id == "t0"));
+        }
+    }
+    let at = failed_at.expect("the task never reported is failed");
+    // Started at 0.1 s: overdue after twice its 2 s and the re-plan threshold.
+    assert!(
+        at > 0.1 + 4.0 + threshold && at <= 0.1 + 4.0 + threshold + 1.0,
+        "failed at {at} s"
+    );
+}
