@@ -17,7 +17,8 @@
 //! Beside them, [`write_dataset`] (`dataset/`) renders labelled camera frames of
 //! random scenes for an obstacle detector with the world's camera model.
 //!
-//! Every public type is re-exported here at the crate root.
+//! Every public type is re-exported here at the crate root; [`cli`] is the `hal-sim`
+//! command line itself.
 //!
 //! Conventions: world frame x magnetic north / y west / z up (the earth field points
 //! along +x, so IMU yaw 0 faces +x), heading counter-clockwise positive in radians,
@@ -25,6 +26,7 @@
 //! yaw axis reversed (`yaw_sign = -1`): the gyro z rate it reports is minus the
 //! rover's yaw rate and its yaw angle is minus the rover's heading.
 
+pub mod cli;
 mod dataset;
 mod devices;
 mod error;

@@ -14,7 +14,7 @@ use crate::config::Config;
 
 /// Onboard firmware for the rover's PC/104 computer.
 #[derive(Parser)]
-#[command(version, about)]
+#[command(name = "rover-fw", version, about)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -50,7 +50,8 @@ enum Command {
     },
     /// Run as a mission agent: start the navigation stack, connect to the base
     /// station the config names and carry out its commands until SIGTERM or
-    /// SIGINT (exit status 0 after stopping the wheels).
+    /// SIGINT (exit status 0 after stopping the wheels). Prints one JSON line on
+    /// stdout once the devices are open and the stack is up.
     Run {
         /// The rover's config file (see rover-fw/deploy/rover.toml).
         #[arg(long)]
@@ -68,7 +69,19 @@ enum Command {
 /// Parses the command line and runs the command; the exit status says whether it
 /// succeeded.
 pub fn main() -> anyhow::Result<ExitCode> {
-    match Cli::parse().command {
+    run_from(std::env::args_os())
+}
+
+/// Parses `args` (the first is the program name) as the `rover-fw` command line and
+/// runs the command, so that another binary (the base station's demo) can run the
+/// rover as a child process of its own. Help and usage errors print and exit, as
+/// clap's do.
+pub fn run_from<I, T>(args: I) -> anyhow::Result<ExitCode>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    match Cli::parse_from(args).command {
         Command::Check { config, device_dir } => run_check(&config, device_dir.as_deref()),
         Command::Drive {
             config,

@@ -2,6 +2,8 @@
 //! starts every loop of the stack (localisation, goal management, control, the
 //! servo line's writer), connects to the base station and runs the agent until
 //! SIGTERM or SIGINT, when it stops the wheels, says goodbye if it can and exits 0.
+//! Once the stack is up it prints one JSON line on stdout, `{"agent", "base_station"}`,
+//! its ready line.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -155,7 +157,18 @@ fn run_with<C: Connector>(
         picture,
         clock.now(),
     )?;
-    tracing::info!(to = %config.link.endpoint().map(|e| e.to_string()).unwrap_or_default(), "agent running");
+    let to = config
+        .link
+        .endpoint()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    tracing::info!(%to, "agent running");
+    // The one stdout line: a supervisor (the base station's demo) waits for it to
+    // know the devices are open and the stack is up.
+    println!(
+        "{}",
+        serde_json::json!({ "agent": config.agent.name, "base_station": to })
+    );
     let mut next_status = clock.now() + STATUS_PERIOD;
     while !shutdown.requested() && shared.running() {
         let now = clock.now();
