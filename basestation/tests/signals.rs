@@ -122,26 +122,49 @@ fn run_ends_on_sigterm_with_the_log_footer_written() {
     assert_log_ends_cleanly(&dir.join("mission.mcap"));
 }
 
+/// The processes whose parent is `pid` (from /proc).
+fn children_of(pid: u32) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|p| {
+            // `pid (comm) state ppid ...`: the command may hold spaces, so after ')'.
+            std::fs::read_to_string(format!("/proc/{p}/stat"))
+                .ok()
+                .and_then(|stat| {
+                    let rest = stat.rsplit_once(')')?.1.to_owned();
+                    rest.split_whitespace().nth(1)?.parse::<u32>().ok()
+                })
+                == Some(pid)
+        })
+        .collect()
+}
+
 #[test]
-fn demo_ends_on_sigterm_with_the_log_footer_written() {
+fn demo_ends_on_sigterm_with_the_log_footer_written_and_no_child_left() {
     let dir = scratch("sigterm-demo");
     let log = dir.join("demo.mcap");
-    // At real-time speed the mission lasts minutes: the signal comes first.
-    let mut child = start(&[
-        "demo",
-        "--speedup",
-        "1",
-        "--ui",
-        "off",
-        "--log",
-        log.to_str().unwrap(),
-    ]);
+    // The real rover's mission runs at 1x and lasts about half a minute: the
+    // signal comes first.
+    let mut child = start(&["demo", "--ui", "off", "--log", log.to_str().unwrap()]);
     let (out, _err) = pipes(&mut child);
     let out = lines(out);
+    let devices = match wait_for(&out, "starting hal-sim's devices in ") {
+        Ok(line) => PathBuf::from(line.rsplit_once(" in ").expect("a directory").1),
+        Err(seen) => {
+            let _ = child.kill();
+            panic!("the demo never started hal-sim: {seen:#?}");
+        }
+    };
     if let Err(seen) = wait_for(&out, "plan (Initial)") {
         let _ = child.kill();
         panic!("the demo never planned: {seen:#?}");
     }
+    let children = children_of(child.id());
+    assert_eq!(children.len(), 2, "hal-sim and rover-fw run: {children:?}");
+    assert!(devices.join("sv203").exists(), "hal-sim's ports are up");
     terminate(&child);
     let status = exit_within(&mut child).expect("demo ends after SIGTERM");
     assert!(status.success(), "{status:?}");
@@ -150,6 +173,16 @@ fn demo_ends_on_sigterm_with_the_log_footer_written() {
         "the demo prints its summary"
     );
     assert_log_ends_cleanly(&log);
+    let alive: Vec<u32> = children
+        .into_iter()
+        .filter(|p| Path::new(&format!("/proc/{p}")).exists())
+        .collect();
+    assert!(alive.is_empty(), "children left running: {alive:?}");
+    assert!(
+        !devices.exists(),
+        "the device directory {} is removed",
+        devices.display()
+    );
 }
 
 #[test]

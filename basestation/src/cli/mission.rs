@@ -13,14 +13,18 @@ use tokio::sync::broadcast::error::RecvError;
 /// The arguments of `demo`.
 #[derive(clap::Args)]
 pub(super) struct DemoArgs {
-    /// Built-in scenario name or scenario file.
-    #[arg(long, default_value = "thesis-base")]
-    scenario: String,
+    /// Built-in scenario name or scenario file; its first rover runs on the real
+    /// stack unless --sim-only [default: lab-demo, with --sim-only thesis-base].
+    #[arg(long)]
+    scenario: Option<String>,
+    /// Simulate every agent, with a sped-up mission clock (no hal-sim, no rover-fw).
+    #[arg(long)]
+    sim_only: bool,
     /// Seed of the simulated agents and the planner.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Mission clock speed-up of every simulated agent [default: 1 with the web UI,
-    /// else 10].
+    /// Mission clock speed-up of every simulated agent, with --sim-only [default: 1
+    /// with the web UI, else 10]; a real rover runs at 1.
     #[arg(long)]
     speedup: Option<f64>,
     /// Mission time of the astronaut's emergency, s (negative: none).
@@ -166,16 +170,33 @@ pub(super) fn sim_agent(
     })
 }
 
-/// `demo`: a whole mission with simulated agents, then its summary.
+/// `demo`: a whole mission, one rover on the real stack beside simulated agents (or
+/// all simulated with --sim-only), then its summary.
 pub(super) fn demo(args: &DemoArgs) -> anyhow::Result<()> {
     // The web UI is on unless --json or --ui off; --json keeps it only when asked for.
     let ui = args.ui.resolve(None, !args.json);
     let watched = ui.is_some() && !args.json;
+    let real_rover = !args.sim_only;
+    if real_rover && args.speedup.is_some_and(|s| s != 1.0) {
+        bail!("--speedup needs --sim-only: a rover on the real stack runs at 1x");
+    }
+    let default_scenario = if real_rover {
+        "lab-demo"
+    } else {
+        "thesis-base"
+    };
     let opts = demo::DemoOptions {
-        scenario: args.scenario.clone(),
+        scenario: args
+            .scenario
+            .clone()
+            .unwrap_or_else(|| default_scenario.to_owned()),
         seed: args.seed,
-        // A person watching sees the mission at its own pace.
-        speedup: args.speedup.unwrap_or(if watched { 1.0 } else { 10.0 }),
+        real_rover,
+        // A person watching sees the mission at its own pace; hal-sim runs in real
+        // time, so a real rover's mission does too.
+        speedup: args
+            .speedup
+            .unwrap_or(if watched || real_rover { 1.0 } else { 10.0 }),
         emergency_at_s: (args.emergency_at >= 0.0).then_some(args.emergency_at),
         log: args.log.clone(),
         verbose: !args.json,
@@ -215,7 +236,10 @@ pub(super) fn demo(args: &DemoArgs) -> anyhow::Result<()> {
             (summary, Some(bound))
         }
     };
-    for line in demo::summary_lines(&summary) {
+    for line in demo::summary_lines(&summary.mission) {
+        println!("{line}");
+    }
+    for line in demo::real_rover_lines(&summary.real_rovers) {
         println!("{line}");
     }
     if json {

@@ -15,6 +15,7 @@ mod scenario;
 mod web_ui;
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
@@ -65,23 +66,46 @@ enum Command {
     /// Mission logs.
     #[command(subcommand)]
     Log(log::LogCommand),
-    /// Run a whole mission with simulated agents on this machine.
+    /// Run a whole mission on this machine: simulated agents beside one rover on
+    /// the real stack (hal-sim's devices and `rover-fw run`), or all simulated.
     Demo(mission::DemoArgs),
+    /// `hal-sim` itself, for the demo's child process (takes hal-sim's arguments).
+    #[command(hide = true)]
+    DeviceSim {
+        /// hal-sim's arguments.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<std::ffi::OsString>,
+    },
+    /// `rover-fw` itself, for the demo's child process (takes rover-fw's arguments).
+    #[command(hide = true)]
+    Rover {
+        /// rover-fw's arguments.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<std::ffi::OsString>,
+    },
 }
 
-/// Parses the command line and runs the command it names.
-pub fn run() -> anyhow::Result<()> {
+/// Parses the command line and runs the command it names; the exit status says
+/// whether it succeeded.
+pub fn run() -> anyhow::Result<ExitCode> {
+    let done = |outcome: anyhow::Result<()>| outcome.map(|()| ExitCode::SUCCESS);
     match Cli::parse().command {
-        Command::Plan(args) => plan::plan(&args),
-        Command::CheckPlan { scenario, plan } => plan::check_plan(&scenario, &plan),
-        Command::Scenario(cmd) => scenario::scenario_command(cmd),
-        Command::Run { mission, ui } => mission::run_mission(&mission, &ui),
+        Command::Plan(args) => done(plan::plan(&args)),
+        Command::CheckPlan { scenario, plan } => done(plan::check_plan(&scenario, &plan)),
+        Command::Scenario(cmd) => done(scenario::scenario_command(cmd)),
+        Command::Run { mission, ui } => done(mission::run_mission(&mission, &ui)),
         Command::SimAgent {
             mission,
             agent,
             connect,
-        } => mission::sim_agent(&mission, &agent, connect),
-        Command::Log(cmd) => log::log_command(cmd),
-        Command::Demo(args) => mission::demo(&args),
+        } => done(mission::sim_agent(&mission, &agent, connect)),
+        Command::Log(cmd) => done(log::log_command(cmd)),
+        Command::Demo(args) => done(mission::demo(&args)),
+        Command::DeviceSim { args } => done(hal_sim::cli::run_from(
+            std::iter::once("hal-sim".into()).chain(args),
+        )),
+        Command::Rover { args } => {
+            rover_fw::app::cli::run_from(std::iter::once("rover-fw".into()).chain(args))
+        }
     }
 }

@@ -5,7 +5,8 @@
 use std::net::SocketAddr;
 
 use basestation::demo::DemoOptions;
-use basestation::executive::{MissionSummary, Observers};
+use basestation::demo::DemoSummary;
+use basestation::executive::Observers;
 use basestation::mission::Mission;
 use basestation::ui::{self, PanelAuth, UiArgs, UiContext, UiListener};
 
@@ -60,7 +61,7 @@ pub(super) async fn demo(
     addr: SocketAddr,
     json: bool,
     out: impl FnMut(&str),
-) -> anyhow::Result<(MissionSummary, SocketAddr)> {
+) -> anyhow::Result<(DemoSummary, SocketAddr)> {
     let listener = UiListener::bind(addr).await?;
     let bound = listener.local_addr();
     let announce = |lines: &[String]| {

@@ -10,12 +10,13 @@ use super::rng::SplitMix64;
 use super::scenario::{AgentKind, AgentSpec, MissionState, Scenario, TaskSpec};
 
 /// Names of the built-in scenarios, as `basestation scenario list` prints them.
-pub const NAMES: [&str; 5] = [
+pub const NAMES: [&str; 6] = [
     "thesis-base",
     "thesis-two-rovers",
     "thesis-24",
     "thesis-100",
     "field-7",
+    "lab-demo",
 ];
 
 /// One line per built-in scenario, for `scenario list`.
@@ -31,6 +32,9 @@ pub fn describe(name: &str) -> Option<&'static str> {
         "thesis-100" => "thesis 4.2.2: 100 tasks, energy-limited",
         "field-7" => {
             "thesis 7.3: lab rover, astronaut and 2 simulated rovers, 7 tasks, one collaborative rock sample"
+        }
+        "lab-demo" => {
+            "the demo with a real rover: astronaut, lab rover (real stack), simulated rover, 4 tasks a few metres apart"
         }
         _ => return None,
     })
@@ -59,6 +63,7 @@ pub fn scenario(name: &str) -> Option<Scenario> {
         "thesis-24" => generate(&GeneratorConfig::thesis_kind("thesis-24", 24, 4_2_3)),
         "thesis-100" => generate(&GeneratorConfig::thesis_kind("thesis-100", 100, 4_2_2)),
         "field-7" => field_7(),
+        "lab-demo" => lab_demo(),
         _ => return None,
     })
 }
@@ -350,6 +355,60 @@ fn field_7() -> Scenario {
             t("drill2", TaskType::DrillRock, [5.0, 5.5], 60.0),
             t("water_test", TaskType::WaterTest, [3.0, 6.0], 45.0),
             sample,
+        ],
+        state: MissionState::default(),
+    }
+}
+
+/// The demo with a real rover (`basestation demo`): thesis 7.3's kind of team on a
+/// lab floor. The lab rover, which runs on the real stack against hal-sim at 1x,
+/// takes two pictures about 1.5 m apart (one needs the astronaut's approval); the
+/// simulated rover drills and tests water. The lab rover has no life support, so an
+/// emergency sends the simulated rover. hal-sim's built-in world has objects at
+/// (1.5, 0.3), (2.2, -0.4) and (3, 0) of its own frame, which starts at the lab
+/// rover's position: the picture spots keep clear of them.
+fn lab_demo() -> Scenario {
+    let mut agents = vec![
+        agent(
+            "astronaut0",
+            AgentKind::Astronaut,
+            [0.0, 0.0],
+            1.0,
+            300.0,
+            &["ROCK_RECOGNITION", "GRABBING"],
+        ),
+        agent(
+            "lab_rover",
+            AgentKind::Rover,
+            [1.0, 0.0],
+            0.12,
+            120.0,
+            &["TAKING_PICTURE"],
+        ),
+        agent(
+            "sim_rover1",
+            AgentKind::Rover,
+            [0.0, 2.0],
+            0.3,
+            150.0,
+            &["DRILLING", "WATER_ANALYSIS", "ROCK_RECOGNITION"],
+        ),
+    ];
+    agents[1].life_support = false;
+    let t = |id: &str, ty: TaskType, pos: [f64; 2], duration: f64| {
+        let mut t = task(id.into(), ty, pos);
+        t.duration = duration;
+        t
+    };
+    Scenario {
+        name: "lab-demo".into(),
+        seed: None,
+        agents,
+        tasks: vec![
+            t("picture1", TaskType::TakePicture, [2.2, -1.0], 5.0),
+            t("picture2", TaskType::TakePictureApproval, [1.2, -2.0], 5.0),
+            t("drill1", TaskType::DrillRock, [-1.0, 3.0], 15.0),
+            t("water_test", TaskType::WaterTest, [1.0, 3.5], 10.0),
         ],
         state: MissionState::default(),
     }

@@ -29,7 +29,6 @@ pub use panel::{PanelAuth, panel_token};
 pub use server::{UiContext, UiListener};
 
 use crate::demo::{self, DemoError, DemoOptions};
-use crate::executive::MissionSummary;
 use crate::mission::Mission;
 use crate::planner::scenario::{AgentKind, Scenario};
 
@@ -183,7 +182,7 @@ pub async fn demo_with_ui(
     stop_ui: impl std::future::Future<Output = ()> + Send + 'static,
     announce: impl FnOnce(&[String]),
     out: impl FnMut(&str),
-) -> Result<MissionSummary, DemoError> {
+) -> Result<demo::DemoSummary, DemoError> {
     let mut mission = demo::demo_mission(opts, demo::load_scenario(&opts.scenario)?);
     let keys = key_astronauts(&mut mission);
     mission.sim.answer_delay_s = PANEL_ANSWER_DELAY_S;

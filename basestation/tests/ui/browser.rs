@@ -62,6 +62,7 @@ fn start_demo() -> (Reaped, mpsc::Receiver<String>) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_basestation"))
         .args([
             "demo",
+            "--sim-only",
             "--ui",
             "127.0.0.1:0",
             "--speedup",

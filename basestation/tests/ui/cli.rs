@@ -49,7 +49,7 @@ fn a_busy_ui_port_is_an_error_that_names_the_flag() {
 
 #[test]
 fn the_demo_without_its_ui_still_ends_by_itself() {
-    let (ok, stdout, stderr) = run(&["demo", "--json", "--speedup", "40"], 60);
+    let (ok, stdout, stderr) = run(&["demo", "--sim-only", "--json", "--speedup", "40"], 60);
     assert!(ok, "{stderr}");
     let last = stdout.lines().last().unwrap_or_default();
     let v: serde_json::Value = serde_json::from_str(last).expect("a JSON last line");
@@ -58,10 +58,52 @@ fn the_demo_without_its_ui_still_ends_by_itself() {
         !stdout.contains("UI:") && !stderr.contains("UI:"),
         "--json has no UI"
     );
-    let (ok, stdout, stderr) = run(&["demo", "--ui", "off", "--speedup", "40"], 60);
+    let (ok, stdout, stderr) = run(
+        &["demo", "--sim-only", "--ui", "off", "--speedup", "40"],
+        60,
+    );
     assert!(ok, "{stderr}");
     assert!(
         stdout.contains("tasks done:") && !stdout.contains("UI:"),
         "{stdout}"
     );
+}
+
+#[test]
+fn the_demo_json_sets_the_real_rovers_belief_against_hal_sims_truth_within_half_a_metre() {
+    let started = Instant::now();
+    let (ok, stdout, stderr) = run(&["demo", "--json"], 90);
+    assert!(ok, "{stdout}{stderr}");
+    let last = stdout.lines().last().unwrap_or_default();
+    let v: serde_json::Value = serde_json::from_str(last).expect("a JSON last line");
+    // The mission's figures are still there.
+    for key in [
+        "tasks_done",
+        "tasks_total",
+        "planned_makespan_s",
+        "actual_makespan_s",
+    ] {
+        assert!(v[key].is_number(), "{key} in {v}");
+    }
+    let real = v["real_rovers"].as_array().expect("real_rovers");
+    assert_eq!(real.len(), 1, "{v}");
+    let rover = &real[0];
+    assert_eq!(rover["name"], "lab_rover", "{v}");
+    let point = |p: &serde_json::Value| {
+        let x = p["x"].as_f64().expect("x");
+        let y = p["y"].as_f64().expect("y");
+        (x, y)
+    };
+    let (bx, by) = point(&rover["believed"]);
+    let (tx, ty) = point(&rover["truth"]);
+    let error_m = (bx - tx).hypot(by - ty);
+    // lab-demo starts the lab rover at (1, 0); its pictures are 1.5 m and more away.
+    let driven_m = (tx - 1.0).hypot(ty);
+    println!(
+        "demo --json: {:.1} s wall, lab_rover believed ({bx:.2}, {by:.2}), truly ({tx:.2}, {ty:.2}), error {error_m:.3} m",
+        started.elapsed().as_secs_f64()
+    );
+    assert!(driven_m > 1.0, "the real rover drove: {v}");
+    assert!(error_m < 0.5, "believed against true: {error_m:.3} m, {v}");
+    assert!(rover["tasks_done"].as_u64().is_some_and(|n| n >= 1), "{v}");
 }

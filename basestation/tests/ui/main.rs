@@ -110,6 +110,7 @@ impl Demo {
             ui::demo_with_ui(&opts, listener, stop_ui, announce, |_| {})
                 .await
                 .expect("the demo runs")
+                .mission
         });
         let addresses = lines_rx.await.expect("the addresses are announced");
         Self {

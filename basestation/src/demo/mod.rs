@@ -1,20 +1,30 @@
 //! `basestation demo`: a whole mission on this machine with nothing to install — the
 //! executive, the planner and a simulated agent for every agent of the scenario, over
-//! real loopback sockets. By default the thesis's base case with an astronaut
-//! emergency part-way (thesis 4.2.4).
+//! real loopback sockets, with an astronaut emergency part-way (thesis 4.2.4). With
+//! [`DemoOptions::real_rover`] one rover of the scenario runs on the real stack
+//! instead: hal-sim's devices and `rover-fw run` as child processes
+//! ([`real_rover`]), so the mission clock runs at 1x.
 
+pub mod real_rover;
+
+use std::collections::HashSet;
 use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use tokio::net::TcpListener;
 use tokio::sync::{broadcast, watch};
 
-use crate::executive::{ExecEvent, MissionSummary, Observers, TimedEvent, run_mission};
+use crate::executive::{ExecEvent, MissionSummary, Observers, Snapshot, TimedEvent, run_mission};
 use crate::mission::{Mission, SimEvent, SimEventKind};
 use crate::mission_log::MissionLog;
 use crate::planner::builtin;
 use crate::planner::scenario::{AgentKind, Scenario};
 use crate::sim_agent;
+pub use real_rover::{Point, RealRover, RealRoverError, RealRoverReport};
+
+/// How often the demo prints where its real rover is, wall time.
+const PROGRESS_PERIOD: Duration = Duration::from_secs(5);
 
 /// What `demo` runs.
 #[derive(Debug, Clone)]
@@ -23,8 +33,11 @@ pub struct DemoOptions {
     pub scenario: String,
     /// Seed of the simulated agents and the planner.
     pub seed: u64,
-    /// Mission clock speed-up applied to every simulated agent.
+    /// Mission clock speed-up applied to every simulated agent; 1 with a real rover.
     pub speedup: f64,
+    /// Run the scenario's first rover on the real stack (hal-sim and `rover-fw
+    /// run` as child processes) instead of simulating it.
+    pub real_rover: bool,
     /// Mission time of the first astronaut's emergency, s; `None` for none.
     pub emergency_at_s: Option<f64>,
     /// Mission log file, if any.
@@ -44,6 +57,7 @@ impl Default for DemoOptions {
             scenario: "thesis-base".into(),
             seed: 1,
             speedup: 10.0,
+            real_rover: false,
             emergency_at_s: Some(20.0),
             log: None,
             verbose: true,
@@ -75,6 +89,24 @@ pub enum DemoError {
     /// The executive failed.
     #[error(transparent)]
     Run(#[from] crate::executive::RunError),
+    /// The real rover could not be started or read.
+    #[error(transparent)]
+    RealRover(#[from] RealRoverError),
+    /// Ctrl-C or SIGTERM came while the real rover was starting.
+    #[error("stopped before the mission started (the real rover was starting)")]
+    StoppedBeforeStart,
+    /// A real rover cannot keep up with a sped-up mission clock.
+    #[error("a real rover runs at 1x, not at speed-up {0} - drop --speedup or add --sim-only")]
+    RealRoverSpeedup(f64),
+}
+
+/// How the demo ended: the mission's summary, and the real rover's end.
+#[derive(Debug, Clone)]
+pub struct DemoSummary {
+    /// The executive's summary.
+    pub mission: MissionSummary,
+    /// The rovers on the real stack: what each believed against hal-sim's truth.
+    pub real_rovers: Vec<RealRoverReport>,
 }
 
 /// The scenario named by `arg`: a built-in, or a file.
@@ -114,22 +146,24 @@ pub fn demo_mission(opts: &DemoOptions, scenario: Scenario) -> Mission {
 }
 
 /// Runs the demo; progress goes to `out` line by line.
-pub async fn run_demo(
-    opts: &DemoOptions,
-    out: impl FnMut(&str),
-) -> Result<MissionSummary, DemoError> {
+pub async fn run_demo(opts: &DemoOptions, out: impl FnMut(&str)) -> Result<DemoSummary, DemoError> {
     let mission = demo_mission(opts, load_scenario(&opts.scenario)?);
     run_demo_mission(opts, &mission, |_| {}, out).await
 }
 
 /// [`run_demo`] of a mission the caller prepared from [`demo_mission`] (the web UI
-/// adds keys); `on_ready` receives the observers as soon as the mission is up.
+/// adds keys); `on_ready` receives the observers as soon as the mission is up. With
+/// [`DemoOptions::real_rover`], hal-sim and the rover are started (and their ready
+/// lines awaited) before the mission, and ended when it is over, however it ends.
 pub async fn run_demo_mission(
     opts: &DemoOptions,
     mission: &Mission,
     on_ready: impl FnOnce(Observers),
     mut out: impl FnMut(&str),
-) -> Result<MissionSummary, DemoError> {
+) -> Result<DemoSummary, DemoError> {
+    if opts.real_rover && mission.speedup != 1.0 {
+        return Err(DemoError::RealRoverSpeedup(mission.speedup));
+    }
     let listener = TcpListener::bind(("127.0.0.1", 0))
         .await
         .map_err(DemoError::Listen)?;
@@ -138,7 +172,7 @@ pub async fn run_demo_mission(
         mission.scenario.name,
         mission.scenario.agents.len(),
         mission.scenario.tasks.len(),
-        opts.speedup,
+        mission.speedup,
         opts.seed
     ));
     let stop = opts.stop.clone().map(|mut rx| async move {
@@ -153,23 +187,136 @@ pub async fn run_demo_mission(
             None => std::future::pending().await,
         }
     };
+    tokio::pin!(shutdown);
+    let real = if opts.real_rover {
+        let addr = listener.local_addr().map_err(DemoError::Listen)?;
+        let agent = RealRover::pick(&mission.scenario)?;
+        let start = RealRover::start(&mission.scenario, agent, addr, opts.seed, &mut out);
+        tokio::select! {
+            real = start => Some(real?),
+            // Ctrl-C while the children start: dropping `start` ends them.
+            () = &mut shutdown => None,
+        }
+    } else {
+        None
+    };
+    if opts.real_rover && real.is_none() {
+        return Err(DemoError::StoppedBeforeStart);
+    }
+    let snapshot: Arc<Mutex<Option<watch::Receiver<Snapshot>>>> = Arc::default();
+    let kept = Arc::clone(&snapshot);
+    let on_ready = move |obs: Observers| {
+        if let Ok(mut kept) = kept.lock() {
+            *kept = Some(obs.snapshot.clone());
+        }
+        on_ready(obs);
+    };
     let run = Run {
         listener,
         mission,
         log_path: opts.log.as_deref(),
         wall_limit: opts.wall_limit,
+        real: real.as_ref().map(|r| r.name().to_owned()),
     };
-    run.until(shutdown, on_ready, |e| {
-        if opts.verbose
-            || !matches!(
-                e.event,
-                ExecEvent::Dispatched { .. } | ExecEvent::Arrived { .. }
-            )
-        {
-            out(&render(e));
-        }
+    let mut real_tasks = RealTasks::default();
+    let summary = run
+        .until(shutdown, on_ready, |seen| match seen {
+            Seen::Event(e) => {
+                if let Some(real) = &real {
+                    real_tasks.note(real.name(), &e.event);
+                }
+                if opts.verbose
+                    || !matches!(
+                        e.event,
+                        ExecEvent::Dispatched { .. } | ExecEvent::Arrived { .. }
+                    )
+                {
+                    out(&render(e));
+                }
+            }
+            Seen::Tick => {
+                if let Some(real) = &real {
+                    out(&progress(
+                        real,
+                        &believed(&snapshot, real.name()),
+                        &real_tasks,
+                    ));
+                }
+            }
+        })
+        .await?;
+    let mut real_rovers = Vec::new();
+    if let Some(real) = real {
+        let believed = believed(&snapshot, real.name()).map(|(p, _)| p);
+        let truth = real.truth()?;
+        real_rovers.push(RealRoverReport {
+            name: real.name().to_owned(),
+            believed: believed.unwrap_or(truth),
+            truth,
+            tasks_done: real_tasks.done,
+        });
+        // Dropped here: the rover and hal-sim end, the scratch directory goes.
+    }
+    Ok(DemoSummary {
+        mission: summary,
+        real_rovers,
     })
-    .await
+}
+
+/// The tasks the real rover took part in, and how many of them were done.
+#[derive(Default)]
+struct RealTasks {
+    started: HashSet<String>,
+    done: usize,
+}
+
+impl RealTasks {
+    fn note(&mut self, rover: &str, event: &ExecEvent) {
+        match event {
+            ExecEvent::TaskStarted { task, agents } if agents.iter().any(|a| a == rover) => {
+                self.started.insert(task.clone());
+            }
+            ExecEvent::TaskDone { task, .. } if self.started.remove(task) => self.done += 1,
+            _ => {}
+        }
+    }
+}
+
+/// The real rover's last reported position and the mission time, if the executive
+/// has heard from it.
+fn believed(
+    snapshot: &Mutex<Option<watch::Receiver<Snapshot>>>,
+    rover: &str,
+) -> Option<(Point, f64)> {
+    let kept = snapshot.lock().ok()?;
+    let snap = kept.as_ref()?.borrow();
+    let agent = snap.agents.iter().find(|a| a.id == rover)?;
+    Some((
+        Point {
+            x: agent.position[0],
+            y: agent.position[1],
+        },
+        snap.mission_s,
+    ))
+}
+
+/// One progress line of the real rover: where it believes it is, where hal-sim
+/// says it is.
+fn progress(real: &RealRover, believed: &Option<(Point, f64)>, tasks: &RealTasks) -> String {
+    let truth = real.truth().map_or_else(
+        |e| format!("truth unknown ({e})"),
+        |t| format!("truly ({:.2}, {:.2})", t.x, t.y),
+    );
+    match believed {
+        Some((p, t_s)) => format!(
+            "[{t_s:>7.1} s] {}: believes ({:.2}, {:.2}), {truth}; {} tasks done",
+            real.name(),
+            p.x,
+            p.y,
+            tasks.done
+        ),
+        None => format!("{}: not heard from yet, {truth}", real.name()),
+    }
 }
 
 /// Runs `mission` with a simulated agent for each of its agents over loopback TCP,
@@ -212,16 +359,32 @@ pub async fn run_with_sim_agents_observed(
         mission,
         log_path,
         wall_limit,
+        real: None,
     };
-    run.until(std::future::pending(), on_ready, on_event).await
+    let mut on_event = on_event;
+    run.until(std::future::pending(), on_ready, |seen| {
+        if let Seen::Event(e) = seen {
+            on_event(e);
+        }
+    })
+    .await
 }
 
-/// A mission with a simulated agent for each of its agents, ready to run.
+/// What [`Run::until`] hands on: an event, or a tick of the progress clock.
+enum Seen<'a> {
+    Event(&'a TimedEvent),
+    Tick,
+}
+
+/// A mission with a simulated agent for each of its agents but the real one,
+/// ready to run.
 struct Run<'a> {
     listener: TcpListener,
     mission: &'a Mission,
     log_path: Option<&'a std::path::Path>,
     wall_limit: Duration,
+    /// The agent on the real stack, which connects by itself: no simulated agent.
+    real: Option<String>,
 }
 
 impl Run<'_> {
@@ -232,13 +395,14 @@ impl Run<'_> {
         self,
         shutdown: impl std::future::Future<Output = ()>,
         on_ready: impl FnOnce(Observers),
-        mut on_event: impl FnMut(&TimedEvent),
+        mut on_event: impl FnMut(Seen<'_>),
     ) -> Result<MissionSummary, DemoError> {
         let Run {
             listener,
             mission,
             log_path,
             wall_limit,
+            real,
         } = self;
         let addr = listener.local_addr().map_err(DemoError::Listen)?;
         let (log, writer) = match log_path {
@@ -252,6 +416,9 @@ impl Run<'_> {
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         let mut agents = Vec::new();
         for a in &mission.scenario.agents {
+            if real.as_deref() == Some(a.id.as_str()) {
+                continue;
+            }
             let (m, id, mut stop) = (mission.clone(), a.id.clone(), stop_rx.clone());
             agents.push(tokio::spawn(async move {
                 sim_agent::run(&m, &id, addr, async move {
@@ -290,10 +457,14 @@ impl Run<'_> {
         tokio::pin!(run);
         let deadline = tokio::time::sleep(wall_limit);
         tokio::pin!(deadline);
+        let mut ticks = tokio::time::interval(PROGRESS_PERIOD);
+        ticks.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        ticks.reset();
         let result = loop {
             tokio::select! {
                 r = &mut run => break r.map_err(DemoError::from),
-                Some(e) = events_rx.recv() => on_event(&e),
+                Some(e) = events_rx.recv() => on_event(Seen::Event(&e)),
+                _ = ticks.tick(), if real.is_some() => on_event(Seen::Tick),
                 () = &mut deadline, if !*timed_out_tx.borrow() => {
                     let _ = timed_out_tx.send(true);
                 }
@@ -305,7 +476,7 @@ impl Run<'_> {
             result
         };
         while let Ok(e) = events_rx.try_recv() {
-            on_event(&e);
+            on_event(Seen::Event(&e));
         }
         let _ = stop_tx.send(true);
         for a in agents {
@@ -348,6 +519,18 @@ pub fn render(e: &TimedEvent) -> String {
     format!("[{:>7.1} s] {what}", e.t_s)
 }
 
+/// The summary lines of the real rovers: believed against true position.
+pub fn real_rover_lines(real: &[RealRoverReport]) -> Vec<String> {
+    real.iter()
+        .map(|r| {
+            format!(
+                "{} (real stack): believed ({:.2}, {:.2}), truly ({:.2}, {:.2}), error {:.2} m, {} tasks done",
+                r.name, r.believed.x, r.believed.y, r.truth.x, r.truth.y, r.error_m(), r.tasks_done
+            )
+        })
+        .collect()
+}
+
 /// The summary lines that end the demo.
 pub fn summary_lines(s: &MissionSummary) -> Vec<String> {
     let mut lines = vec![
@@ -367,14 +550,17 @@ pub fn summary_lines(s: &MissionSummary) -> Vec<String> {
     lines
 }
 
-/// The `--json` last line.
-pub fn summary_json(s: &MissionSummary) -> String {
+/// The `--json` last line: the mission's figures and, for each rover on the real
+/// stack, `{name, believed: {x, y}, truth: {x, y}, tasks_done}`.
+pub fn summary_json(s: &DemoSummary) -> String {
+    let m = &s.mission;
     serde_json::json!({
-        "tasks_done": s.tasks_done,
-        "tasks_total": s.tasks_total,
-        "planned_makespan_s": s.planned_makespan_s,
-        "actual_makespan_s": s.actual_makespan_s,
-        "replans": s.replans,
+        "tasks_done": m.tasks_done,
+        "tasks_total": m.tasks_total,
+        "planned_makespan_s": m.planned_makespan_s,
+        "actual_makespan_s": m.actual_makespan_s,
+        "replans": m.replans,
+        "real_rovers": s.real_rovers,
     })
     .to_string()
 }
