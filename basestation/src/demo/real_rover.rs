@@ -28,6 +28,9 @@ const LOG_TAIL_LINES: usize = 15;
 /// The rover's cruise speed is the scenario's speed of the agent, within what the
 /// lab rover can drive (rover-fw: nav.speed.max_level * mps_per_level), m/s.
 const CRUISE_SPEED_MPS: std::ops::RangeInclusive<f64> = 0.05..=0.12;
+/// How long the rover waits for an IMU reply, ms (rover-fw's default is 100, for
+/// the real unit on its own board).
+const IMU_REPLY_TIMEOUT_MS: i64 = 300;
 /// The rover announces at most this many competences in its Hello.
 const MAX_COMPETENCES: usize = 8;
 
@@ -280,7 +283,15 @@ fn rover_config(
     }
     let config = table(vec![
         ("sv203", table(vec![("path", s("sv203"))])),
-        ("imu", table(vec![("path", s("gx1"))])),
+        (
+            "imu",
+            table(vec![
+                ("path", s("gx1")),
+                // hal-sim shares a loaded laptop with the base station: a reply
+                // late by a scheduler slice must not fault the localisation loop.
+                ("reply_timeout_ms", Value::Integer(IMU_REPLY_TIMEOUT_MS)),
+            ]),
+        ),
         (
             "counter",
             table(vec![("backend", s("socket")), ("path", s("counter.sock"))]),

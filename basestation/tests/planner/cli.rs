@@ -94,7 +94,7 @@ fn the_readable_schedule_and_the_plot_are_written() {
 #[test]
 fn scenario_show_prints_a_file_that_plans_the_same_as_the_name() {
     let (ok, list, _) = basestation(&["scenario", "list"]);
-    assert!(ok && list.lines().count() == 5);
+    assert!(ok && list.lines().count() == basestation::planner::builtin::NAMES.len());
     let (ok, toml, _) = basestation(&["scenario", "show", "thesis-two-rovers"]);
     assert!(ok && toml.contains("[[agent]]"));
     let dir = std::env::temp_dir().join(format!("basestation-show-{}", std::process::id()));
