@@ -123,6 +123,26 @@ fn run_ends_on_sigterm_with_the_log_footer_written() {
     assert_log_ends_cleanly(&dir.join("mission.mcap"));
 }
 
+/// The processes whose parent is `pid` (from /proc).
+fn children_of(pid: u32) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|p| {
+            // `pid (comm) state ppid ...`: the command may hold spaces, so after ')'.
+            std::fs::read_to_string(format!("/proc/{p}/stat"))
+                .ok()
+                .and_then(|stat| {
+                    let rest = stat.rsplit_once(')')?.1.to_owned();
+                    rest.split_whitespace().nth(1)?.parse::<u32>().ok()
+                })
+                == Some(pid)
+        })
+        .collect()
+}
+
 #[test]
 fn run_on_port_0_prints_the_port_it_bound_and_agents_reach_it() {
     let dir = scratch("listen-0");
@@ -165,15 +185,13 @@ fn run_on_port_0_prints_the_port_it_bound_and_agents_reach_it() {
 }
 
 #[test]
-fn demo_ends_on_sigterm_with_the_log_footer_written() {
+fn demo_ends_on_sigterm_with_the_log_footer_written_and_no_child_left() {
     let dir = scratch("sigterm-demo");
     let log = dir.join("demo.mcap");
-    // At a fifth of real time and without the scripted emergency (which ends the
-    // mission early) the mission lasts minutes: only the signal can end it in time.
+    // The real rover's mission runs at 1x and lasts about 40 s without the scripted
+    // emergency; the signal comes early, and the demo must end well before that.
     let mut child = start(&[
         "demo",
-        "--speedup",
-        "0.2",
         "--emergency-at",
         "none",
         "--ui",
@@ -183,18 +201,45 @@ fn demo_ends_on_sigterm_with_the_log_footer_written() {
     ]);
     let (out, _err) = pipes(&mut child);
     let out = lines(out);
+    let devices = match wait_for(&out, "starting hal-sim's devices in ") {
+        Ok(line) => PathBuf::from(line.rsplit_once(" in ").expect("a directory").1),
+        Err(seen) => {
+            let _ = child.kill();
+            panic!("the demo never started hal-sim: {seen:#?}");
+        }
+    };
     if let Err(seen) = wait_for(&out, "plan (Initial)") {
         let _ = child.kill();
         panic!("the demo never planned: {seen:#?}");
     }
+    let children = children_of(child.id());
+    assert_eq!(children.len(), 2, "hal-sim and rover-fw run: {children:?}");
+    assert!(devices.join("sv203").exists(), "hal-sim's ports are up");
+    let signalled = std::time::Instant::now();
     terminate(&child);
     let status = exit_within(&mut child).expect("demo ends after SIGTERM");
+    let took = signalled.elapsed();
     assert!(status.success(), "{status:?}");
+    // Children get SIGTERM, then SIGKILL after 5 s: well under the mission's 40 s.
+    assert!(
+        took < Duration::from_secs(15),
+        "ended {took:?} after the signal"
+    );
     assert!(
         wait_for(&out, "tasks done:").is_ok(),
         "the demo prints its summary"
     );
     assert_log_ends_cleanly(&log);
+    let alive: Vec<u32> = children
+        .into_iter()
+        .filter(|p| Path::new(&format!("/proc/{p}")).exists())
+        .collect();
+    assert!(alive.is_empty(), "children left running: {alive:?}");
+    assert!(
+        !devices.exists(),
+        "the device directory {} is removed",
+        devices.display()
+    );
 }
 
 #[test]

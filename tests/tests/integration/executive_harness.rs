@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use basestation::demo::run_with_sim_agents;
 use basestation::executive::{ExecEvent, MissionSummary, ReplanReason, TimedEvent};
+use basestation::ids::AgentId;
 use basestation::mission::{Mission, SimEvent, SimEventKind};
 
 /// Wall time any one mission test may take before it fails.
@@ -127,7 +128,7 @@ pub fn done_tasks(events: &[TimedEvent]) -> Vec<(f64, &str)> {
 }
 
 /// The coalition that started `task` last, with the start time.
-pub fn started_by<'a>(events: &'a [TimedEvent], task: &str) -> Option<(f64, &'a [String])> {
+pub fn started_by<'a>(events: &'a [TimedEvent], task: &str) -> Option<(f64, &'a [AgentId])> {
     events.iter().rev().find_map(|e| match &e.event {
         ExecEvent::TaskStarted { task: t, agents } if t == task => Some((e.t_s, agents.as_slice())),
         _ => None,
