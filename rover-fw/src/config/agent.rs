@@ -351,12 +351,12 @@ mod tests {
             config.link.key_file.as_deref(),
             Some(std::path::Path::new("/etc/rover-fw/rover1.key"))
         );
-        match config.validate_for_run() {
-            Ok(()) => assert!(cfg!(feature = "v4l2"), "V4L2 accepted without the feature"),
-            Err(e) => {
-                assert!(!cfg!(feature = "v4l2"), "{e}");
-                assert!(e.to_string().contains("--features v4l2"), "{e}");
-            }
+        let run = config.validate_for_run();
+        if cfg!(feature = "v4l2") {
+            assert!(run.is_ok(), "{run:?}");
+        } else {
+            let e = run.expect_err("V4L2 accepted without the feature");
+            assert!(e.to_string().contains("--features v4l2"), "{e}");
         }
     }
 
