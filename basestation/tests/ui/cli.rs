@@ -181,9 +181,22 @@ fn the_demo_starts_from_the_scenarios_state() {
 }
 
 #[test]
-fn the_demo_json_sets_the_real_rovers_belief_against_hal_sims_truth_within_half_a_metre() {
+fn the_real_rover_takes_an_approved_picture_and_believes_itself_within_half_a_metre_of_the_truth() {
+    // Without the scripted emergency the astronaut is free to answer: the lab rover's
+    // picture2 needs its yes.
+    let log = std::env::temp_dir().join(format!("basestation-real-{}.mcap", std::process::id()));
     let started = Instant::now();
-    let (ok, stdout, stderr) = run(&["demo", "--json"], 90);
+    let (ok, stdout, stderr) = run(
+        &[
+            "demo",
+            "--json",
+            "--emergency-at",
+            "none",
+            "--log",
+            log.to_str().expect("utf-8"),
+        ],
+        90,
+    );
     assert!(ok, "{stdout}{stderr}");
     let last = stdout.lines().last().unwrap_or_default();
     let v: serde_json::Value = serde_json::from_str(last).expect("a JSON last line");
@@ -216,5 +229,53 @@ fn the_demo_json_sets_the_real_rovers_belief_against_hal_sims_truth_within_half_
     );
     assert!(driven_m > 1.0, "the real rover drove: {v}");
     assert!(error_m < 0.5, "believed against true: {error_m:.3} m, {v}");
-    assert!(rover["tasks_done"].as_u64().is_some_and(|n| n >= 1), "{v}");
+    assert_eq!(rover["tasks_done"].as_u64(), Some(2), "both pictures: {v}");
+    assert_eq!(v["tasks_done"].as_u64(), Some(4), "{v}");
+
+    // The log: the real rover was dispatched to the approval task, its picture went
+    // to the astronaut, the yes completed the task; planned and actual times are there.
+    let out = Command::new(env!("CARGO_BIN_EXE_basestation"))
+        .args(["log", "summary", log.to_str().expect("utf-8")])
+        .output()
+        .expect("log summary runs");
+    let summary = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{summary}");
+    let _ = std::fs::remove_file(&log);
+    let line = |needles: &[&str]| {
+        summary
+            .lines()
+            .find(|l| needles.iter().all(|n| l.contains(n)))
+            .unwrap_or_else(|| panic!("no event with {needles:?} in:\n{summary}"))
+            .to_owned()
+    };
+    let time = |l: &str| -> f64 {
+        l.split_whitespace()
+            .next()
+            .and_then(|t| t.parse().ok())
+            .unwrap_or_else(|| panic!("no time in {l}"))
+    };
+    let dispatched = line(&[
+        "dispatched",
+        "agent=lab_rover",
+        "TAKE_PICTURE_APPROVAL",
+        "planned_start_s=",
+    ]);
+    let asked = line(&[
+        "approval_requested",
+        "task=picture2",
+        "astronaut=astronaut0",
+        "image=",
+    ]);
+    assert!(
+        !asked.contains("image=0"),
+        "the rover's picture goes with the request: {asked}"
+    );
+    let answered = line(&["approval_answered", "task=picture2", "yes=true"]);
+    let done = line(&["task_done", "task=picture2", "planned_end_s="]);
+    assert!(
+        time(&dispatched) <= time(&asked)
+            && time(&asked) <= time(&answered)
+            && time(&answered) <= time(&done),
+        "in order: {dispatched} / {asked} / {answered} / {done}"
+    );
 }
