@@ -163,6 +163,7 @@ fn cancelling_returns_the_best_plan_so_far_promptly() {
 #[test]
 fn the_time_limit_is_kept_to_within_a_few_milliseconds() {
     let s = builtin::scenario("thesis-100").unwrap();
+    let model = Model::new(&s).unwrap();
     for ms in [5u64, 50] {
         // The fastest of three: on a loaded machine being descheduled by the tests
         // beside it only ever adds time, and one call in several lost 30 ms so.
@@ -173,7 +174,9 @@ fn the_time_limit_is_kept_to_within_a_few_milliseconds() {
                 .unwrap()
                 .plan;
             fastest = fastest.min(started.elapsed().as_secs_f64() * 1e3);
-            assert!(plan.tasks_done > 0);
+            // What is planned in 5 ms depends on the machine (a descheduled debug
+            // build may plan nothing yet); whatever comes back must be a valid plan.
+            check_plan(&model, &plan).unwrap();
         }
         // How closely the limit is kept is a benchmark figure (planner_bench); this
         // test catches a search that ignores it (thesis-100 then runs for seconds),
