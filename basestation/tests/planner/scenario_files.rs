@@ -309,3 +309,17 @@ fn a_position_of_three_numbers_is_refused_in_toml_as_in_json() {
         }
     }
 }
+
+#[test]
+fn a_scenario_saved_as_json_loads_back_to_the_same_numbers() {
+    // The scenario_toml fuzz target found a scenario whose JSON read back one unit in
+    // the last place off (serde_json's fast float parsing, in the fuzz build); the
+    // workspace now turns on its exact parsing (`float_roundtrip`). Numbers of that
+    // kind must come back as they were saved.
+    let mut s = builtin::scenario("thesis-base").expect("built-in");
+    s.agents[2].energy = 1000.044_444_444_444_4;
+    s.agents[1].position = [-5.570_000_000_000_001, 9.51];
+    let json = serde_json::to_string(&s).expect("JSON");
+    let back = Scenario::from_json_str(&json, "round trip").expect("loads");
+    assert_eq!(back, s, "{json}");
+}
