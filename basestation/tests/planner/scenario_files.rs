@@ -317,7 +317,7 @@ fn a_scenario_saved_as_json_loads_back_to_the_same_numbers() {
     // workspace now turns on its exact parsing (`float_roundtrip`). Numbers of that
     // kind must come back as they were saved.
     let mut s = builtin::scenario("thesis-base").expect("built-in");
-    s.agents[2].energy = 1000.044_444_444_444_4;
+    s.agents[2].energy = 1_000.044_444_444_444_4;
     s.agents[1].position = [-5.570_000_000_000_001, 9.51];
     let json = serde_json::to_string(&s).expect("JSON");
     let back = Scenario::from_json_str(&json, "round trip").expect("loads");
