@@ -11,6 +11,7 @@
 
 mod model;
 mod picture;
+pub mod pty;
 
 use std::time::{Duration, Instant};
 
