@@ -16,6 +16,7 @@
 //! | 6.6.2, fig. 6.24 | goal management: the next waypoint, skips, arrival | [`goal`] |
 
 pub mod ackermann;
+pub mod beacon;
 pub mod dead_reckoning;
 pub mod encoder_stall;
 pub mod filter;

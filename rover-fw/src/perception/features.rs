@@ -109,6 +109,11 @@ impl<'a> RgbImage<'a> {
         self.height
     }
 
+    /// All the bytes, row after row (3 per pixel, R G B).
+    pub fn pixels(&self) -> &'a [u8] {
+        self.data
+    }
+
     /// The bytes of row `row` (3 per pixel).
     fn row(&self, row: usize) -> &'a [u8] {
         let stride = self.width * 3;

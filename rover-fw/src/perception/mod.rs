@@ -9,6 +9,7 @@
 //! low-pass update of eq. 6.8 and a safety margin ([`grid_map`]), saved and loaded
 //! in the ROS `map_server` format ([`map_file`]).
 
+pub mod beacon;
 pub mod camera;
 pub mod detector;
 pub mod features;
