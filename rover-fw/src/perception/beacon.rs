@@ -138,6 +138,33 @@ pub struct BeaconSighting {
     /// The blob reaches an image edge, so the ball is cut and its centroid and
     /// size are biased toward the inside of the image.
     pub touches_border: bool,
+    /// The blob's bounding box, pixels.
+    pub bounds_px: PixelBounds,
+}
+
+/// A box of whole pixels: columns `left..right`, rows `top..bottom`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PixelBounds {
+    /// First column.
+    pub left: usize,
+    /// First row.
+    pub top: usize,
+    /// One past the last column.
+    pub right: usize,
+    /// One past the last row.
+    pub bottom: usize,
+}
+
+impl PixelBounds {
+    /// The box reaches the left or right edge of an image `width` pixels wide.
+    pub fn cut_left_or_right(&self, width: usize) -> bool {
+        self.left == 0 || self.right >= width
+    }
+
+    /// The box reaches the top or bottom edge of an image `height` pixels high.
+    pub fn cut_top_or_bottom(&self, height: usize) -> bool {
+        self.top == 0 || self.bottom >= height
+    }
 }
 
 /// One run of beacon-coloured pixels, `start..end` on `row`.
@@ -272,10 +299,14 @@ impl BeaconDetector {
         let area = best.area as f64;
         let col = best.sum_col as f64 / (2.0 * area) + 0.5;
         let row = best.sum_row as f64 / area + 0.5;
-        let touches_border = best.min_col == 0
-            || best.min_row == 0
-            || best.max_col as usize + 1 == image.width()
-            || best.max_row as usize + 1 == image.height();
+        let bounds_px = PixelBounds {
+            left: best.min_col as usize,
+            top: best.min_row as usize,
+            right: best.max_col as usize + 1,
+            bottom: best.max_row as usize + 1,
+        };
+        let touches_border = bounds_px.cut_left_or_right(image.width())
+            || bounds_px.cut_top_or_bottom(image.height());
         Some(BeaconSighting {
             centre_px: (col, row),
             area_px: best.area as usize,
@@ -284,6 +315,7 @@ impl BeaconDetector {
             width_share: f64::from(best.max_col - best.min_col + 1) / w,
             height_share: f64::from(best.max_row - best.min_row + 1) / h,
             touches_border,
+            bounds_px,
         })
     }
 
@@ -432,6 +464,8 @@ mod tests {
             "{s:?}"
         );
         assert!(!s.touches_border);
+        let b = s.bounds_px;
+        assert_eq!((b.left, b.top, b.right, b.bottom), (370, 170, 430, 230));
     }
 
     #[test]
@@ -521,10 +555,11 @@ mod tests {
         let image = RgbImage::new(320, 240, &data).unwrap();
         let s = detector().find(&image).unwrap();
         assert!(s.touches_border);
-        // 25 of the disc's 60 columns are inside the image, all of its 60 rows.
+        // 25 of the disc's 60 columns are inside the image; its tallest is the
+        // chord at column 0's centre, 2 sqrt(30^2 - 5.5^2) = 59 rows.
         let (width_px, height_px) = (s.width_share * 320.0, s.height_share * 240.0);
         assert!(
-            (width_px - 25.0).abs() <= 1.0 && (height_px - 60.0).abs() <= 1.0,
+            (width_px - 25.0).abs() <= 1.0 && (height_px - 59.0).abs() <= 1.0,
             "{s:?}"
         );
     }
