@@ -612,9 +612,10 @@ impl BeaconSeeker {
 }
 
 /// The angle the ball spans, radians, between the rays through opposite edges of
-/// its box. Off the optical axis a sphere's image is an ellipse stretched away from
-/// the centre, so the narrower of the two uncut extents is the true diameter (the
-/// cut one is short of it); with both cut, the wider is the nearer to it.
+/// its box. Angles, not pixels: off the optical axis a sphere's image is an ellipse
+/// stretched toward the image edge (counting pixels put the rover 6 cm short of the
+/// stop distance), while the cone of rays touching the ball is round. An extent cut
+/// by the image edge falls short, so an uncut one is used when there is one.
 fn angular_diameter(view: &CameraView, b: &PixelBounds, mount: &CameraMount) -> f64 {
     let (w, h) = view.image_size();
     let (mid_col, mid_row) = (
@@ -886,7 +887,7 @@ mod tests {
             let camera = CameraView::new(&config.camera, pan_tilt, r.rover.pose).ground_origin();
             let range = camera.distance_to(ball);
             assert!(
-                (range - config.stop_distance_m).abs() < 0.1,
+                (range - config.stop_distance_m).abs() < 0.03,
                 "ball at {bearing_deg} degrees: stopped {range:.3} m from it after {:?}",
                 r.at
             );

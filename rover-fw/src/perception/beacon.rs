@@ -520,22 +520,24 @@ mod tests {
     }
 
     #[test]
-    fn a_ring_is_one_blob_because_its_runs_join_across_rows() {
-        // A ring cuts most rows into two runs that meet only at the top and bottom.
-        let ring = |c: usize, r: usize| {
+    fn a_u_whose_arms_meet_only_at_the_bottom_is_one_blob() {
+        // The lower half of a ring: two arms, one run each per row, that only the
+        // bottom rows join; the run there touches both arms above it.
+        let u = |c: usize, r: usize| {
             let (dx, dy) = (c as f64 + 0.5 - 320.0, r as f64 + 0.5 - 240.0);
-            let d = dx.hypot(dy);
-            (20.0..=40.0).contains(&d).then_some(BALL)
+            (dy > 0.0 && (20.0..=40.0).contains(&dx.hypot(dy))).then_some(BALL)
         };
-        // And a solid disc a bit larger than either half of the ring.
-        let solid = disc(80.0, 80.0, 25.0, BALL);
-        let data = frame(640, 480, SAND, |c, r| ring(c, r).or_else(|| solid(c, r)));
+        // A disc larger than either arm (about 940 px), smaller than the U (1885).
+        let solid = disc(80.0, 80.0, 20.0, BALL);
+        let data = frame(640, 480, SAND, |c, r| u(c, r).or_else(|| solid(c, r)));
         let image = RgbImage::new(640, 480, &data).unwrap();
         let s = detector().find(&image).unwrap();
+        let half_ring = std::f64::consts::PI * (40.0 * 40.0 - 20.0 * 20.0) / 2.0;
         assert!(
-            (s.centre_px.0 - 320.0).abs() < 0.5 && (s.centre_px.1 - 240.0).abs() < 0.5,
+            (s.area_px as f64 - half_ring).abs() < 0.03 * half_ring,
             "{s:?}"
         );
+        assert!((s.centre_px.0 - 320.0).abs() < 0.5, "{s:?}");
     }
 
     #[test]
