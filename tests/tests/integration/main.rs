@@ -1,4 +1,5 @@
 //! Integration tests.
+mod beacon_hal_sim;
 mod drivers_check;
 mod drivers_counter;
 mod drivers_faults;
