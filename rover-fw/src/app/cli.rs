@@ -64,6 +64,13 @@ enum Command {
     /// Plan one path on a map file (ROS map_server YAML + PGM) and print it as one
     /// JSON object; the exit status is non-zero when there is no path.
     Path(super::path::PathArgs),
+    /// Train the obstacle network on a directory of labelled frames (70/30 split
+    /// by frame), print the validation accuracy, precision and recall, and write
+    /// the model file.
+    Train(super::train::TrainArgs),
+    /// Score an obstacle model (default: the built-in one) on a directory of
+    /// labelled frames: accuracy, precision and recall per cell.
+    Evaluate(super::train::EvaluateArgs),
 }
 
 /// Parses the command line and runs the command; the exit status says whether it
@@ -89,6 +96,8 @@ where
             waypoints,
         } => run_drive(&config, device_dir.as_deref(), &waypoints),
         Command::Path(args) => super::path::main(&args),
+        Command::Train(args) => super::train::main_train(&args),
+        Command::Evaluate(args) => super::train::main_evaluate(&args),
         Command::Run { config, device_dir } => run_agent(&config, device_dir.as_deref()),
     }
 }

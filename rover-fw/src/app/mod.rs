@@ -8,6 +8,8 @@
 //!   ([`truth`]) when it runs on hal-sim.
 //!
 //! - `rover-fw path` ([`path`]): plan one path on a map file and print it.
+//! - `rover-fw train` and `rover-fw evaluate` ([`train`]): train the obstacle
+//!   network on labelled frames and write the model file; score a model.
 //! - `rover-fw run` ([`run`]): the rover as a mission agent, on the link to the
 //!   base station (the agent itself is [`crate::agent`]).
 //!
@@ -23,4 +25,5 @@ pub mod drive;
 pub mod drive_command;
 pub mod path;
 pub mod run;
+pub mod train;
 pub mod truth;

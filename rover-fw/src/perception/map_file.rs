@@ -327,32 +327,11 @@ pub struct Pgm {
     pub pixels: Vec<u8>,
 }
 
-/// Reads one header token (skipping whitespace and `#` comments): at most nine
-/// digits, so it cannot overflow.
+/// Reads one header token (skipping whitespace and `#` comments), naming the
+/// field when it is missing or longer than nine digits.
 fn header_number(bytes: &[u8], pos: &mut usize, what: &str) -> Result<usize, MapFileError> {
-    loop {
-        match bytes.get(*pos) {
-            Some(b) if b.is_ascii_whitespace() => *pos += 1,
-            Some(b'#') => {
-                while bytes.get(*pos).is_some_and(|&b| b != b'\n') {
-                    *pos += 1;
-                }
-            }
-            _ => break,
-        }
-    }
-    let start = *pos;
-    while bytes.get(*pos).is_some_and(u8::is_ascii_digit) {
-        *pos += 1;
-    }
-    let digits = &bytes[start..*pos];
-    if digits.is_empty() || digits.len() > 9 {
-        return Err(MapFileError::Pgm(format!(
-            "the header's {what} is missing or not a number"
-        )));
-    }
-    // Nine ASCII digits always parse into usize.
-    Ok(digits.iter().fold(0, |n, d| n * 10 + usize::from(d - b'0')))
+    super::netpbm::header_number(bytes, pos)
+        .ok_or_else(|| MapFileError::Pgm(format!("the header's {what} is missing or not a number")))
 }
 
 /// Decodes a binary PGM (P5) with a maximum value up to 255, checking the size

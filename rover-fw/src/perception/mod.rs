@@ -13,11 +13,13 @@
 pub mod camera;
 pub mod detector;
 pub mod features;
+pub mod frame_set;
 pub mod grid_map;
 pub mod map_file;
 pub mod mapping;
 pub mod model;
 pub mod net;
+pub mod netpbm;
 pub mod training;
 
 pub use camera::{CameraMount, CameraView, PanTilt, StereoRig};

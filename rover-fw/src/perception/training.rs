@@ -205,8 +205,18 @@ impl TrainConfig {
     }
 }
 
-/// Trains a network on a seeded 70/30 split of `samples` (thesis 6.1.3) and returns
-/// it with its validation accuracy, precision and recall.
+/// Splits `0..n` into a validation share and the rest, shuffled with `rng`: at
+/// least one index on each side (`n` must be 2 or more).
+pub fn split_indices(n: usize, share: f64, rng: &mut ChaCha8Rng) -> (Vec<usize>, Vec<usize>) {
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(rng);
+    let validation_count = ((n as f64 * share).round() as usize).clamp(1, n.max(2) - 1);
+    let training = order.split_off(validation_count.min(n));
+    (order, training)
+}
+
+/// Trains a network on a seeded 70/30 split of `samples` by cell (thesis 6.1.3)
+/// and returns it with its validation accuracy, precision and recall.
 pub fn train(samples: &[Sample], config: &TrainConfig) -> Result<TrainOutcome, TrainError> {
     config.validate()?;
     let n = samples.len();
@@ -214,17 +224,31 @@ pub fn train(samples: &[Sample], config: &TrainConfig) -> Result<TrainOutcome, T
         return Err(TrainError::SampleCount(n));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-    let mut order: Vec<usize> = (0..n).collect();
-    order.shuffle(&mut rng);
-    let validation_count = ((n as f64 * config.validation_share).round() as usize).clamp(1, n - 1);
-    let (validation, training) = order.split_at(validation_count);
-    let mut training = training.to_vec();
+    let (validation, training) = split_indices(n, config.validation_share, &mut rng);
+    let pick = |idx: &[usize]| idx.iter().map(|&i| samples[i]).collect::<Vec<_>>();
+    train_split(&pick(&training), &pick(&validation), config)
+}
 
+/// Trains a network on `training` by back-propagation (thesis Figure 6.3) and
+/// measures it on `validation`: the caller chose the split, for example by whole
+/// frames so that no validation cell has a neighbour among the training cells.
+pub fn train_split(
+    training: &[Sample],
+    validation: &[Sample],
+    config: &TrainConfig,
+) -> Result<TrainOutcome, TrainError> {
+    config.validate()?;
+    let total = training.len().saturating_add(validation.len());
+    if training.is_empty() || validation.is_empty() || total > MAX_SAMPLES {
+        return Err(TrainError::SampleCount(total));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed);
+    let mut order: Vec<usize> = (0..training.len()).collect();
     let mut net = ObstacleNet::new(config.hidden, config.seed).map_err(TrainError::Net)?;
     for _ in 0..config.epochs {
-        training.shuffle(&mut rng);
-        for &i in &training {
-            let s = &samples[i];
+        order.shuffle(&mut rng);
+        for &i in &order {
+            let s = &training[i];
             net.train_sample(
                 &s.features,
                 f32::from(u8::from(s.obstacle)),
@@ -232,12 +256,7 @@ pub fn train(samples: &[Sample], config: &TrainConfig) -> Result<TrainOutcome, T
             );
         }
     }
-
-    let mut confusion = Confusion::default();
-    for &i in validation {
-        let s = &samples[i];
-        confusion.add(s.obstacle, net.forward(&s.features) >= config.threshold);
-    }
+    let confusion = evaluate(&net, validation, config.threshold);
     Ok(TrainOutcome {
         net,
         validation: confusion,
@@ -245,8 +264,22 @@ pub fn train(samples: &[Sample], config: &TrainConfig) -> Result<TrainOutcome, T
         precision: confusion.precision(),
         recall: confusion.recall(),
         train_count: training.len(),
-        validation_count,
+        validation_count: validation.len(),
     })
+}
+
+/// Counts how `net` classifies `samples` at `threshold`.
+pub fn evaluate(net: &ObstacleNet, samples: &[Sample], threshold: f32) -> Confusion {
+    let mut confusion = Confusion::default();
+    let mut probabilities = Vec::new();
+    for chunk in samples.chunks(4096) {
+        let features: Vec<CellFeatures> = chunk.iter().map(|s| s.features).collect();
+        net.forward_batch(&features, &mut probabilities);
+        for (s, p) in chunk.iter().zip(&probabilities) {
+            confusion.add(s.obstacle, *p >= threshold);
+        }
+    }
+    confusion
 }
 
 /// The labelled cells of one image: `labels` holds one flag per whole cell,
