@@ -16,6 +16,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use crate::perception::FeatureMode;
 use crate::perception::frame_set::{FrameSet, FrameSetError, LabelledFrame, load_frame_set};
 use crate::perception::model::{MAX_NOTE_BYTES, ModelError, ObstacleModel, TrainedOn};
 use crate::perception::training::{
@@ -28,29 +29,46 @@ pub struct TrainArgs {
     /// Directory of frame_NNNN.ppm files, each with frame_NNNN.json (or a per-cell
     /// frame_NNNN.pgm mask) beside it, as `hal-sim dataset` writes them.
     #[arg(long)]
-    images: PathBuf,
+    pub images: PathBuf,
     /// Where to write the model file (JSON).
     #[arg(long)]
-    out: PathBuf,
+    pub out: PathBuf,
     /// Seed of the frame split, the weights and the sample order.
     #[arg(long, default_value_t = 1)]
-    seed: u64,
+    pub seed: u64,
     /// Cell side, pixels (1..=256); the label files must use it. Default: theirs.
     #[arg(long)]
-    cell_px: Option<usize>,
+    pub cell_px: Option<usize>,
     /// Hidden perceptrons (1..=256).
     #[arg(long, default_value_t = TrainConfig::default().hidden)]
-    hidden: usize,
+    pub hidden: usize,
     /// Passes over the training cells (1..=100000).
     #[arg(long, default_value_t = TrainConfig::default().epochs)]
-    epochs: usize,
+    pub epochs: usize,
+    /// Gradient-descent step at the first epoch (0 < rate <= 10).
+    #[arg(long, default_value_t = TrainConfig::default().learning_rate)]
+    pub learning_rate: f32,
+    /// The step shrinks as rate / (1 + decay x epoch) (0..=10).
+    #[arg(long, default_value_t = TrainConfig::default().learning_rate_decay)]
+    pub decay: f32,
+    /// Weight of an obstacle cell's error against a free cell's (0.01..=100).
+    #[arg(long, default_value_t = TrainConfig::default().obstacle_weight)]
+    pub obstacle_weight: f32,
+    /// Feed the network the six features as computed, not relative to each
+    /// frame's median cell (the default; see the rover-fw README).
+    #[arg(long)]
+    pub absolute_features: bool,
+    /// Train on features standardised over the training cells (folded back into
+    /// the network, so the model file takes raw features).
+    #[arg(long)]
+    pub standardise: bool,
     /// What the frames are, kept in the model file (for example the command that
     /// made them); default: the directory's name.
     #[arg(long)]
-    note: Option<String>,
+    pub note: Option<String>,
     /// Print one JSON line instead of the summary.
     #[arg(long)]
-    json: bool,
+    pub json: bool,
 }
 
 /// The flags of `rover-fw evaluate`.
@@ -58,13 +76,13 @@ pub struct TrainArgs {
 pub struct EvaluateArgs {
     /// The model file; default: the model built into the firmware.
     #[arg(long)]
-    model: Option<PathBuf>,
+    pub model: Option<PathBuf>,
     /// Directory of labelled frames, as for `rover-fw train`.
     #[arg(long)]
-    images: PathBuf,
+    pub images: PathBuf,
     /// Print one JSON line instead of the summary.
     #[arg(long)]
-    json: bool,
+    pub json: bool,
 }
 
 /// Why `train` or `evaluate` failed.
@@ -194,6 +212,10 @@ pub fn run_train(args: &TrainArgs) -> Result<TrainReport, TrainCommandError> {
         hidden: args.hidden,
         epochs: args.epochs,
         seed: args.seed,
+        learning_rate: args.learning_rate,
+        learning_rate_decay: args.decay,
+        obstacle_weight: args.obstacle_weight,
+        standardise: args.standardise,
         ..TrainConfig::default()
     };
     config.validate().map_err(TrainCommandError::Train)?;
@@ -202,7 +224,13 @@ pub fn run_train(args: &TrainArgs) -> Result<TrainReport, TrainCommandError> {
             .validate()
             .map_err(|e| TrainCommandError::Flag(format!("--cell-px: {e}")))?;
     }
-    let set = load_frame_set(&args.images, args.cell_px).map_err(TrainCommandError::Frames)?;
+    let features = if args.absolute_features {
+        FeatureMode::Absolute
+    } else {
+        FeatureMode::FrameRelative
+    };
+    let mut set = load_frame_set(&args.images, args.cell_px).map_err(TrainCommandError::Frames)?;
+    express(&mut set, features);
     if set.frames.len() < 2 {
         return Err(TrainCommandError::TooFewFrames(set.frames.len()));
     }
@@ -216,6 +244,7 @@ pub fn run_train(args: &TrainArgs) -> Result<TrainReport, TrainCommandError> {
     let model = ObstacleModel {
         net: outcome.net,
         cell: set.cell,
+        features,
         threshold: config.threshold,
         trained_on: Some(TrainedOn {
             data: note,
@@ -255,13 +284,28 @@ pub fn run_evaluate(args: &EvaluateArgs) -> Result<Scores, TrainCommandError> {
             model.cell.width_px, model.cell.height_px
         )));
     }
-    let set = load_frame_set(&args.images, Some(model.cell.width_px))
+    let mut set = load_frame_set(&args.images, Some(model.cell.width_px))
         .map_err(TrainCommandError::Frames)?;
+    express(&mut set, model.features);
     Ok(score(&model, &set))
 }
 
-/// How `model` classifies every cell of `set`.
-pub fn score(model: &ObstacleModel, set: &FrameSet) -> Scores {
+/// Rewrites every frame's features in `mode`, frame by frame.
+fn express(set: &mut FrameSet, mode: FeatureMode) {
+    let mut features = Vec::new();
+    for frame in &mut set.frames {
+        features.clear();
+        features.extend(frame.samples.iter().map(|s| s.features));
+        mode.apply(&mut features);
+        for (sample, f) in frame.samples.iter_mut().zip(&features) {
+            sample.features = *f;
+        }
+    }
+}
+
+/// How `model` classifies every cell of `set`, whose features are already
+/// expressed in the model's mode.
+fn score(model: &ObstacleModel, set: &FrameSet) -> Scores {
     let all: Vec<usize> = (0..set.frames.len()).collect();
     let cells = cells_of(&set.frames, &all);
     Scores::new(
@@ -358,6 +402,11 @@ mod tests {
             cell_px: None,
             hidden: 6,
             epochs: 20,
+            learning_rate: 0.5,
+            decay: 0.0,
+            obstacle_weight: 1.0,
+            standardise: false,
+            absolute_features: false,
             note: None,
             json: false,
         }

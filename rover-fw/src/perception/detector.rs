@@ -1,7 +1,7 @@
 //! Obstacle detection on a whole frame (thesis 6.1.2): the image split into cells,
 //! six colour features per cell, one obstacle probability per cell from the net.
 
-use super::features::{CellSize, ImageError, RgbImage, extract_features};
+use super::features::{CellSize, FeatureMode, ImageError, RgbImage, extract_features};
 use super::net::ObstacleNet;
 
 /// Obstacle probability of every whole cell of one image.
@@ -44,17 +44,31 @@ impl CellProbabilities {
 pub struct ObstacleDetector {
     net: ObstacleNet,
     cell: CellSize,
+    features: FeatureMode,
     scratch: Vec<f32>,
 }
 
 impl ObstacleDetector {
-    /// A detector cutting frames into `cell`-sized cells.
+    /// A detector cutting frames into `cell`-sized cells, with absolute features.
     pub fn new(net: ObstacleNet, cell: CellSize) -> Result<Self, ImageError> {
         Ok(Self {
             net,
             cell: cell.validate()?,
+            features: FeatureMode::Absolute,
             scratch: Vec::new(),
         })
+    }
+
+    /// The same detector expressing features in `mode` (the one its network was
+    /// trained with).
+    pub fn with_features(mut self, mode: FeatureMode) -> Self {
+        self.features = mode;
+        self
+    }
+
+    /// How features are expressed.
+    pub fn features(&self) -> FeatureMode {
+        self.features
     }
 
     /// The cell size.
@@ -70,7 +84,8 @@ impl ObstacleDetector {
     /// Obstacle probabilities of every whole cell of `image`: features in one pass,
     /// then one batched forward pass.
     pub fn detect(&mut self, image: &RgbImage<'_>) -> Result<CellProbabilities, ImageError> {
-        let grid = extract_features(image, self.cell)?;
+        let mut grid = extract_features(image, self.cell)?;
+        self.features.apply(&mut grid.features);
         self.net.forward_batch(&grid.features, &mut self.scratch);
         Ok(CellProbabilities {
             cols: grid.cols,

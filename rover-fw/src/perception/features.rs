@@ -186,6 +186,45 @@ impl FeatureGrid {
     }
 }
 
+/// How a frame's cell features are expressed before they reach the network.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeatureMode {
+    /// The six features as computed: channel means and spreads over 255.
+    #[default]
+    Absolute,
+    /// The six features over the frame's typical cell: each channel's mean and
+    /// spread divided by that channel's median cell mean (mostly ground), halved.
+    /// A ground colour of one world can be an obstacle colour of another, so a
+    /// cell is judged against its own frame. Measured on hal-sim's held-out
+    /// worlds this halved the errors of absolute features (rover-fw README).
+    FrameRelative,
+}
+
+/// Smallest channel median divided by, so a black frame cannot divide by zero.
+const MIN_FRAME_MEDIAN: f32 = 0.02;
+
+impl FeatureMode {
+    /// Rewrites the features of one whole frame (every cell of it) in this mode.
+    pub fn apply(self, features: &mut [CellFeatures]) {
+        if self == Self::Absolute || features.is_empty() {
+            return;
+        }
+        let mut channel = Vec::with_capacity(features.len());
+        for c in 0..3 {
+            channel.clear();
+            channel.extend(features.iter().map(|f| f[2 * c]));
+            let mid = channel.len() / 2;
+            let (_, median, _) = channel.select_nth_unstable_by(mid, f32::total_cmp);
+            let scale = 0.5 / median.max(MIN_FRAME_MEDIAN);
+            for f in features.iter_mut() {
+                f[2 * c] *= scale;
+                f[2 * c + 1] *= scale;
+            }
+        }
+    }
+}
+
 /// Per-cell running sums while a band of cell rows is scanned.
 #[derive(Clone, Copy, Default)]
 struct Sums {
@@ -301,6 +340,37 @@ mod tests {
             }
         }
         assert!(grid.get(3, 0).is_none());
+    }
+
+    #[test]
+    fn frame_relative_features_divide_by_the_median_cell_of_each_channel() {
+        // Five cells: red means 0.2 (three of them, the median), 0.8 and 0.1.
+        let mut cells = [
+            [0.2, 0.02, 0.5, 0.1, 0.01, 0.0],
+            [0.8, 0.04, 0.5, 0.1, 0.01, 0.0],
+            [0.2, 0.02, 0.25, 0.1, 0.01, 0.0],
+            [0.1, 0.0, 0.5, 0.0, 0.01, 0.0],
+            [0.2, 0.02, 1.0, 0.1, 0.01, 0.0],
+        ];
+        let absolute = cells;
+        FeatureMode::Absolute.apply(&mut cells);
+        assert_eq!(cells, absolute);
+        FeatureMode::FrameRelative.apply(&mut cells);
+        let close = |a: f32, b: f32| (a - b).abs() < 1e-6;
+        // Red over 0.2, green over 0.5, blue over the 0.02 floor, all halved.
+        assert!(close(cells[0][0], 0.5) && close(cells[1][0], 2.0) && close(cells[1][1], 0.1));
+        assert!(close(cells[2][2], 0.25) && close(cells[4][2], 1.0) && close(cells[0][3], 0.1));
+        assert!(close(cells[0][4], 0.25), "{cells:?}");
+        // The same frame twice as bright gives the same relative features.
+        let mut bright = absolute.map(|f| f.map(|v| v * 2.0));
+        FeatureMode::FrameRelative.apply(&mut bright);
+        for (a, b) in bright.iter().zip(&cells).take(4) {
+            assert!(
+                a.iter().zip(b).take(4).all(|(x, y)| close(*x, *y)),
+                "{a:?} {b:?}"
+            );
+        }
+        FeatureMode::FrameRelative.apply(&mut []);
     }
 
     #[test]

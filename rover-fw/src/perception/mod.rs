@@ -24,7 +24,7 @@ pub mod training;
 
 pub use camera::{CameraMount, CameraView, PanTilt, StereoRig};
 pub use detector::{CellProbabilities, ObstacleDetector};
-pub use features::{CellFeatures, CellSize, RgbImage, extract_features};
+pub use features::{CellFeatures, CellSize, FeatureMode, RgbImage, extract_features};
 pub use grid_map::{CellIndex, GridMap, MapConfig, MapError};
 pub use mapping::{MappingConfig, RunAdjustment, integrate_frame};
 pub use model::{ModelError, ObstacleModel, TrainedOn};

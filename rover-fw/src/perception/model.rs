@@ -15,13 +15,15 @@
 //!   "format": "rover-fw obstacle model",
 //!   "version": 1,
 //!   "cell": { "width_px": 16, "height_px": 16 },
+//!   "features": "frame_relative",
 //!   "threshold": 0.5,
 //!   "trained_on": { "frames": 300, "...": "..." },
 //!   "net": { "format": "rover-fw obstacle net", "...": "..." }
 //! }
 //! ```
 //!
-//! `trained_on` ([`TrainedOn`]) may be `null`. A model file comes from outside, so
+//! `features` ([`FeatureMode`]) is `absolute` when absent; `trained_on`
+//! ([`TrainedOn`]) may be `null`. A model file comes from outside, so
 //! loading bounds its size, refuses unknown keys and checks every value.
 
 use std::fmt;
@@ -30,7 +32,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::detector::ObstacleDetector;
-use super::features::{CellSize, ImageError};
+use super::features::{CellSize, FeatureMode, ImageError};
 use super::net::{NetError, NetFile, ObstacleNet};
 
 /// Tag written into every model file.
@@ -157,6 +159,8 @@ pub struct ObstacleModel {
     pub net: ObstacleNet,
     /// The cell size the network's features were computed on, pixels.
     pub cell: CellSize,
+    /// How the features were expressed in training (and so must be in use).
+    pub features: FeatureMode,
     /// Probability at and above which a cell counts as an obstacle.
     pub threshold: f32,
     /// What the model was trained on, when known.
@@ -170,6 +174,9 @@ struct ModelFile {
     format: String,
     version: u32,
     cell: CellSize,
+    /// Absent in the first model files, which used absolute features.
+    #[serde(default)]
+    features: FeatureMode,
     threshold: f32,
     trained_on: Option<TrainedOn>,
     net: NetFile,
@@ -183,9 +190,10 @@ impl ObstacleModel {
         Self::from_json(BUILTIN).expect("the shipped obstacle model parses")
     }
 
-    /// A detector cutting frames into this model's cells.
+    /// A detector cutting frames into this model's cells and expressing their
+    /// features as in training.
     pub fn detector(&self) -> Result<ObstacleDetector, ImageError> {
-        ObstacleDetector::new(self.net.clone(), self.cell)
+        Ok(ObstacleDetector::new(self.net.clone(), self.cell)?.with_features(self.features))
     }
 
     /// The model as JSON.
@@ -194,6 +202,7 @@ impl ObstacleModel {
             format: FORMAT.to_owned(),
             version: MODEL_VERSION,
             cell: self.cell,
+            features: self.features,
             threshold: self.threshold,
             trained_on: self.trained_on.clone(),
             net: self.net.to_file(),
@@ -235,6 +244,7 @@ impl ObstacleModel {
         Ok(Self {
             net: ObstacleNet::from_file(file.net).map_err(ModelError::Net)?,
             cell,
+            features: file.features,
             threshold: file.threshold,
             trained_on: file.trained_on,
         })
@@ -279,6 +289,7 @@ mod tests {
         ObstacleModel {
             net: ObstacleNet::new(3, 5).unwrap(),
             cell: CellSize::square(16),
+            features: FeatureMode::FrameRelative,
             threshold: 0.5,
             trained_on: Some(TrainedOn {
                 data: "hal-sim dataset --frames 10 --seed 1".to_owned(),
@@ -305,7 +316,9 @@ mod tests {
         m.save(&path).unwrap();
         let back = ObstacleModel::load(&path).unwrap();
         assert_eq!(back, m);
-        assert_eq!(back.detector().unwrap().cell(), CellSize::square(16));
+        let detector = back.detector().unwrap();
+        assert_eq!(detector.cell(), CellSize::square(16));
+        assert_eq!(detector.features(), FeatureMode::FrameRelative);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -353,6 +366,7 @@ mod tests {
             (with(&["threshold"], 0.0.into()), "threshold is 0"),
             (with(&["threshold"], serde_json::Value::Null), "not a valid"),
             (with(&["extra"], 1.into()), "unknown field"),
+            (with(&["features"], "hsv".into()), "unknown variant"),
             (with(&["net", "hidden"], 4.into()), "do not match"),
             (
                 with(&["net", "hidden"], 1_000_000.into()),
@@ -371,6 +385,11 @@ mod tests {
         }
         let no_note = with(&["trained_on"], serde_json::Value::Null);
         assert_eq!(ObstacleModel::from_json(&no_note).unwrap().trained_on, None);
+        // The first model files had no `features`: they used absolute ones.
+        let mut old = good.clone();
+        old.as_object_mut().unwrap().remove("features");
+        let old = ObstacleModel::from_json(&old.to_string()).unwrap();
+        assert_eq!(old.features, FeatureMode::Absolute);
         let huge = " ".repeat(MAX_MODEL_FILE_BYTES as usize + 1);
         assert!(matches!(
             ObstacleModel::from_json(&huge),

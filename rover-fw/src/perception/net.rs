@@ -159,6 +159,29 @@ impl ObstacleNet {
         out.extend(output.iter().map(|v| sigmoid(v + self.output_bias)));
     }
 
+    /// Folds an input standardisation into the first layer: a network trained on
+    /// features `(x - mean) / scale` becomes one that takes the raw features `x`
+    /// and gives the same outputs, so a model file never needs the statistics.
+    /// Every `scale` must be positive and finite.
+    pub fn absorb_standardisation(
+        &mut self,
+        mean: &CellFeatures,
+        scale: &CellFeatures,
+    ) -> Result<(), NetError> {
+        if let Some(bad) = scale.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+            return Err(NetError::Invalid(format!(
+                "feature scale {bad} is not positive and finite"
+            )));
+        }
+        // W (x - m) / s + b = (W / s) x + (b - (W / s) m), one column per feature.
+        for (c, (m, s)) in mean.iter().zip(scale).enumerate() {
+            let mut column = self.input_weights.column_mut(c);
+            column /= *s;
+            self.hidden_bias -= &column * *m;
+        }
+        Ok(())
+    }
+
     /// One back-propagation step on one sample (Figure 6.3): forward pass, output
     /// and hidden deltas of the squared error, gradient-descent update with
     /// `learning_rate`. Returns the squared error before the update.
@@ -308,6 +331,25 @@ mod tests {
         for (cell, p) in cells.iter().zip(&out) {
             assert!((net.forward(cell) - p).abs() < 1e-6);
         }
+    }
+
+    #[test]
+    fn an_absorbed_standardisation_gives_raw_features_the_trained_outputs() {
+        let trained = ObstacleNet::new(5, 4).unwrap();
+        let mean = [0.5, 0.1, 0.4, 0.08, 0.3, 0.05];
+        let scale = [0.2, 0.05, 0.25, 0.04, 0.1, 0.02];
+        let mut folded = trained.clone();
+        folded.absorb_standardisation(&mean, &scale).unwrap();
+        for raw in [[0.6, 0.12, 0.2, 0.0, 0.9, 0.3], [0.0; 6]] {
+            let mut standard = raw;
+            for c in 0..FEATURE_COUNT {
+                standard[c] = (raw[c] - mean[c]) / scale[c];
+            }
+            let (want, got) = (trained.forward(&standard), folded.forward(&raw));
+            assert!((want - got).abs() < 1e-5, "{want} vs {got}");
+        }
+        let err = folded.absorb_standardisation(&mean, &[0.0; 6]).unwrap_err();
+        assert!(err.to_string().contains("scale 0 is not positive"), "{err}");
     }
 
     #[test]

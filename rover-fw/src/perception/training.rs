@@ -12,7 +12,9 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use super::features::{CellFeatures, CellSize, ImageError, RgbImage, extract_features};
+use super::features::{
+    CellFeatures, CellSize, FEATURE_COUNT, ImageError, RgbImage, extract_features,
+};
 use super::net::{NetError, ObstacleNet};
 
 /// Most samples one training run accepts.
@@ -42,6 +44,14 @@ pub struct TrainConfig {
     pub validation_share: f64,
     /// Probability at and above which a cell counts as an obstacle.
     pub threshold: f32,
+    /// Train on features standardised to zero mean and unit spread over the
+    /// training cells (folded back into the first layer afterwards).
+    pub standardise: bool,
+    /// The step shrinks as `learning_rate / (1 + decay * epoch)`.
+    pub learning_rate_decay: f32,
+    /// Weight of an obstacle cell's error against a free cell's (obstacles are
+    /// few; above 1 trades precision for recall).
+    pub obstacle_weight: f32,
 }
 
 impl Default for TrainConfig {
@@ -53,6 +63,11 @@ impl Default for TrainConfig {
             seed: 1,
             validation_share: 0.3,
             threshold: 0.5,
+            // Measured on hal-sim frames: standardising trained as well on the
+            // validation frames but scored worse on other worlds (rover-fw README).
+            standardise: false,
+            learning_rate_decay: 0.0,
+            obstacle_weight: 1.0,
         }
     }
 }
@@ -177,7 +192,7 @@ pub struct TrainOutcome {
 impl TrainConfig {
     /// Checks every value against its range (one row per key).
     pub fn validate(&self) -> Result<(), TrainError> {
-        let checks: [(&'static str, bool, &'static str); 5] = [
+        let checks: [(&'static str, bool, &'static str); 7] = [
             ("hidden", (1..=256).contains(&self.hidden), "1..=256"),
             ("epochs", (1..=100_000).contains(&self.epochs), "1..=100000"),
             (
@@ -196,6 +211,16 @@ impl TrainConfig {
                 "threshold",
                 self.threshold > 0.0 && self.threshold < 1.0,
                 "in (0, 1)",
+            ),
+            (
+                "learning_rate_decay",
+                (0.0..=10.0).contains(&self.learning_rate_decay),
+                "in [0, 10]",
+            ),
+            (
+                "obstacle_weight",
+                (0.01..=100.0).contains(&self.obstacle_weight),
+                "in [0.01, 100]",
             ),
         ];
         match checks.into_iter().find(|(_, ok, _)| !ok) {
@@ -243,19 +268,33 @@ pub fn train_split(
         return Err(TrainError::SampleCount(total));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed);
+    let (mean, scale) = if config.standardise {
+        standardisation(training)
+    } else {
+        ([0.0; FEATURE_COUNT], [1.0; FEATURE_COUNT])
+    };
+    let inputs: Vec<CellFeatures> = training
+        .iter()
+        .map(|s| std::array::from_fn(|c| (s.features[c] - mean[c]) / scale[c]))
+        .collect();
     let mut order: Vec<usize> = (0..training.len()).collect();
     let mut net = ObstacleNet::new(config.hidden, config.seed).map_err(TrainError::Net)?;
-    for _ in 0..config.epochs {
+    for epoch in 0..config.epochs {
         order.shuffle(&mut rng);
+        let rate = config.learning_rate / (1.0 + config.learning_rate_decay * epoch as f32);
         for &i in &order {
-            let s = &training[i];
-            net.train_sample(
-                &s.features,
-                f32::from(u8::from(s.obstacle)),
-                config.learning_rate,
-            );
+            let obstacle = training[i].obstacle;
+            // Weighting a sample's squared error scales its gradient step.
+            let weight = if obstacle {
+                config.obstacle_weight
+            } else {
+                1.0
+            };
+            net.train_sample(&inputs[i], f32::from(u8::from(obstacle)), rate * weight);
         }
     }
+    net.absorb_standardisation(&mean, &scale)
+        .map_err(TrainError::Net)?;
     let confusion = evaluate(&net, validation, config.threshold);
     Ok(TrainOutcome {
         net,
@@ -266,6 +305,27 @@ pub fn train_split(
         train_count: training.len(),
         validation_count: validation.len(),
     })
+}
+
+/// Mean and standard deviation of each feature over `samples` (a spread below
+/// 1e-3 counts as 1e-3, so a constant feature cannot divide by zero).
+fn standardisation(samples: &[Sample]) -> (CellFeatures, CellFeatures) {
+    let n = samples.len().max(1) as f64;
+    let mut sum = [0.0f64; FEATURE_COUNT];
+    let mut squares = [0.0f64; FEATURE_COUNT];
+    for s in samples {
+        for c in 0..FEATURE_COUNT {
+            let v = f64::from(s.features[c]);
+            sum[c] += v;
+            squares[c] += v * v;
+        }
+    }
+    let mean: CellFeatures = std::array::from_fn(|c| (sum[c] / n) as f32);
+    let scale: CellFeatures = std::array::from_fn(|c| {
+        let m = sum[c] / n;
+        ((squares[c] / n - m * m).max(0.0).sqrt() as f32).max(1e-3)
+    });
+    (mean, scale)
 }
 
 /// Counts how `net` classifies `samples` at `threshold`.
@@ -372,6 +432,23 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_network_trained_on_standardised_features_takes_raw_ones_afterwards() {
+        let samples = lab_samples(6);
+        let config = TrainConfig {
+            standardise: true,
+            learning_rate: 0.1,
+            learning_rate_decay: 0.05,
+            ..TrainConfig::default()
+        };
+        let outcome = train(&samples, &config).unwrap();
+        // The validation cells go through `forward` raw: this only scores well
+        // when the standardisation was folded into the first layer.
+        assert!(outcome.accuracy > 0.95, "{outcome:?}");
+        let plain = train(&samples, &TrainConfig::default()).unwrap();
+        assert_ne!(outcome.net, plain.net);
+    }
+
+    #[test]
     fn training_with_the_same_seed_is_reproducible_and_another_seed_differs() {
         let samples = lab_samples(2);
         let config = TrainConfig {
@@ -446,6 +523,20 @@ pub(crate) mod tests {
                     ..TrainConfig::default()
                 },
                 "threshold",
+            ),
+            (
+                TrainConfig {
+                    learning_rate_decay: -1.0,
+                    ..TrainConfig::default()
+                },
+                "learning_rate_decay",
+            ),
+            (
+                TrainConfig {
+                    obstacle_weight: f32::INFINITY,
+                    ..TrainConfig::default()
+                },
+                "obstacle_weight",
             ),
         ] {
             let err = train(&samples, &config).unwrap_err().to_string();

@@ -14,5 +14,6 @@ mod executive_tool_help;
 mod hal_sim_serialport;
 mod nav_drive;
 mod nav_world;
+mod perception_train;
 mod rover_agent;
 mod rover_agent_unplugged_line;
