@@ -324,9 +324,11 @@ mod tests {
 
     #[test]
     fn the_builtin_model_parses_and_cuts_frames_in_16_pixel_cells() {
-        // The rover-fw README says the shipped model uses 16 px cells.
+        // The rover-fw README says the shipped model uses 16 px cells and
+        // frame-relative features.
         let m = ObstacleModel::builtin();
         assert_eq!(m.cell, CellSize::square(16));
+        assert_eq!(m.features, FeatureMode::FrameRelative);
         assert!(m.threshold > 0.0 && m.threshold < 1.0);
         let t = m
             .trained_on

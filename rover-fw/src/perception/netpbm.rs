@@ -33,6 +33,13 @@ pub enum PpmError {
     },
     /// The bytes are not a PPM this reader takes; the text says what is wrong.
     Format(String),
+    /// The file is not a PPM this reader takes.
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        why: String,
+    },
 }
 
 impl fmt::Display for PpmError {
@@ -40,6 +47,13 @@ impl fmt::Display for PpmError {
         match self {
             Self::Io { path, source } => write!(f, "cannot read {}: {source}", path.display()),
             Self::Format(why) => write!(f, "not a usable binary PPM (P6): {why}"),
+            Self::File { path, why } => {
+                write!(
+                    f,
+                    "{} is not a usable binary PPM (P6): {why}",
+                    path.display()
+                )
+            }
         }
     }
 }
@@ -48,7 +62,7 @@ impl std::error::Error for PpmError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             Self::Io { source, .. } => Some(source),
-            Self::Format(_) => None,
+            Self::Format(_) | Self::File { .. } => None,
         }
     }
 }
@@ -169,13 +183,19 @@ pub fn read_ppm(path: &Path) -> Result<PpmImage, PpmError> {
     let file = std::fs::File::open(path).map_err(io)?;
     let mut bytes = Vec::new();
     file.take(limit + 1).read_to_end(&mut bytes).map_err(io)?;
+    let in_file = |why: String| PpmError::File {
+        path: path.to_owned(),
+        why,
+    };
     if bytes.len() as u64 > limit {
-        return Err(PpmError::Format(format!(
-            "{} is larger than the {limit} bytes the largest accepted PPM needs",
-            path.display()
+        return Err(in_file(format!(
+            "larger than the {limit} bytes the largest accepted PPM needs"
         )));
     }
-    parse_ppm(&bytes)
+    parse_ppm(&bytes).map_err(|e| match e {
+        PpmError::Format(why) => in_file(why),
+        other => other,
+    })
 }
 
 #[cfg(test)]
@@ -239,8 +259,17 @@ mod tests {
     }
 
     #[test]
-    fn a_missing_file_is_named_in_the_error() {
+    fn a_missing_or_broken_file_is_named_in_the_error() {
         let err = read_ppm(Path::new("no-such-dir/frame_0000.ppm")).unwrap_err();
         assert!(err.to_string().contains("frame_0000.ppm"), "{err}");
+        let path = std::env::temp_dir().join(format!("netpbm-{}.ppm", std::process::id()));
+        std::fs::write(&path, "P6 2 2 255\n").unwrap();
+        let err = read_ppm(&path).unwrap_err().to_string();
+        std::fs::remove_file(&path).unwrap();
+        assert!(
+            err.contains(&format!("{} is not a usable", path.display())),
+            "{err}"
+        );
+        assert!(err.contains("0 data bytes for 2x2 pixels"), "{err}");
     }
 }

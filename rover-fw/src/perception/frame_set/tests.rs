@@ -164,5 +164,6 @@ fn a_broken_frame_image_is_refused_with_the_reason() {
     write(&dir, "frame_0000.json", labels_json(0));
     let err = load_frame_set(&dir, None).unwrap_err().to_string();
     assert!(err.contains("2 data bytes for 8x8 pixels"), "{err}");
+    assert!(err.contains("frame_0000.ppm is not a usable"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
