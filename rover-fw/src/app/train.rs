@@ -54,8 +54,8 @@ pub struct TrainArgs {
     /// Weight of an obstacle cell's error against a free cell's (0.01..=100).
     #[arg(long, default_value_t = TrainConfig::default().obstacle_weight)]
     pub obstacle_weight: f32,
-    /// Feed the network the six features as computed, not relative to each
-    /// frame's median cell (the default; see the rover-fw README).
+    /// Feed the network the six features as computed; by default they are taken
+    /// relative to each frame's median cell (see the rover-fw README).
     #[arg(long)]
     pub absolute_features: bool,
     /// Train on features standardised over the training cells (folded back into
