@@ -12,7 +12,9 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use super::features::{CellFeatures, CellSize, ImageError, RgbImage, extract_features};
+use super::features::{
+    CellFeatures, CellSize, FEATURE_COUNT, ImageError, RgbImage, extract_features,
+};
 use super::net::{NetError, ObstacleNet};
 
 /// Most samples one training run accepts.
@@ -42,6 +44,14 @@ pub struct TrainConfig {
     pub validation_share: f64,
     /// Probability at and above which a cell counts as an obstacle.
     pub threshold: f32,
+    /// Train on features standardised to zero mean and unit spread over the
+    /// training cells (folded back into the first layer afterwards).
+    pub standardise: bool,
+    /// The step shrinks as `learning_rate / (1 + decay * epoch)`.
+    pub learning_rate_decay: f32,
+    /// Weight of an obstacle cell's error against a free cell's (obstacles are
+    /// few; above 1 trades precision for recall).
+    pub obstacle_weight: f32,
 }
 
 impl Default for TrainConfig {
@@ -53,6 +63,11 @@ impl Default for TrainConfig {
             seed: 1,
             validation_share: 0.3,
             threshold: 0.5,
+            // Measured on hal-sim frames: standardising trained as well on the
+            // validation frames but scored worse on other worlds (rover-fw README).
+            standardise: false,
+            learning_rate_decay: 0.0,
+            obstacle_weight: 1.0,
         }
     }
 }
@@ -177,7 +192,7 @@ pub struct TrainOutcome {
 impl TrainConfig {
     /// Checks every value against its range (one row per key).
     pub fn validate(&self) -> Result<(), TrainError> {
-        let checks: [(&'static str, bool, &'static str); 5] = [
+        let checks: [(&'static str, bool, &'static str); 7] = [
             ("hidden", (1..=256).contains(&self.hidden), "1..=256"),
             ("epochs", (1..=100_000).contains(&self.epochs), "1..=100000"),
             (
@@ -197,6 +212,16 @@ impl TrainConfig {
                 self.threshold > 0.0 && self.threshold < 1.0,
                 "in (0, 1)",
             ),
+            (
+                "learning_rate_decay",
+                (0.0..=10.0).contains(&self.learning_rate_decay),
+                "in [0, 10]",
+            ),
+            (
+                "obstacle_weight",
+                (0.01..=100.0).contains(&self.obstacle_weight),
+                "in [0.01, 100]",
+            ),
         ];
         match checks.into_iter().find(|(_, ok, _)| !ok) {
             Some((key, _, range)) => Err(TrainError::Config { key, range }),
@@ -205,8 +230,18 @@ impl TrainConfig {
     }
 }
 
-/// Trains a network on a seeded 70/30 split of `samples` (thesis 6.1.3) and returns
-/// it with its validation accuracy, precision and recall.
+/// Splits `0..n` into a validation share and the rest, shuffled with `rng`: at
+/// least one index on each side (`n` must be 2 or more).
+pub fn split_indices(n: usize, share: f64, rng: &mut ChaCha8Rng) -> (Vec<usize>, Vec<usize>) {
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(rng);
+    let validation_count = ((n as f64 * share).round() as usize).clamp(1, n.max(2) - 1);
+    let training = order.split_off(validation_count.min(n));
+    (order, training)
+}
+
+/// Trains a network on a seeded 70/30 split of `samples` by cell (thesis 6.1.3)
+/// and returns it with its validation accuracy, precision and recall.
 pub fn train(samples: &[Sample], config: &TrainConfig) -> Result<TrainOutcome, TrainError> {
     config.validate()?;
     let n = samples.len();
@@ -214,30 +249,53 @@ pub fn train(samples: &[Sample], config: &TrainConfig) -> Result<TrainOutcome, T
         return Err(TrainError::SampleCount(n));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-    let mut order: Vec<usize> = (0..n).collect();
-    order.shuffle(&mut rng);
-    let validation_count = ((n as f64 * config.validation_share).round() as usize).clamp(1, n - 1);
-    let (validation, training) = order.split_at(validation_count);
-    let mut training = training.to_vec();
+    let (validation, training) = split_indices(n, config.validation_share, &mut rng);
+    let pick = |idx: &[usize]| idx.iter().map(|&i| samples[i]).collect::<Vec<_>>();
+    train_split(&pick(&training), &pick(&validation), config)
+}
 
+/// Trains a network on `training` by back-propagation (thesis Figure 6.3) and
+/// measures it on `validation`: the caller chose the split, for example by whole
+/// frames so that no validation cell has a neighbour among the training cells.
+pub fn train_split(
+    training: &[Sample],
+    validation: &[Sample],
+    config: &TrainConfig,
+) -> Result<TrainOutcome, TrainError> {
+    config.validate()?;
+    let total = training.len().saturating_add(validation.len());
+    if training.is_empty() || validation.is_empty() || total > MAX_SAMPLES {
+        return Err(TrainError::SampleCount(total));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed);
+    let (mean, scale) = if config.standardise {
+        standardisation(training)
+    } else {
+        ([0.0; FEATURE_COUNT], [1.0; FEATURE_COUNT])
+    };
+    let inputs: Vec<CellFeatures> = training
+        .iter()
+        .map(|s| std::array::from_fn(|c| (s.features[c] - mean[c]) / scale[c]))
+        .collect();
+    let mut order: Vec<usize> = (0..training.len()).collect();
     let mut net = ObstacleNet::new(config.hidden, config.seed).map_err(TrainError::Net)?;
-    for _ in 0..config.epochs {
-        training.shuffle(&mut rng);
-        for &i in &training {
-            let s = &samples[i];
-            net.train_sample(
-                &s.features,
-                f32::from(u8::from(s.obstacle)),
-                config.learning_rate,
-            );
+    for epoch in 0..config.epochs {
+        order.shuffle(&mut rng);
+        let rate = config.learning_rate / (1.0 + config.learning_rate_decay * epoch as f32);
+        for &i in &order {
+            let obstacle = training[i].obstacle;
+            // Weighting a sample's squared error scales its gradient step.
+            let weight = if obstacle {
+                config.obstacle_weight
+            } else {
+                1.0
+            };
+            net.train_sample(&inputs[i], f32::from(u8::from(obstacle)), rate * weight);
         }
     }
-
-    let mut confusion = Confusion::default();
-    for &i in validation {
-        let s = &samples[i];
-        confusion.add(s.obstacle, net.forward(&s.features) >= config.threshold);
-    }
+    net.absorb_standardisation(&mean, &scale)
+        .map_err(TrainError::Net)?;
+    let confusion = evaluate(&net, validation, config.threshold);
     Ok(TrainOutcome {
         net,
         validation: confusion,
@@ -245,8 +303,43 @@ pub fn train(samples: &[Sample], config: &TrainConfig) -> Result<TrainOutcome, T
         precision: confusion.precision(),
         recall: confusion.recall(),
         train_count: training.len(),
-        validation_count,
+        validation_count: validation.len(),
     })
+}
+
+/// Mean and standard deviation of each feature over `samples` (a spread below
+/// 1e-3 counts as 1e-3, so a constant feature cannot divide by zero).
+fn standardisation(samples: &[Sample]) -> (CellFeatures, CellFeatures) {
+    let n = samples.len().max(1) as f64;
+    let mut sum = [0.0f64; FEATURE_COUNT];
+    let mut squares = [0.0f64; FEATURE_COUNT];
+    for s in samples {
+        for c in 0..FEATURE_COUNT {
+            let v = f64::from(s.features[c]);
+            sum[c] += v;
+            squares[c] += v * v;
+        }
+    }
+    let mean: CellFeatures = std::array::from_fn(|c| (sum[c] / n) as f32);
+    let scale: CellFeatures = std::array::from_fn(|c| {
+        let m = sum[c] / n;
+        ((squares[c] / n - m * m).max(0.0).sqrt() as f32).max(1e-3)
+    });
+    (mean, scale)
+}
+
+/// Counts how `net` classifies `samples` at `threshold`.
+pub fn evaluate(net: &ObstacleNet, samples: &[Sample], threshold: f32) -> Confusion {
+    let mut confusion = Confusion::default();
+    let mut probabilities = Vec::new();
+    for chunk in samples.chunks(4096) {
+        let features: Vec<CellFeatures> = chunk.iter().map(|s| s.features).collect();
+        net.forward_batch(&features, &mut probabilities);
+        for (s, p) in chunk.iter().zip(&probabilities) {
+            confusion.add(s.obstacle, *p >= threshold);
+        }
+    }
+    confusion
 }
 
 /// The labelled cells of one image: `labels` holds one flag per whole cell,
@@ -339,6 +432,23 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_network_trained_on_standardised_features_takes_raw_ones_afterwards() {
+        let samples = lab_samples(6);
+        let config = TrainConfig {
+            standardise: true,
+            learning_rate: 0.1,
+            learning_rate_decay: 0.05,
+            ..TrainConfig::default()
+        };
+        let outcome = train(&samples, &config).unwrap();
+        // The validation cells go through `forward` raw: this only scores well
+        // when the standardisation was folded into the first layer.
+        assert!(outcome.accuracy > 0.95, "{outcome:?}");
+        let plain = train(&samples, &TrainConfig::default()).unwrap();
+        assert_ne!(outcome.net, plain.net);
+    }
+
+    #[test]
     fn training_with_the_same_seed_is_reproducible_and_another_seed_differs() {
         let samples = lab_samples(2);
         let config = TrainConfig {
@@ -413,6 +523,20 @@ pub(crate) mod tests {
                     ..TrainConfig::default()
                 },
                 "threshold",
+            ),
+            (
+                TrainConfig {
+                    learning_rate_decay: -1.0,
+                    ..TrainConfig::default()
+                },
+                "learning_rate_decay",
+            ),
+            (
+                TrainConfig {
+                    obstacle_weight: f32::INFINITY,
+                    ..TrainConfig::default()
+                },
+                "obstacle_weight",
             ),
         ] {
             let err = train(&samples, &config).unwrap_err().to_string();
