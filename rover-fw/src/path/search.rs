@@ -71,6 +71,11 @@ const ESCALATE_AFTER: usize = 200;
 /// Factor on the heuristic weight past `ESCALATE_AFTER` expansions.
 const ESCALATE_FACTOR: f64 = 2.5;
 
+/// The clock is read on every this many queue pops (the first one included): a
+/// thread CPU clock is a system call, dearer than a pop, and the budget is
+/// milliseconds while a pop is about a microsecond.
+const DEADLINE_EVERY_POPS: usize = 16;
+
 /// Key of the goal node (never closed).
 const GOAL_KEY: u64 = u64::MAX;
 
@@ -246,8 +251,11 @@ pub(crate) fn search(
         path
     };
 
+    let mut pops = 0usize;
     while let Some(entry) = s.open.pop() {
-        if deadline.expired() || s.nodes.len() >= config.max_nodes {
+        let check_clock = pops.is_multiple_of(DEADLINE_EVERY_POPS);
+        pops += 1;
+        if (check_clock && deadline.expired()) || s.nodes.len() >= config.max_nodes {
             let path = s.best_partial();
             return Ok(finish(path, s.expanded.len()));
         }
