@@ -272,6 +272,13 @@ impl PlanGrid {
         (x < self.width && y < self.height).then(|| self.classes[y * self.width + x])
     }
 
+    /// Row `y` of cell classes, from x = 0 (empty past the last row).
+    pub(crate) fn row_classes(&self, y: usize) -> &[CellClass] {
+        self.classes
+            .get(y * self.width..(y + 1) * self.width)
+            .unwrap_or(&[])
+    }
+
     /// Class of the cell holding `p`, `None` outside the window.
     pub fn class_at(&self, p: Point) -> Option<CellClass> {
         self.cell_of(p)
