@@ -96,8 +96,9 @@ pub struct PlanGrid {
     origin: Point,
     margin_cells: u32,
     classes: Vec<CellClass>,
-    /// Distance from each cell's centre to the nearest obstacle cell's, cells.
-    clearance: Vec<f32>,
+    /// Squared distance from each cell's centre to the nearest obstacle cell's,
+    /// cells ([`NO_OBSTACLE`] when the window has none).
+    squared: Vec<u32>,
     /// Per cell: -1 when obstacle or margin, else the free radius of any point in
     /// it, cells (see [`PlanGrid::free_radius_m`]), without the window edge.
     stride: Vec<f32>,
@@ -134,30 +135,27 @@ impl PlanGrid {
         if !geometry_ok {
             return Err(PlanGridError::Geometry);
         }
-        let clearance = distance_transform(width, height, occupancy);
-        let margin2 = f64::from(margin_cells).powi(2);
-        let classes: Vec<CellClass> = occupancy
-            .iter()
-            .zip(&clearance)
-            .map(|(o, &d2)| match o {
+        let squared = distance_transform(width, height, occupancy);
+        let margin2 = u64::from(margin_cells).pow(2);
+        let has_obstacle = occupancy.contains(&Occupancy::Obstacle);
+        let reach_offset = margin_cells as f32 + std::f32::consts::SQRT_2;
+        let cells = width * height;
+        let mut classes = vec![CellClass::Free; cells];
+        let mut stride = vec![0.0f32; cells];
+        let cells = classes.iter_mut().zip(&mut stride);
+        for ((class, free), (o, &d2)) in cells.zip(occupancy.iter().zip(&squared)) {
+            *class = match o {
                 Occupancy::Obstacle => CellClass::Obstacle,
-                _ if d2 <= margin2 => CellClass::Margin,
+                _ if d2 != NO_OBSTACLE && u64::from(d2) <= margin2 => CellClass::Margin,
                 Occupancy::Free => CellClass::Free,
                 Occupancy::Unknown => CellClass::Unknown,
-            })
-            .collect();
-        let has_obstacle = occupancy.contains(&Occupancy::Obstacle);
-        let clearance: Vec<f32> = clearance.iter().map(|d2| d2.sqrt() as f32).collect();
-        let reach_offset = margin_cells as f32 + std::f32::consts::SQRT_2;
-        let stride = classes
-            .iter()
-            .zip(&clearance)
-            .map(|(c, &d)| match c {
+            };
+            *free = match class {
                 CellClass::Obstacle | CellClass::Margin => -1.0,
                 _ if !has_obstacle => f32::MAX,
-                _ => (d - reach_offset).max(0.0),
-            })
-            .collect();
+                _ => ((d2 as f32).sqrt() - reach_offset).max(0.0),
+            };
+        }
         Ok(Self {
             width,
             height,
@@ -165,7 +163,7 @@ impl PlanGrid {
             origin,
             margin_cells,
             classes,
-            clearance,
+            squared,
             stride,
             has_obstacle,
             inv_resolution: 1.0 / resolution_m,
@@ -416,95 +414,118 @@ impl PlanGrid {
             return None;
         }
         let (x, y) = self.cell_of(p)?;
-        Some(f64::from(self.clearance[y * self.width + x]) * self.resolution_m)
+        Some(f64::from(self.squared[y * self.width + x]).sqrt() * self.resolution_m)
     }
 }
 
-/// Squared distance in cells from each cell to the nearest obstacle cell (infinite
-/// when there is none): exact. Along rows the nearest obstacle is found by a sweep
-/// each way; down the columns by the lower envelope of parabolas.
-fn distance_transform(width: usize, height: usize, occupancy: &[Occupancy]) -> Vec<f64> {
-    let mut d = vec![f64::INFINITY; width * height];
-    for (row, cells) in d.chunks_exact_mut(width).zip(occupancy.chunks_exact(width)) {
-        let mut last: Option<usize> = None;
-        for x in 0..width {
-            if cells[x] == Occupancy::Obstacle {
-                last = Some(x);
-            }
-            if let Some(o) = last {
-                row[x] = ((x - o) * (x - o)) as f64;
-            }
-        }
-        last = None;
-        for x in (0..width).rev() {
-            if cells[x] == Occupancy::Obstacle {
-                last = Some(x);
-            }
-            if let Some(o) = last {
-                row[x] = row[x].min(((o - x) * (o - x)) as f64);
-            }
-        }
-    }
-    let mut scratch = Envelope::default();
-    let mut column = vec![0.0; height];
-    let mut out = vec![0.0; height];
-    for x in 0..width {
-        for y in 0..height {
-            column[y] = d[y * width + x];
-        }
-        scratch.transform(&column, &mut out);
-        for y in 0..height {
-            d[y * width + x] = out[y];
+/// Squared distance of [`distance_transform`] where the window has no obstacle.
+const NO_OBSTACLE: u32 = u32::MAX;
+
+/// Squared distance in cells from each cell to the nearest obstacle cell
+/// ([`NO_OBSTACLE`] when there is none): exact (Felzenszwalb and Huttenlocher).
+/// Down the columns the nearest obstacle is found by a sweep each way, a whole row
+/// at a time (so memory is read in order and the loop vectorises); along the rows by
+/// the lower envelope of parabolas. Sides are at most [`MAX_SIDE_CELLS`], so every
+/// square fits a `u32`.
+fn distance_transform(width: usize, height: usize, occupancy: &[Occupancy]) -> Vec<u32> {
+    // Vertical distance to the nearest obstacle in the column, cells; `FAR` when the
+    // column has none (FAR squared stays under u32::MAX, twice it under u64::MAX).
+    const FAR: u32 = 1 << 15;
+    let mut squared = vec![FAR; width * height];
+    let mut above = vec![FAR; width];
+    for (row, cells) in squared
+        .chunks_exact_mut(width)
+        .zip(occupancy.chunks_exact(width))
+    {
+        for ((v, a), c) in row.iter_mut().zip(above.iter_mut()).zip(cells) {
+            *v = if *c == Occupancy::Obstacle {
+                0
+            } else {
+                (*a + 1).min(FAR)
+            };
+            *a = *v;
         }
     }
-    d
+    for y in (0..height.saturating_sub(1)).rev() {
+        let (lower, upper) = squared.split_at_mut((y + 1) * width);
+        let row = &mut lower[y * width..];
+        for (v, u) in row.iter_mut().zip(&upper[..width]) {
+            *v = (*v).min(*u + 1);
+        }
+    }
+    // Along the rows, in place: each row is copied out first.
+    let mut envelope = Envelope::with_capacity(width);
+    let mut row_in = vec![0; width];
+    for row in squared.chunks_exact_mut(width) {
+        row_in.copy_from_slice(row);
+        envelope.transform(&row_in, FAR, row);
+    }
+    squared
 }
 
-/// Work space of the 1-D transform.
-#[derive(Default)]
+/// Work space of the 1-D transform along a row.
 struct Envelope {
     /// Positions of the parabolas in the lower envelope.
     vertex: Vec<usize>,
-    /// Left boundary of each parabola's part of the envelope.
-    from: Vec<f64>,
+    /// Left boundary of each parabola's part of the envelope, as the fraction
+    /// `(numerator, denominator)` with a positive denominator (`(-1, 0)`: minus
+    /// infinity). Kept exact in integers: comparing two boundaries is then two
+    /// multiplications, not a division in the loop's critical path.
+    from: Vec<(i64, i64)>,
 }
 
 impl Envelope {
-    /// `out[q] = min_p (q - p)^2 + f[p]` over the finite `f[p]`.
-    fn transform(&mut self, f: &[f64], out: &mut [f64]) {
+    fn with_capacity(width: usize) -> Self {
+        Self {
+            vertex: Vec::with_capacity(width),
+            from: Vec::with_capacity(width),
+        }
+    }
+
+    /// `out[q] = min_p (q - p)^2 + g[p]^2` over the `g[p] < far`
+    /// ([`NO_OBSTACLE`] everywhere when there is none).
+    fn transform(&mut self, g: &[u32], far: u32, out: &mut [u32]) {
         self.vertex.clear();
         self.from.clear();
-        let sq = |p: usize| (p * p) as f64;
-        for q in (0..f.len()).filter(|&q| f[q].is_finite()) {
+        // f(p) + p^2 of the parabola at p (under 2^31).
+        let lift = |p: usize| i64::from(g[p]).pow(2) + (p * p) as i64;
+        for q in (0..g.len()).filter(|&q| g[q] < far) {
             loop {
                 let Some(&p) = self.vertex.last() else {
                     self.vertex.push(q);
-                    self.from.push(f64::NEG_INFINITY);
+                    self.from.push((-1, 0));
                     break;
                 };
-                let s = ((f[q] + sq(q)) - (f[p] + sq(p))) / (2.0 * (q - p) as f64);
-                if self.from.last().is_some_and(|&z| s <= z) {
+                // Where the parabolas at p and q meet: num / den.
+                let (num, den) = (lift(q) - lift(p), 2 * (q - p) as i64);
+                let (z_num, z_den) = self.from[self.from.len() - 1];
+                // num / den <= z_num / z_den, both denominators positive.
+                if z_den > 0 && num * z_den <= z_num * den {
                     self.vertex.pop();
                     self.from.pop();
                 } else {
                     self.vertex.push(q);
-                    self.from.push(s);
+                    self.from.push((num, den));
                     break;
                 }
             }
         }
         if self.vertex.is_empty() {
-            out.fill(f64::INFINITY);
+            out.fill(NO_OBSTACLE);
             return;
         }
         let mut k = 0;
         for (q, slot) in out.iter_mut().enumerate() {
-            while k + 1 < self.vertex.len() && self.from[k + 1] < q as f64 {
+            // Past the next boundary: z_num / z_den < q.
+            while k + 1 < self.vertex.len() && {
+                let (z_num, z_den) = self.from[k + 1];
+                z_num < q as i64 * z_den
+            } {
                 k += 1;
             }
             let p = self.vertex[k];
-            let dq = q as f64 - p as f64;
-            *slot = dq * dq + f[p];
+            let dq = q.abs_diff(p) as u64;
+            *slot = (dq * dq + u64::from(g[p]).pow(2)) as u32;
         }
     }
 }
@@ -538,6 +559,45 @@ mod tests {
                 assert!((got - brute).abs() < 1e-4, "({x},{y}) {got} != {brute}");
             }
         }
+    }
+
+    #[test]
+    fn the_distance_transform_matches_brute_force_on_random_windows() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for (width, height, density) in [(1, 9, 0.2), (13, 1, 0.3), (31, 17, 0.05), (24, 40, 0.4)] {
+            let occ: Vec<Occupancy> = (0..width * height)
+                .map(|_| {
+                    if rng.random_bool(density) {
+                        Occupancy::Obstacle
+                    } else {
+                        Occupancy::Free
+                    }
+                })
+                .collect();
+            let squared = distance_transform(width, height, &occ);
+            for y in 0..height {
+                for x in 0..width {
+                    let brute = (0..width * height)
+                        .filter(|&i| occ[i] == Occupancy::Obstacle)
+                        .map(|i| {
+                            let (ox, oy) = (i % width, i / width);
+                            (x.abs_diff(ox).pow(2) + y.abs_diff(oy).pow(2)) as u32
+                        })
+                        .min()
+                        .unwrap_or(NO_OBSTACLE);
+                    assert_eq!(squared[y * width + x], brute, "{width}x{height} ({x},{y})");
+                }
+            }
+        }
+        let empty = distance_transform(5, 4, &[Occupancy::Free; 20]);
+        assert!(empty.iter().all(|&d| d == NO_OBSTACLE));
+        let g = grid(5, 4, &[], u32::MAX);
+        assert_eq!(
+            g.class(2, 2),
+            Some(CellClass::Free),
+            "no obstacle, no margin"
+        );
     }
 
     #[test]
