@@ -3,6 +3,17 @@
 //! the same occupancy grid; obstacle detection per 640x480 frame; map update per
 //! frame. Times are the thread's CPU time (the machine may be shared), in
 //! milliseconds. Run with `cargo bench -p rover-fw --bench path_bench`.
+//!
+//! Both planners get the same start/goal pairs on the same cells, blocked where an
+//! obstacle cell's centre is within the margin. Each pair is timed twice:
+//! - the start moved, the map unchanged: ours is `plan` on a built `PlanGrid` (the
+//!   wall-aware goal-distance field, the search with its line and curve checks, the
+//!   resampling and the speed schedule); theirs is `astar` on a built bitmap of
+//!   blocked cells (8-connected, no corner cutting, octile heuristic);
+//! - after a map change, each rebuilding what it searches from the occupancy first:
+//!   ours `PlanGrid::from_occupancy` (exact Euclidean distance transform, margin,
+//!   clearance and free-radius tables) then `plan`; theirs the margin bitmap (a disk
+//!   stamped around every obstacle cell on an obstacle's edge) then `astar`.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -80,13 +91,57 @@ fn scattered_room(rng: &mut ChaCha8Rng) -> Vec<Occupancy> {
     occ
 }
 
-/// The `pathfinding` crate's A* on the same blocked cells: 8-connected, no corner
+/// The blocked cells the `pathfinding` A* searches, built from the occupancy as
+/// such a planner would: a disk of the margin radius stamped round every obstacle
+/// cell with a non-obstacle neighbour (the nearest obstacle cell of any other cell
+/// is one of those).
+fn margin_bitmap(occ: &[Occupancy], margin: u32) -> Vec<bool> {
+    let m = margin as i64;
+    let disk: Vec<(i64, i64)> = (-m..=m)
+        .flat_map(|dy| (-m..=m).map(move |dx| (dx, dy)))
+        .filter(|&(dx, dy)| dx * dx + dy * dy <= m * m)
+        .collect();
+    let side = SIDE as i64;
+    let obstacle = |x: i64, y: i64| {
+        (0..side).contains(&x)
+            && (0..side).contains(&y)
+            && occ[(y * side + x) as usize] == Occupancy::Obstacle
+    };
+    let mut blocked = vec![false; SIDE * SIDE];
+    for y in 0..side {
+        for x in 0..side {
+            if !obstacle(x, y) {
+                continue;
+            }
+            blocked[(y * side + x) as usize] = true;
+            let edge = !(obstacle(x + 1, y)
+                && obstacle(x - 1, y)
+                && obstacle(x, y + 1)
+                && obstacle(x, y - 1));
+            if !edge {
+                continue;
+            }
+            for &(dx, dy) in &disk {
+                let (nx, ny) = (x + dx, y + dy);
+                if (0..side).contains(&nx) && (0..side).contains(&ny) {
+                    blocked[(ny * side + nx) as usize] = true;
+                }
+            }
+        }
+    }
+    blocked
+}
+
+/// The `pathfinding` crate's A* on the blocked cells: 8-connected, no corner
 /// cutting, octile heuristic; returns the path length in metres and the direction
 /// from the start to the path's cell 10 cells on.
-fn grid_astar(grid: &PlanGrid, from: Point, to: Point) -> Option<(f64, f64)> {
+fn grid_astar(grid: &PlanGrid, blocked: &[bool], from: Point, to: Point) -> Option<(f64, f64)> {
     let start = grid.cell_of(from)?;
     let goal = grid.cell_of(to)?;
-    let free = |x: i64, y: i64| x >= 0 && y >= 0 && !grid.is_blocked(x as usize, y as usize);
+    let side = SIDE as i64;
+    let free = |x: i64, y: i64| {
+        (0..side).contains(&x) && (0..side).contains(&y) && !blocked[(y * side + x) as usize]
+    };
     let (cells, cost) = astar(
         &start,
         |&(x, y)| {
@@ -140,17 +195,27 @@ fn random_free(grid: &PlanGrid, rng: &mut ChaCha8Rng) -> Point {
 struct Trials {
     ours: Vec<f64>,
     theirs: Vec<f64>,
+    ours_rebuilt: Vec<f64>,
+    theirs_rebuilt: Vec<f64>,
     length_ratio: Vec<f64>,
     expansions: Vec<f64>,
     partial: usize,
     failed: usize,
 }
 
-fn run_trials(grid: &PlanGrid, rng: &mut ChaCha8Rng, aligned: bool) -> Trials {
+fn run_trials(
+    occ: &[Occupancy],
+    grid: &PlanGrid,
+    blocked: &[bool],
+    rng: &mut ChaCha8Rng,
+    aligned: bool,
+) -> Trials {
     let config = PlannerConfig::default();
     let mut t = Trials {
         ours: Vec::new(),
         theirs: Vec::new(),
+        ours_rebuilt: Vec::new(),
+        theirs_rebuilt: Vec::new(),
         length_ratio: Vec::new(),
         expansions: Vec::new(),
         partial: 0,
@@ -162,7 +227,7 @@ fn run_trials(grid: &PlanGrid, rng: &mut ChaCha8Rng, aligned: bool) -> Trials {
         if start.distance_to(goal) < 8.0 {
             continue;
         }
-        let (reference, their_ms) = cpu_ms(|| grid_astar(grid, start, goal));
+        let (reference, their_ms) = cpu_ms(|| grid_astar(grid, blocked, start, goal));
         let Some((reference, direction)) = reference else {
             continue;
         };
@@ -184,6 +249,21 @@ fn run_trials(grid: &PlanGrid, rng: &mut ChaCha8Rng, aligned: bool) -> Trials {
         let (result, our_ms) = cpu_ms(|| plan(grid, &request, &config, &cpu_now));
         t.ours.push(our_ms);
         t.theirs.push(their_ms);
+        let (again, ms) = cpu_ms(|| {
+            let bitmap = margin_bitmap(occ, MARGIN);
+            grid_astar(grid, &bitmap, start, goal)
+        });
+        assert_eq!(again.map(|r| r.0), Some(reference));
+        t.theirs_rebuilt.push(ms);
+        let (again, ms) = cpu_ms(|| {
+            let rebuilt = build_grid(occ).expect("the bench grid builds");
+            plan(&rebuilt, &request, &config, &cpu_now)
+        });
+        // Same grid, same answer (unless a budget ran out in one of the two).
+        if let (Ok(a), Ok(b)) = (&again, &result) {
+            assert!(a.partial || b.partial || a.length_m == b.length_m);
+        }
+        t.ours_rebuilt.push(ms);
         match result {
             Ok(p) if p.partial => t.partial += 1,
             Ok(p) => {
@@ -196,14 +276,28 @@ fn run_trials(grid: &PlanGrid, rng: &mut ChaCha8Rng, aligned: bool) -> Trials {
     t
 }
 
-fn report(title: &str, mut t: Trials) {
-    println!("{title}");
-    let (a50, a99) = summary("  this planner (A* + Hermite)", t.ours);
-    let (b50, b99) = summary("  pathfinding::astar 8-connected", t.theirs);
+fn side_by_side(title: &str, ours: Vec<f64>, theirs: Vec<f64>) {
+    println!("  {title}");
+    let (a50, a99) = summary("    this planner (A* + Hermite)", ours);
+    let (b50, b99) = summary("    pathfinding::astar 8-connected", theirs);
     println!(
-        "  time ratio ours/pathfinding      p50 {:.2}   p99 {:.2}",
+        "    time ratio ours/pathfinding    p50 {:.2}   p99 {:.2}",
         a50 / b50,
         a99 / b99
+    );
+}
+
+fn report(title: &str, mut t: Trials) {
+    println!("{title}");
+    side_by_side(
+        "start moved, map unchanged (search only):",
+        t.ours,
+        t.theirs,
+    );
+    side_by_side(
+        "after a map change (each rebuilds its grid, then searches):",
+        t.ours_rebuilt,
+        t.theirs_rebuilt,
     );
     t.length_ratio.sort_by(f64::total_cmp);
     t.expansions.sort_by(f64::total_cmp);
@@ -228,28 +322,44 @@ fn report(title: &str, mut t: Trials) {
     );
 }
 
+fn build_grid(occ: &[Occupancy]) -> Result<PlanGrid, rover_fw::path::PlanGridError> {
+    PlanGrid::from_occupancy(SIDE, SIDE, RES, Point::new(0.0, 0.0), occ, MARGIN)
+}
+
 fn bench_planning() {
     let mut rng = ChaCha8Rng::seed_from_u64(2024);
     let occ = scattered_room(&mut rng);
     let mut grid = None;
     let mut times = Vec::new();
-    for _ in 0..20 {
-        let (g, ms) = cpu_ms(|| {
-            PlanGrid::from_occupancy(SIDE, SIDE, RES, Point::new(0.0, 0.0), &occ, MARGIN)
-        });
-        grid = Some(g.unwrap());
+    for _ in 0..50 {
+        let (g, ms) = cpu_ms(|| build_grid(&occ));
+        grid = Some(g.expect("the bench grid builds"));
         times.push(ms);
     }
-    summary("planning grid 400x400 (margin, EDT)", times);
-    let grid = grid.unwrap();
-    let aligned = run_trials(&grid, &mut rng, true);
+    summary("planning grid 400x400 (EDT, margin)", times);
+    let grid = grid.expect("built above");
+    let mut blocked = Vec::new();
+    let mut times = Vec::new();
+    for _ in 0..50 {
+        let (b, ms) = cpu_ms(|| margin_bitmap(&occ, MARGIN));
+        blocked = b;
+        times.push(ms);
+    }
+    summary("margin bitmap 400x400 (disk stamps)", times);
+    for y in 0..SIDE {
+        for x in 0..SIDE {
+            assert_eq!(blocked[y * SIDE + x], grid.is_blocked(x, y), "({x}, {y})");
+        }
+    }
+    println!("  (both block the same cells; load {})", load_average());
+    let aligned = run_trials(&occ, &grid, &blocked, &mut rng, true);
     report(
         &format!(
             "re-planning, {TRIALS} start/goal pairs >= 8 m apart, heading along the free way:"
         ),
         aligned,
     );
-    let random = run_trials(&grid, &mut rng, false);
+    let random = run_trials(&occ, &grid, &blocked, &mut rng, false);
     report(
         &format!("the same with {TRIALS} random start headings:"),
         random,
@@ -356,7 +466,16 @@ fn bench_perception() {
     );
 }
 
+/// The 1, 5 and 15 minute load averages, for the record beside the figures.
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".into())
+}
+
 fn main() {
     bench_planning();
+    println!("load {}", load_average());
     bench_perception();
+    println!("load {}", load_average());
 }
