@@ -4,10 +4,16 @@
 //!
 //! Every cell is free, unknown, margin or obstacle; a cell is margin when an
 //! obstacle cell's centre lies within `margin_cells` (Euclidean) of its own. The
-//! distance to the nearest obstacle comes from an exact Euclidean distance
-//! transform (Felzenszwalb and Huttenlocher's two 1-D passes), so the margin, the
-//! slow zone of the speed schedule and a path's closest approach all use one
-//! distance. Outside the window counts as blocked.
+//! distance to the nearest obstacle is exact Euclidean, from two 1-D passes: down
+//! the columns the nearest obstacle cell in the column, then along each row the
+//! least `dx^2 + column^2` over offsets `dx` out to [`EAGER_CELLS`] (or the margin,
+//! when wider). Those offsets are whole shifted rows, a loop the compiler
+//! vectorises, and a row stops early once every cell in it has an answer no farther
+//! offset can beat. A cell farther than that from every obstacle gets its exact
+//! distance on demand from the column table ([`PlanGrid::clearance_at`]); the
+//! planner's free radius uses the eager bound there, which is conservative. So the
+//! margin, the slow zone of the speed schedule and a path's closest approach all
+//! use one exact distance. Outside the window counts as blocked.
 
 use std::fmt;
 
@@ -16,6 +22,10 @@ use crate::perception::grid_map::{CellIndex, GridMap};
 
 /// Largest window side, cells.
 pub const MAX_SIDE_CELLS: usize = 8192;
+
+/// Distances up to this many cells (1.2 m at 5 cm) are computed for every cell when
+/// the grid is built; beyond, on demand.
+pub const EAGER_CELLS: u32 = 24;
 
 /// Largest window, cells.
 pub const MAX_CELLS: usize = 16 * 1024 * 1024;
@@ -97,8 +107,12 @@ pub struct PlanGrid {
     margin_cells: u32,
     classes: Vec<CellClass>,
     /// Squared distance from each cell's centre to the nearest obstacle cell's,
-    /// cells ([`NO_OBSTACLE`] when the window has none).
+    /// cells, where at most `eager2`; elsewhere some value above `eager2`.
     squared: Vec<u32>,
+    /// Per cell, cells to the nearest obstacle cell in its column (`FAR`: none).
+    column: Vec<u16>,
+    /// Square of the distance computed for every cell, cells.
+    eager2: u32,
     /// Per cell: -1 when obstacle or margin, else the free radius of any point in
     /// it, cells (see [`PlanGrid::free_radius_m`]), without the window edge.
     stride: Vec<f32>,
@@ -135,7 +149,9 @@ impl PlanGrid {
         if !geometry_ok {
             return Err(PlanGridError::Geometry);
         }
-        let squared = distance_transform(width, height, occupancy);
+        let eager = EAGER_CELLS.max(margin_cells).min(width.max(height) as u32);
+        let (squared, column) = distance_transform(width, height, occupancy, eager as usize);
+        let eager2 = eager * eager;
         let margin2 = u64::from(margin_cells).pow(2);
         let has_obstacle = occupancy.contains(&Occupancy::Obstacle);
         let reach_offset = margin_cells as f32 + std::f32::consts::SQRT_2;
@@ -146,14 +162,15 @@ impl PlanGrid {
         for ((class, free), (o, &d2)) in cells.zip(occupancy.iter().zip(&squared)) {
             *class = match o {
                 Occupancy::Obstacle => CellClass::Obstacle,
-                _ if d2 != NO_OBSTACLE && u64::from(d2) <= margin2 => CellClass::Margin,
+                _ if has_obstacle && u64::from(d2) <= margin2 => CellClass::Margin,
                 Occupancy::Free => CellClass::Free,
                 Occupancy::Unknown => CellClass::Unknown,
             };
             *free = match class {
                 CellClass::Obstacle | CellClass::Margin => -1.0,
                 _ if !has_obstacle => f32::MAX,
-                _ => ((d2 as f32).sqrt() - reach_offset).max(0.0),
+                // Beyond the eager distance, that distance is a lower bound.
+                _ => ((d2.min(eager2) as f32).sqrt() - reach_offset).max(0.0),
             };
         }
         Ok(Self {
@@ -164,6 +181,8 @@ impl PlanGrid {
             margin_cells,
             classes,
             squared,
+            column,
+            eager2,
             stride,
             has_obstacle,
             inv_resolution: 1.0 / resolution_m,
@@ -414,26 +433,50 @@ impl PlanGrid {
             return None;
         }
         let (x, y) = self.cell_of(p)?;
-        Some(f64::from(self.squared[y * self.width + x]).sqrt() * self.resolution_m)
+        let i = y * self.width + x;
+        let d2 = match self.squared[i] {
+            d2 if d2 <= self.eager2 => u64::from(d2),
+            _ => self.far_squared(x, y),
+        };
+        Some((d2 as f64).sqrt() * self.resolution_m)
+    }
+
+    /// Exact squared distance of cell (`x`, `y`) to the nearest obstacle cell, from
+    /// the column table: offsets outward until the offset alone is no better.
+    fn far_squared(&self, x: usize, y: usize) -> u64 {
+        let row = &self.column[y * self.width..(y + 1) * self.width];
+        let lift = |c: u16| u64::from(c).pow(2);
+        let mut best = lift(row[x]);
+        for dx in 1..self.width {
+            let reach = (dx * dx) as u64;
+            if reach >= best {
+                break;
+            }
+            for c in [x.checked_sub(dx), Some(x + dx)].into_iter().flatten() {
+                if let Some(&c) = row.get(c) {
+                    best = best.min(reach + lift(c));
+                }
+            }
+        }
+        best
     }
 }
 
-/// Squared distance of [`distance_transform`] where the window has no obstacle.
-const NO_OBSTACLE: u32 = u32::MAX;
+/// Column distance where a column has no obstacle: its square plus any offset
+/// square stays in a `u32`, and above every eager bound.
+const FAR: u16 = 1 << 15;
 
-/// Squared distance in cells from each cell to the nearest obstacle cell
-/// ([`NO_OBSTACLE`] when there is none): exact (Felzenszwalb and Huttenlocher).
-/// Down the columns the nearest obstacle is found by a sweep each way, a whole row
-/// at a time (so memory is read in order and the loop vectorises); along the rows by
-/// the lower envelope of parabolas. Sides are at most [`MAX_SIDE_CELLS`], so every
-/// square fits a `u32`.
-fn distance_transform(width: usize, height: usize, occupancy: &[Occupancy]) -> Vec<u32> {
-    // Vertical distance to the nearest obstacle in the column, cells; `FAR` when the
-    // column has none (FAR squared stays under u32::MAX, twice it under u64::MAX).
-    const FAR: u32 = 1 << 15;
-    let mut squared = vec![FAR; width * height];
+/// Squared distance in cells from each cell to the nearest obstacle cell, exact
+/// where at most `eager^2` (see the module text), and the column table.
+fn distance_transform(
+    width: usize,
+    height: usize,
+    occupancy: &[Occupancy],
+    eager: usize,
+) -> (Vec<u32>, Vec<u16>) {
+    let mut column = vec![FAR; width * height];
     let mut above = vec![FAR; width];
-    for (row, cells) in squared
+    for (row, cells) in column
         .chunks_exact_mut(width)
         .zip(occupancy.chunks_exact(width))
     {
@@ -447,85 +490,73 @@ fn distance_transform(width: usize, height: usize, occupancy: &[Occupancy]) -> V
         }
     }
     for y in (0..height.saturating_sub(1)).rev() {
-        let (lower, upper) = squared.split_at_mut((y + 1) * width);
-        let row = &mut lower[y * width..];
-        for (v, u) in row.iter_mut().zip(&upper[..width]) {
+        let (lower, upper) = column.split_at_mut((y + 1) * width);
+        for (v, u) in lower[y * width..].iter_mut().zip(&upper[..width]) {
             *v = (*v).min(*u + 1);
         }
     }
-    // Along the rows, in place: each row is copied out first.
-    let mut envelope = Envelope::with_capacity(width);
-    let mut row_in = vec![0; width];
-    for row in squared.chunks_exact_mut(width) {
-        row_in.copy_from_slice(row);
-        envelope.transform(&row_in, FAR, row);
-    }
-    squared
-}
-
-/// Work space of the 1-D transform along a row.
-struct Envelope {
-    /// Positions of the parabolas in the lower envelope.
-    vertex: Vec<usize>,
-    /// Left boundary of each parabola's part of the envelope, as the fraction
-    /// `(numerator, denominator)` with a positive denominator (`(-1, 0)`: minus
-    /// infinity). Kept exact in integers: comparing two boundaries is then two
-    /// multiplications, not a division in the loop's critical path.
-    from: Vec<(i64, i64)>,
-}
-
-impl Envelope {
-    fn with_capacity(width: usize) -> Self {
-        Self {
-            vertex: Vec::with_capacity(width),
-            from: Vec::with_capacity(width),
-        }
-    }
-
-    /// `out[q] = min_p (q - p)^2 + g[p]^2` over the `g[p] < far`
-    /// ([`NO_OBSTACLE`] everywhere when there is none).
-    fn transform(&mut self, g: &[u32], far: u32, out: &mut [u32]) {
-        self.vertex.clear();
-        self.from.clear();
-        // f(p) + p^2 of the parabola at p (under 2^31).
-        let lift = |p: usize| i64::from(g[p]).pow(2) + (p * p) as i64;
-        for q in (0..g.len()).filter(|&q| g[q] < far) {
-            loop {
-                let Some(&p) = self.vertex.last() else {
-                    self.vertex.push(q);
-                    self.from.push((-1, 0));
-                    break;
-                };
-                // Where the parabolas at p and q meet: num / den.
-                let (num, den) = (lift(q) - lift(p), 2 * (q - p) as i64);
-                let (z_num, z_den) = self.from[self.from.len() - 1];
-                // num / den <= z_num / z_den, both denominators positive.
-                if z_den > 0 && num * z_den <= z_num * den {
-                    self.vertex.pop();
-                    self.from.pop();
-                } else {
-                    self.vertex.push(q);
-                    self.from.push((num, den));
-                    break;
-                }
+    let mut squared = vec![0u32; width * height];
+    let rows = squared
+        .chunks_exact_mut(width)
+        .zip(column.chunks_exact(width));
+    if eager <= SHORT_EAGER_MAX {
+        // Column squares capped just above the eager square: every sum then fits an
+        // i16 (whose min the baseline x86-64 vector unit has) and a result is still
+        // exact where at most eager^2, and above it where not.
+        let cap = (eager * eager + 1) as i16;
+        let mut lifted = vec![0i16; width];
+        let mut out = vec![0i16; width];
+        for (squared, col) in rows {
+            for (l, &c) in lifted.iter_mut().zip(col) {
+                *l = (u32::from(c) * u32::from(c)).min(cap as u32) as i16;
+            }
+            out.copy_from_slice(&lifted);
+            row_offsets(&lifted, |dx| (dx * dx) as i16, eager, &mut out);
+            for (s, &o) in squared.iter_mut().zip(&out) {
+                *s = o as u32;
             }
         }
-        if self.vertex.is_empty() {
-            out.fill(NO_OBSTACLE);
+    } else {
+        let mut lifted = vec![0u32; width];
+        for (out, col) in rows {
+            for (l, &c) in lifted.iter_mut().zip(col) {
+                *l = u32::from(c) * u32::from(c);
+            }
+            out.copy_from_slice(&lifted);
+            row_offsets(&lifted, |dx| (dx * dx) as u32, eager, out);
+        }
+    }
+    (squared, column)
+}
+
+/// Largest eager distance whose sums fit the i16 row pass (2 x 127^2 + 1 < 2^15).
+const SHORT_EAGER_MAX: usize = 127;
+
+/// `out[x] = min(out[x], dx^2 + lifted[x +- dx])` for `dx` in 1..=`eager`
+/// (`square(dx)` is dx^2), stopping once no cell of the row can improve (every
+/// `out` at most the next dx^2).
+fn row_offsets<T>(lifted: &[T], square: impl Fn(usize) -> T, eager: usize, out: &mut [T])
+where
+    T: Copy + Ord + std::ops::Add<Output = T>,
+{
+    let width = lifted.len();
+    for dx in 1..=eager.min(width.saturating_sub(1)) {
+        let reach = square(dx);
+        if dx % 4 == 1
+            && out
+                .iter()
+                .copied()
+                .max()
+                .is_some_and(|worst| worst <= reach)
+        {
             return;
         }
-        let mut k = 0;
-        for (q, slot) in out.iter_mut().enumerate() {
-            // Past the next boundary: z_num / z_den < q.
-            while k + 1 < self.vertex.len() && {
-                let (z_num, z_den) = self.from[k + 1];
-                z_num < q as i64 * z_den
-            } {
-                k += 1;
-            }
-            let p = self.vertex[k];
-            let dq = q.abs_diff(p) as u64;
-            *slot = (dq * dq + u64::from(g[p]).pow(2)) as u32;
+        // Cell x from the column at x + dx, and cell x + dx from the column at x.
+        for (o, &l) in out[..width - dx].iter_mut().zip(&lifted[dx..]) {
+            *o = (*o).min(l + reach);
+        }
+        for (o, &l) in out[dx..].iter_mut().zip(&lifted[..width - dx]) {
+            *o = (*o).min(l + reach);
         }
     }
 }
@@ -562,36 +593,49 @@ mod tests {
     }
 
     #[test]
-    fn the_distance_transform_matches_brute_force_on_random_windows() {
+    fn distances_and_margins_match_brute_force_near_and_far() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        for (width, height, density) in [(1, 9, 0.2), (13, 1, 0.3), (31, 17, 0.05), (24, 40, 0.4)] {
-            let occ: Vec<Occupancy> = (0..width * height)
-                .map(|_| {
-                    if rng.random_bool(density) {
-                        Occupancy::Obstacle
-                    } else {
-                        Occupancy::Free
-                    }
-                })
+        // Narrow, wide, cluttered and sparse windows; the sparse ones have cells far
+        // beyond the eager distance, found on demand.
+        let windows = [
+            (1, 9, 0.2, 2),
+            (13, 1, 0.3, 3),
+            (31, 17, 0.05, 4),
+            (24, 40, 0.4, 30),
+            (90, 70, 0.0005, 6),
+            // A margin past the short row pass's reach takes the wide one.
+            (300, 3, 0.003, 128),
+        ];
+        for (width, height, density, margin) in windows {
+            let mut obstacles: Vec<(usize, usize)> = (0..width * height)
+                .filter(|_| rng.random_bool(density))
+                .map(|i| (i % width, i / width))
                 .collect();
-            let squared = distance_transform(width, height, &occ);
+            obstacles.push((width / 3, height / 2));
+            let g = grid(width, height, &obstacles, margin);
             for y in 0..height {
                 for x in 0..width {
-                    let brute = (0..width * height)
-                        .filter(|&i| occ[i] == Occupancy::Obstacle)
-                        .map(|i| {
-                            let (ox, oy) = (i % width, i / width);
-                            (x.abs_diff(ox).pow(2) + y.abs_diff(oy).pow(2)) as u32
-                        })
+                    let brute = obstacles
+                        .iter()
+                        .map(|&(ox, oy)| x.abs_diff(ox).pow(2) + y.abs_diff(oy).pow(2))
                         .min()
-                        .unwrap_or(NO_OBSTACLE);
-                    assert_eq!(squared[y * width + x], brute, "{width}x{height} ({x},{y})");
+                        .unwrap();
+                    let got = g.clearance_at(g.cell_centre(x, y)).unwrap() / 0.05;
+                    let want = (brute as f64).sqrt();
+                    assert!(
+                        (got - want).abs() < 1e-6,
+                        "{width}x{height} ({x},{y}) {got} != {want}"
+                    );
+                    let margin_cell = brute > 0 && brute <= (margin * margin) as usize;
+                    assert_eq!(
+                        g.class(x, y) == Some(CellClass::Margin),
+                        margin_cell,
+                        "({x},{y})"
+                    );
                 }
             }
         }
-        let empty = distance_transform(5, 4, &[Occupancy::Free; 20]);
-        assert!(empty.iter().all(|&d| d == NO_OBSTACLE));
         let g = grid(5, 4, &[], u32::MAX);
         assert_eq!(
             g.class(2, 2),
