@@ -113,9 +113,9 @@ pub struct PlanGrid {
     column: Vec<u16>,
     /// Square of the distance computed for every cell, cells.
     eager2: u32,
-    /// Per cell: -1 when obstacle or margin, else the free radius of any point in
-    /// it, cells (see [`PlanGrid::free_radius_m`]), without the window edge.
-    stride: Vec<f32>,
+    /// Subtracted from a cell's distance to give the free radius of any point in
+    /// it (see [`PlanGrid::free_radius_m`]): the margin plus sqrt 2, cells.
+    reach_offset: f64,
     has_obstacle: bool,
     inv_resolution: f64,
 }
@@ -154,25 +154,23 @@ impl PlanGrid {
         let eager2 = eager * eager;
         let margin2 = u64::from(margin_cells).pow(2);
         let has_obstacle = occupancy.contains(&Occupancy::Obstacle);
-        let reach_offset = margin_cells as f32 + std::f32::consts::SQRT_2;
-        let cells = width * height;
-        let mut classes = vec![CellClass::Free; cells];
-        let mut stride = vec![0.0f32; cells];
-        let cells = classes.iter_mut().zip(&mut stride);
-        for ((class, free), (o, &d2)) in cells.zip(occupancy.iter().zip(&squared)) {
-            *class = match o {
+        // Squares are under 2^31, so the class loop compares in i32; -1: no cell is
+        // within the margin.
+        let m2 = if has_obstacle {
+            margin2.min(i32::MAX as u64) as i32
+        } else {
+            -1
+        };
+        let classes = occupancy
+            .iter()
+            .zip(&squared)
+            .map(|(o, &d2)| match o {
                 Occupancy::Obstacle => CellClass::Obstacle,
-                _ if has_obstacle && u64::from(d2) <= margin2 => CellClass::Margin,
+                _ if d2 as i32 <= m2 => CellClass::Margin,
                 Occupancy::Free => CellClass::Free,
                 Occupancy::Unknown => CellClass::Unknown,
-            };
-            *free = match class {
-                CellClass::Obstacle | CellClass::Margin => -1.0,
-                _ if !has_obstacle => f32::MAX,
-                // Beyond the eager distance, that distance is a lower bound.
-                _ => ((d2.min(eager2) as f32).sqrt() - reach_offset).max(0.0),
-            };
-        }
+            })
+            .collect();
         Ok(Self {
             width,
             height,
@@ -183,7 +181,7 @@ impl PlanGrid {
             squared,
             column,
             eager2,
-            stride,
+            reach_offset: f64::from(margin_cells) + std::f64::consts::SQRT_2,
             has_obstacle,
             inv_resolution: 1.0 / resolution_m,
         })
@@ -344,15 +342,19 @@ impl PlanGrid {
             return None;
         }
         let i = fy as usize * self.width + fx as usize;
-        let stride = self.stride[i];
-        if stride < 0.0 {
-            return None;
-        }
-        if !unknown_ok {
-            return (self.classes[i] == CellClass::Free).then_some(0.0);
+        match self.classes[i] {
+            CellClass::Obstacle | CellClass::Margin => return None,
+            CellClass::Unknown if !unknown_ok => return None,
+            _ if !unknown_ok => return Some(0.0),
+            _ => {}
         }
         let edge = fx.min(fy).min(w - fx).min(h - fy);
-        Some(f64::from(stride).min(edge))
+        if !self.has_obstacle {
+            return Some(edge);
+        }
+        // Beyond the eager distance, that distance is a lower bound.
+        let d = f64::from(self.squared[i].min(self.eager2)).sqrt();
+        Some((d - self.reach_offset).max(0.0).min(edge))
     }
 
     /// How far along the curve `at(t)`, t in 0..=1, the points are verified
