@@ -23,9 +23,9 @@ use crate::perception::grid_map::{CellIndex, GridMap};
 /// Largest window side, cells.
 pub const MAX_SIDE_CELLS: usize = 8192;
 
-/// Distances up to this many cells (1.2 m at 5 cm) are computed for every cell when
+/// Distances up to this many cells (0.8 m at 5 cm) are computed for every cell when
 /// the grid is built; beyond, on demand.
-pub const EAGER_CELLS: u32 = 24;
+pub const EAGER_CELLS: u32 = 16;
 
 /// Largest window, cells.
 pub const MAX_CELLS: usize = 16 * 1024 * 1024;
@@ -107,8 +107,9 @@ pub struct PlanGrid {
     margin_cells: u32,
     classes: Vec<CellClass>,
     /// Squared distance from each cell's centre to the nearest obstacle cell's,
-    /// cells, where at most `eager2`; elsewhere some value above `eager2`.
-    squared: Vec<u32>,
+    /// cells, where at most `eager2`; elsewhere some value above `eager2`. In i16:
+    /// the row pass's type (the baseline x86-64 vector unit has its min).
+    squared: Vec<i16>,
     /// Per cell, cells to the nearest obstacle cell in its column (`FAR`: none).
     column: Vec<u16>,
     /// Square of the distance computed for every cell, cells.
@@ -149,28 +150,41 @@ impl PlanGrid {
         if !geometry_ok {
             return Err(PlanGridError::Geometry);
         }
-        let eager = EAGER_CELLS.max(margin_cells).min(width.max(height) as u32);
+        let eager = EAGER_CELLS
+            .max(margin_cells)
+            .min(width.max(height) as u32)
+            .min(MAX_EAGER_CELLS);
         let (squared, column) = distance_transform(width, height, occupancy, eager as usize);
         let eager2 = eager * eager;
         let margin2 = u64::from(margin_cells).pow(2);
         let has_obstacle = occupancy.contains(&Occupancy::Obstacle);
-        // Squares are under 2^31, so the class loop compares in i32; -1: no cell is
-        // within the margin.
+        // -1: no cell is within the margin. A margin past the eager reach (over
+        // MAX_EAGER_CELLS) looks the far cells' distances up one by one.
         let m2 = if has_obstacle {
-            margin2.min(i32::MAX as u64) as i32
+            margin2.min(u64::from(eager2)) as i16
         } else {
             -1
         };
-        let classes = occupancy
+        // Within the eager reach d2 <= m2 is exact (and nothing beyond it passes).
+        let mut classes: Vec<CellClass> = occupancy
             .iter()
             .zip(&squared)
             .map(|(o, &d2)| match o {
                 Occupancy::Obstacle => CellClass::Obstacle,
-                _ if d2 as i32 <= m2 => CellClass::Margin,
+                _ if d2 <= m2 => CellClass::Margin,
                 Occupancy::Free => CellClass::Free,
                 Occupancy::Unknown => CellClass::Unknown,
             })
             .collect();
+        if has_obstacle && margin2 > u64::from(eager2) {
+            for (i, class) in classes.iter_mut().enumerate() {
+                let beyond = u32::from(squared[i].unsigned_abs()) > eager2;
+                let row = &column[i - i % width..][..width];
+                if beyond && far_squared(row, i % width) <= margin2 {
+                    *class = CellClass::Margin;
+                }
+            }
+        }
         Ok(Self {
             width,
             height,
@@ -353,7 +367,7 @@ impl PlanGrid {
             return Some(edge);
         }
         // Beyond the eager distance, that distance is a lower bound.
-        let d = f64::from(self.squared[i].min(self.eager2)).sqrt();
+        let d = f64::from(u32::from(self.squared[i].unsigned_abs()).min(self.eager2)).sqrt();
         Some((d - self.reach_offset).max(0.0).min(edge))
     }
 
@@ -436,32 +450,31 @@ impl PlanGrid {
         }
         let (x, y) = self.cell_of(p)?;
         let i = y * self.width + x;
-        let d2 = match self.squared[i] {
+        let d2 = match u32::from(self.squared[i].unsigned_abs()) {
             d2 if d2 <= self.eager2 => u64::from(d2),
-            _ => self.far_squared(x, y),
+            _ => far_squared(&self.column[y * self.width..][..self.width], x),
         };
         Some((d2 as f64).sqrt() * self.resolution_m)
     }
+}
 
-    /// Exact squared distance of cell (`x`, `y`) to the nearest obstacle cell, from
-    /// the column table: offsets outward until the offset alone is no better.
-    fn far_squared(&self, x: usize, y: usize) -> u64 {
-        let row = &self.column[y * self.width..(y + 1) * self.width];
-        let lift = |c: u16| u64::from(c).pow(2);
-        let mut best = lift(row[x]);
-        for dx in 1..self.width {
-            let reach = (dx * dx) as u64;
-            if reach >= best {
-                break;
-            }
-            for c in [x.checked_sub(dx), Some(x + dx)].into_iter().flatten() {
-                if let Some(&c) = row.get(c) {
-                    best = best.min(reach + lift(c));
-                }
+/// Exact squared distance of cell `x` of a row to the nearest obstacle cell, from
+/// the row's column distances: offsets outward until the offset alone is no better.
+fn far_squared(row: &[u16], x: usize) -> u64 {
+    let lift = |c: u16| u64::from(c).pow(2);
+    let mut best = lift(row[x]);
+    for dx in 1..row.len() {
+        let reach = (dx * dx) as u64;
+        if reach >= best {
+            break;
+        }
+        for c in [x.checked_sub(dx), Some(x + dx)].into_iter().flatten() {
+            if let Some(&c) = row.get(c) {
+                best = best.min(reach + lift(c));
             }
         }
-        best
     }
+    best
 }
 
 /// Column distance where a column has no obstacle: its square plus any offset
@@ -469,13 +482,14 @@ impl PlanGrid {
 const FAR: u16 = 1 << 15;
 
 /// Squared distance in cells from each cell to the nearest obstacle cell, exact
-/// where at most `eager^2` (see the module text), and the column table.
+/// where at most `eager^2` (`eager` at most [`MAX_EAGER_CELLS`]; see the module
+/// text), and the column table.
 fn distance_transform(
     width: usize,
     height: usize,
     occupancy: &[Occupancy],
     eager: usize,
-) -> (Vec<u32>, Vec<u16>) {
+) -> (Vec<i16>, Vec<u16>) {
     let mut column = vec![FAR; width * height];
     let mut above = vec![FAR; width];
     for (row, cells) in column
@@ -497,53 +511,37 @@ fn distance_transform(
             *v = (*v).min(*u + 1);
         }
     }
-    let mut squared = vec![0u32; width * height];
-    let rows = squared
+    // Column squares capped just above the eager square: every sum then fits an
+    // i16 and a result is still exact where at most eager^2, and above it where not.
+    let cap = (eager * eager + 1) as i16;
+    let mut squared = vec![0i16; width * height];
+    let mut lifted = vec![0i16; width];
+    for (out, col) in squared
         .chunks_exact_mut(width)
-        .zip(column.chunks_exact(width));
-    if eager <= SHORT_EAGER_MAX {
-        // Column squares capped just above the eager square: every sum then fits an
-        // i16 (whose min the baseline x86-64 vector unit has) and a result is still
-        // exact where at most eager^2, and above it where not.
-        let cap = (eager * eager + 1) as i16;
-        let mut lifted = vec![0i16; width];
-        let mut out = vec![0i16; width];
-        for (squared, col) in rows {
-            for (l, &c) in lifted.iter_mut().zip(col) {
-                *l = (u32::from(c) * u32::from(c)).min(cap as u32) as i16;
-            }
-            out.copy_from_slice(&lifted);
-            row_offsets(&lifted, |dx| (dx * dx) as i16, eager, &mut out);
-            for (s, &o) in squared.iter_mut().zip(&out) {
-                *s = o as u32;
-            }
+        .zip(column.chunks_exact(width))
+    {
+        for (l, &c) in lifted.iter_mut().zip(col) {
+            // Squared in i16 (a vector multiply): 128^2 is past every cap.
+            let c = c.min(MAX_EAGER_CELLS as u16 + 1) as i16;
+            *l = (c * c).min(cap);
         }
-    } else {
-        let mut lifted = vec![0u32; width];
-        for (out, col) in rows {
-            for (l, &c) in lifted.iter_mut().zip(col) {
-                *l = u32::from(c) * u32::from(c);
-            }
-            out.copy_from_slice(&lifted);
-            row_offsets(&lifted, |dx| (dx * dx) as u32, eager, out);
-        }
+        out.copy_from_slice(&lifted);
+        row_offsets(&lifted, eager, out);
     }
     (squared, column)
 }
 
-/// Largest eager distance whose sums fit the i16 row pass (2 x 127^2 + 1 < 2^15).
-const SHORT_EAGER_MAX: usize = 127;
+/// Largest eager distance, cells: the row pass's sums fit an i16
+/// (2 x 127^2 + 1 < 2^15, and 128^2 < 2^15).
+const MAX_EAGER_CELLS: u32 = 127;
 
 /// `out[x] = min(out[x], dx^2 + lifted[x +- dx])` for `dx` in 1..=`eager`
-/// (`square(dx)` is dx^2), stopping once no cell of the row can improve (every
+/// (at most [`MAX_EAGER_CELLS`]), stopping once no cell of the row can improve (every
 /// `out` at most the next dx^2).
-fn row_offsets<T>(lifted: &[T], square: impl Fn(usize) -> T, eager: usize, out: &mut [T])
-where
-    T: Copy + Ord + std::ops::Add<Output = T>,
-{
+fn row_offsets(lifted: &[i16], eager: usize, out: &mut [i16]) {
     let width = lifted.len();
     for dx in 1..=eager.min(width.saturating_sub(1)) {
-        let reach = square(dx);
+        let reach = (dx * dx) as i16;
         if dx % 4 == 1
             && out
                 .iter()

@@ -76,6 +76,9 @@ const ESCALATE_FACTOR: f64 = 2.5;
 /// milliseconds while a pop is about a microsecond.
 const DEADLINE_EVERY_POPS: usize = 16;
 
+/// Nodes the search's tables are first sized for.
+const INITIAL_NODES: usize = 2048;
+
 /// Key of the goal node (never closed).
 const GOAL_KEY: u64 = u64::MAX;
 
@@ -222,10 +225,12 @@ pub(crate) fn search(
         block_cells: config.state_block_cells as usize,
         weight: config.heuristic_weight,
         goal_distance: None,
-        nodes: Vec::new(),
-        open: BinaryHeap::new(),
-        closed: KeySet::default(),
-        expanded: Vec::new(),
+        // Sized for a typical search (tens of expansions, 16 children each), so
+        // most plans never regrow or rehash them.
+        nodes: Vec::with_capacity(INITIAL_NODES),
+        open: BinaryHeap::with_capacity(INITIAL_NODES),
+        closed: KeySet::with_capacity_and_hasher(INITIAL_NODES / 8, Default::default()),
+        expanded: Vec::with_capacity(INITIAL_NODES / 8),
     };
     let heading = {
         let (sin, cos) = start.heading.sin_cos();
