@@ -442,6 +442,22 @@ impl PlanGrid {
         self.trace(at, (dx * dx + dy * dy).sqrt(), step_m, unknown_ok)
     }
 
+    /// As [`PlanGrid::clearance_at`] where the distance is within the eager reach;
+    /// beyond it, `Err` with that reach in metres, a lower bound (the exact distance
+    /// then costs a scan along the row).
+    pub(crate) fn near_clearance_at(&self, p: Point) -> Option<Result<f64, f64>> {
+        if !self.has_obstacle {
+            return None;
+        }
+        let (x, y) = self.cell_of(p)?;
+        let d2 = u32::from(self.squared[y * self.width + x].unsigned_abs());
+        Some(if d2 <= self.eager2 {
+            Ok(f64::from(d2).sqrt() * self.resolution_m)
+        } else {
+            Err(f64::from(self.eager2).sqrt() * self.resolution_m)
+        })
+    }
+
     /// Distance from the centre of the cell holding `p` to the nearest obstacle
     /// cell's, metres; `None` outside the window or when the window has no obstacle.
     pub fn clearance_at(&self, p: Point) -> Option<f64> {

@@ -136,6 +136,8 @@ pub(crate) fn build(
     let mut waypoints = Vec::with_capacity(marks.len());
     let mut stopped = false;
     let mut closest: Option<f64> = None;
+    // Samples beyond the grid's eager distance reach.
+    let mut far: Vec<Point> = Vec::new();
     let mut i = 0;
     for &arc in &marks {
         let mut near = false;
@@ -144,10 +146,19 @@ pub(crate) fn build(
             i += 1;
             let p = walk.samples[i].point;
             stopped |= grid.class_at(p) == Some(CellClass::Unknown);
-            if let Some(c) = grid.clearance_at(p) {
-                closest = Some(closest.map_or(c, |v: f64| v.min(c)));
-                near |= c < config.slow_clearance_m;
-            }
+            let c = match grid.near_clearance_at(p) {
+                None => continue,
+                Some(Ok(c)) => c,
+                // Farther than the reach, and the reach is not "near": only the
+                // closest approach may still need it, if nothing comes closer.
+                Some(Err(reach)) if reach >= config.slow_clearance_m => {
+                    far.push(p);
+                    continue;
+                }
+                Some(Err(_)) => grid.clearance_at(p).unwrap_or(f64::INFINITY),
+            };
+            closest = Some(closest.map_or(c, |v: f64| v.min(c)));
+            near |= c < config.slow_clearance_m;
         }
         let speed_mps = match (stopped, near) {
             (true, _) => 0.0,
@@ -162,6 +173,14 @@ pub(crate) fn build(
         });
     }
 
+    // A far sample is farther than every near one, so it matters only when no
+    // sample was near.
+    if closest.is_none() {
+        closest = far
+            .iter()
+            .filter_map(|&p| grid.clearance_at(p))
+            .min_by(f64::total_cmp);
+    }
     let path = PlannedPath {
         waypoints,
         length_m,
