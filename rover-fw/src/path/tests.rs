@@ -542,3 +542,18 @@ fn a_path_on_the_rovers_own_map_serialises_with_the_named_fields() {
     let w = &json["waypoints"][0];
     assert!(w["x"].is_f64() && w["y"].is_f64() && w["speed_mps"].is_f64());
 }
+
+#[test]
+fn a_path_far_from_every_obstacle_still_reports_its_closest_approach() {
+    // Walls 2 m and more from the whole path: past the distance the grid works out
+    // for every cell when built, so the closest approach comes from the on-demand
+    // exact distance. The goal's cell is 39 cells (1.95 m) from the right wall.
+    let mut m = Maze::new(10.0, 6.0);
+    let grid = m.border().grid(4);
+    let (start, goal) = (pose(2.0, 3.0, 0.0), Point::new(8.0, 3.0));
+    let path = plan_on(&grid, start, goal);
+    assert_good(&grid, start, goal, &path);
+    let closest = path.closest_approach_m.expect("the room has walls");
+    assert!((closest - 1.95).abs() < 1e-9, "{closest}");
+    assert!(path.waypoints.iter().all(|w| w.speed_mps == 0.08));
+}
