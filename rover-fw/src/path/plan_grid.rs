@@ -567,11 +567,23 @@ fn row_offsets(lifted: &[i16], eager: usize, out: &mut [i16]) {
         {
             return;
         }
-        // Cell x from the column at x + dx, and cell x + dx from the column at x.
-        for (o, &l) in out[..width - dx].iter_mut().zip(&lifted[dx..]) {
-            *o = (*o).min(l + reach);
+        // Cell x from the columns at x - dx and x + dx: both in one pass where both
+        // exist, one at either end of the row.
+        if 2 * dx < width {
+            let both = out[dx..width - dx]
+                .iter_mut()
+                .zip(&lifted[..width - 2 * dx])
+                .zip(&lifted[2 * dx..]);
+            for ((o, &l), &r) in both {
+                *o = (*o).min(l.min(r) + reach);
+            }
         }
-        for (o, &l) in out[dx..].iter_mut().zip(&lifted[..width - dx]) {
+        let ends = dx.min(width - dx);
+        for (o, &r) in out[..ends].iter_mut().zip(&lifted[dx..]) {
+            *o = (*o).min(r + reach);
+        }
+        let from = (width - dx).max(dx);
+        for (o, &l) in out[from..].iter_mut().zip(&lifted[from - dx..]) {
             *o = (*o).min(l + reach);
         }
     }
