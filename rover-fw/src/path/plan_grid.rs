@@ -4,10 +4,16 @@
 //!
 //! Every cell is free, unknown, margin or obstacle; a cell is margin when an
 //! obstacle cell's centre lies within `margin_cells` (Euclidean) of its own. The
-//! distance to the nearest obstacle comes from an exact Euclidean distance
-//! transform (Felzenszwalb and Huttenlocher's two 1-D passes), so the margin, the
-//! slow zone of the speed schedule and a path's closest approach all use one
-//! distance. Outside the window counts as blocked.
+//! distance to the nearest obstacle is exact Euclidean, from two 1-D passes: down
+//! the columns the nearest obstacle cell in the column, then along each row the
+//! least `dx^2 + column^2` over offsets `dx` out to [`EAGER_CELLS`] (or the margin,
+//! when wider). Those offsets are whole shifted rows, a loop the compiler
+//! vectorises, and a row stops early once every cell in it has an answer no farther
+//! offset can beat. A cell farther than that from every obstacle gets its exact
+//! distance on demand from the column table ([`PlanGrid::clearance_at`]); the
+//! planner's free radius uses the eager bound there, which is conservative. So the
+//! margin, the slow zone of the speed schedule and a path's closest approach all
+//! use one exact distance. Outside the window counts as blocked.
 
 use std::fmt;
 
@@ -16,6 +22,10 @@ use crate::perception::grid_map::{CellIndex, GridMap};
 
 /// Largest window side, cells.
 pub const MAX_SIDE_CELLS: usize = 8192;
+
+/// Distances up to this many cells (0.8 m at 5 cm) are computed for every cell when
+/// the grid is built; beyond, on demand.
+pub const EAGER_CELLS: u32 = 16;
 
 /// Largest window, cells.
 pub const MAX_CELLS: usize = 16 * 1024 * 1024;
@@ -96,11 +106,17 @@ pub struct PlanGrid {
     origin: Point,
     margin_cells: u32,
     classes: Vec<CellClass>,
-    /// Distance from each cell's centre to the nearest obstacle cell's, cells.
-    clearance: Vec<f32>,
-    /// Per cell: -1 when obstacle or margin, else the free radius of any point in
-    /// it, cells (see [`PlanGrid::free_radius_m`]), without the window edge.
-    stride: Vec<f32>,
+    /// Squared distance from each cell's centre to the nearest obstacle cell's,
+    /// cells, where at most `eager2`; elsewhere some value above `eager2`. In i16:
+    /// the row pass's type (the baseline x86-64 vector unit has its min).
+    squared: Vec<i16>,
+    /// Per cell, cells to the nearest obstacle cell in its column (`FAR`: none).
+    column: Vec<u16>,
+    /// Square of the distance computed for every cell, cells.
+    eager2: u32,
+    /// Subtracted from a cell's distance to give the free radius of any point in
+    /// it (see [`PlanGrid::free_radius_m`]): the margin plus sqrt 2, cells.
+    reach_offset: f64,
     has_obstacle: bool,
     inv_resolution: f64,
 }
@@ -134,30 +150,41 @@ impl PlanGrid {
         if !geometry_ok {
             return Err(PlanGridError::Geometry);
         }
-        let clearance = distance_transform(width, height, occupancy);
-        let margin2 = f64::from(margin_cells).powi(2);
-        let classes: Vec<CellClass> = occupancy
+        let eager = EAGER_CELLS
+            .max(margin_cells)
+            .min(width.max(height) as u32)
+            .min(MAX_EAGER_CELLS);
+        let (squared, column) = distance_transform(width, height, occupancy, eager as usize);
+        let eager2 = eager * eager;
+        let margin2 = u64::from(margin_cells).pow(2);
+        let has_obstacle = occupancy.contains(&Occupancy::Obstacle);
+        // -1: no cell is within the margin. A margin past the eager reach (over
+        // MAX_EAGER_CELLS) looks the far cells' distances up one by one.
+        let m2 = if has_obstacle {
+            margin2.min(u64::from(eager2)) as i16
+        } else {
+            -1
+        };
+        // Within the eager reach d2 <= m2 is exact (and nothing beyond it passes).
+        let mut classes: Vec<CellClass> = occupancy
             .iter()
-            .zip(&clearance)
+            .zip(&squared)
             .map(|(o, &d2)| match o {
                 Occupancy::Obstacle => CellClass::Obstacle,
-                _ if d2 <= margin2 => CellClass::Margin,
+                _ if d2 <= m2 => CellClass::Margin,
                 Occupancy::Free => CellClass::Free,
                 Occupancy::Unknown => CellClass::Unknown,
             })
             .collect();
-        let has_obstacle = occupancy.contains(&Occupancy::Obstacle);
-        let clearance: Vec<f32> = clearance.iter().map(|d2| d2.sqrt() as f32).collect();
-        let reach_offset = margin_cells as f32 + std::f32::consts::SQRT_2;
-        let stride = classes
-            .iter()
-            .zip(&clearance)
-            .map(|(c, &d)| match c {
-                CellClass::Obstacle | CellClass::Margin => -1.0,
-                _ if !has_obstacle => f32::MAX,
-                _ => (d - reach_offset).max(0.0),
-            })
-            .collect();
+        if has_obstacle && margin2 > u64::from(eager2) {
+            for (i, class) in classes.iter_mut().enumerate() {
+                let beyond = u32::from(squared[i].unsigned_abs()) > eager2;
+                let row = &column[i - i % width..][..width];
+                if beyond && far_squared(row, i % width) <= margin2 {
+                    *class = CellClass::Margin;
+                }
+            }
+        }
         Ok(Self {
             width,
             height,
@@ -165,8 +192,10 @@ impl PlanGrid {
             origin,
             margin_cells,
             classes,
-            clearance,
-            stride,
+            squared,
+            column,
+            eager2,
+            reach_offset: f64::from(margin_cells) + std::f64::consts::SQRT_2,
             has_obstacle,
             inv_resolution: 1.0 / resolution_m,
         })
@@ -272,6 +301,13 @@ impl PlanGrid {
         (x < self.width && y < self.height).then(|| self.classes[y * self.width + x])
     }
 
+    /// Row `y` of cell classes, from x = 0 (empty past the last row).
+    pub(crate) fn row_classes(&self, y: usize) -> &[CellClass] {
+        self.classes
+            .get(y * self.width..(y + 1) * self.width)
+            .unwrap_or(&[])
+    }
+
     /// Class of the cell holding `p`, `None` outside the window.
     pub fn class_at(&self, p: Point) -> Option<CellClass> {
         self.cell_of(p)
@@ -320,15 +356,19 @@ impl PlanGrid {
             return None;
         }
         let i = fy as usize * self.width + fx as usize;
-        let stride = self.stride[i];
-        if stride < 0.0 {
-            return None;
-        }
-        if !unknown_ok {
-            return (self.classes[i] == CellClass::Free).then_some(0.0);
+        match self.classes[i] {
+            CellClass::Obstacle | CellClass::Margin => return None,
+            CellClass::Unknown if !unknown_ok => return None,
+            _ if !unknown_ok => return Some(0.0),
+            _ => {}
         }
         let edge = fx.min(fy).min(w - fx).min(h - fy);
-        Some(f64::from(stride).min(edge))
+        if !self.has_obstacle {
+            return Some(edge);
+        }
+        // Beyond the eager distance, that distance is a lower bound.
+        let d = f64::from(u32::from(self.squared[i].unsigned_abs()).min(self.eager2)).sqrt();
+        Some((d - self.reach_offset).max(0.0).min(edge))
     }
 
     /// How far along the curve `at(t)`, t in 0..=1, the points are verified
@@ -402,6 +442,22 @@ impl PlanGrid {
         self.trace(at, (dx * dx + dy * dy).sqrt(), step_m, unknown_ok)
     }
 
+    /// As [`PlanGrid::clearance_at`] where the distance is within the eager reach;
+    /// beyond it, `Err` with that reach in metres, a lower bound (the exact distance
+    /// then costs a scan along the row).
+    pub(crate) fn near_clearance_at(&self, p: Point) -> Option<Result<f64, f64>> {
+        if !self.has_obstacle {
+            return None;
+        }
+        let (x, y) = self.cell_of(p)?;
+        let d2 = u32::from(self.squared[y * self.width + x].unsigned_abs());
+        Some(if d2 <= self.eager2 {
+            Ok(f64::from(d2).sqrt() * self.resolution_m)
+        } else {
+            Err(f64::from(self.eager2).sqrt() * self.resolution_m)
+        })
+    }
+
     /// Distance from the centre of the cell holding `p` to the nearest obstacle
     /// cell's, metres; `None` outside the window or when the window has no obstacle.
     pub fn clearance_at(&self, p: Point) -> Option<f64> {
@@ -409,95 +465,126 @@ impl PlanGrid {
             return None;
         }
         let (x, y) = self.cell_of(p)?;
-        Some(f64::from(self.clearance[y * self.width + x]) * self.resolution_m)
+        let i = y * self.width + x;
+        let d2 = match u32::from(self.squared[i].unsigned_abs()) {
+            d2 if d2 <= self.eager2 => u64::from(d2),
+            _ => far_squared(&self.column[y * self.width..][..self.width], x),
+        };
+        Some((d2 as f64).sqrt() * self.resolution_m)
     }
 }
 
-/// Squared distance in cells from each cell to the nearest obstacle cell (infinite
-/// when there is none): exact. Along rows the nearest obstacle is found by a sweep
-/// each way; down the columns by the lower envelope of parabolas.
-fn distance_transform(width: usize, height: usize, occupancy: &[Occupancy]) -> Vec<f64> {
-    let mut d = vec![f64::INFINITY; width * height];
-    for (row, cells) in d.chunks_exact_mut(width).zip(occupancy.chunks_exact(width)) {
-        let mut last: Option<usize> = None;
-        for x in 0..width {
-            if cells[x] == Occupancy::Obstacle {
-                last = Some(x);
-            }
-            if let Some(o) = last {
-                row[x] = ((x - o) * (x - o)) as f64;
-            }
+/// Exact squared distance of cell `x` of a row to the nearest obstacle cell, from
+/// the row's column distances: offsets outward until the offset alone is no better.
+fn far_squared(row: &[u16], x: usize) -> u64 {
+    let lift = |c: u16| u64::from(c).pow(2);
+    let mut best = lift(row[x]);
+    for dx in 1..row.len() {
+        let reach = (dx * dx) as u64;
+        if reach >= best {
+            break;
         }
-        last = None;
-        for x in (0..width).rev() {
-            if cells[x] == Occupancy::Obstacle {
-                last = Some(x);
-            }
-            if let Some(o) = last {
-                row[x] = row[x].min(((o - x) * (o - x)) as f64);
+        for c in [x.checked_sub(dx), Some(x + dx)].into_iter().flatten() {
+            if let Some(&c) = row.get(c) {
+                best = best.min(reach + lift(c));
             }
         }
     }
-    let mut scratch = Envelope::default();
-    let mut column = vec![0.0; height];
-    let mut out = vec![0.0; height];
-    for x in 0..width {
-        for y in 0..height {
-            column[y] = d[y * width + x];
-        }
-        scratch.transform(&column, &mut out);
-        for y in 0..height {
-            d[y * width + x] = out[y];
+    best
+}
+
+/// Column distance where a column has no obstacle: its square plus any offset
+/// square stays in a `u32`, and above every eager bound.
+const FAR: u16 = 1 << 15;
+
+/// Squared distance in cells from each cell to the nearest obstacle cell, exact
+/// where at most `eager^2` (`eager` at most [`MAX_EAGER_CELLS`]; see the module
+/// text), and the column table.
+fn distance_transform(
+    width: usize,
+    height: usize,
+    occupancy: &[Occupancy],
+    eager: usize,
+) -> (Vec<i16>, Vec<u16>) {
+    let mut column = vec![FAR; width * height];
+    let mut above = vec![FAR; width];
+    for (row, cells) in column
+        .chunks_exact_mut(width)
+        .zip(occupancy.chunks_exact(width))
+    {
+        for ((v, a), c) in row.iter_mut().zip(above.iter_mut()).zip(cells) {
+            *v = if *c == Occupancy::Obstacle {
+                0
+            } else {
+                (*a + 1).min(FAR)
+            };
+            *a = *v;
         }
     }
-    d
-}
-
-/// Work space of the 1-D transform.
-#[derive(Default)]
-struct Envelope {
-    /// Positions of the parabolas in the lower envelope.
-    vertex: Vec<usize>,
-    /// Left boundary of each parabola's part of the envelope.
-    from: Vec<f64>,
-}
-
-impl Envelope {
-    /// `out[q] = min_p (q - p)^2 + f[p]` over the finite `f[p]`.
-    fn transform(&mut self, f: &[f64], out: &mut [f64]) {
-        self.vertex.clear();
-        self.from.clear();
-        let sq = |p: usize| (p * p) as f64;
-        for q in (0..f.len()).filter(|&q| f[q].is_finite()) {
-            loop {
-                let Some(&p) = self.vertex.last() else {
-                    self.vertex.push(q);
-                    self.from.push(f64::NEG_INFINITY);
-                    break;
-                };
-                let s = ((f[q] + sq(q)) - (f[p] + sq(p))) / (2.0 * (q - p) as f64);
-                if self.from.last().is_some_and(|&z| s <= z) {
-                    self.vertex.pop();
-                    self.from.pop();
-                } else {
-                    self.vertex.push(q);
-                    self.from.push(s);
-                    break;
-                }
-            }
+    for y in (0..height.saturating_sub(1)).rev() {
+        let (lower, upper) = column.split_at_mut((y + 1) * width);
+        for (v, u) in lower[y * width..].iter_mut().zip(&upper[..width]) {
+            *v = (*v).min(*u + 1);
         }
-        if self.vertex.is_empty() {
-            out.fill(f64::INFINITY);
+    }
+    // Column squares capped just above the eager square: every sum then fits an
+    // i16 and a result is still exact where at most eager^2, and above it where not.
+    let cap = (eager * eager + 1) as i16;
+    let mut squared = vec![0i16; width * height];
+    let mut lifted = vec![0i16; width];
+    for (out, col) in squared
+        .chunks_exact_mut(width)
+        .zip(column.chunks_exact(width))
+    {
+        for (l, &c) in lifted.iter_mut().zip(col) {
+            // Squared in i16 (a vector multiply): 128^2 is past every cap.
+            let c = c.min(MAX_EAGER_CELLS as u16 + 1) as i16;
+            *l = (c * c).min(cap);
+        }
+        out.copy_from_slice(&lifted);
+        row_offsets(&lifted, eager, out);
+    }
+    (squared, column)
+}
+
+/// Largest eager distance, cells: the row pass's sums fit an i16
+/// (2 x 127^2 + 1 < 2^15, and 128^2 < 2^15).
+const MAX_EAGER_CELLS: u32 = 127;
+
+/// `out[x] = min(out[x], dx^2 + lifted[x +- dx])` for `dx` in 1..=`eager`
+/// (at most [`MAX_EAGER_CELLS`]), stopping once no cell of the row can improve (every
+/// `out` at most the next dx^2).
+fn row_offsets(lifted: &[i16], eager: usize, out: &mut [i16]) {
+    let width = lifted.len();
+    for dx in 1..=eager.min(width.saturating_sub(1)) {
+        let reach = (dx * dx) as i16;
+        if dx % 4 == 1
+            && out
+                .iter()
+                .copied()
+                .max()
+                .is_some_and(|worst| worst <= reach)
+        {
             return;
         }
-        let mut k = 0;
-        for (q, slot) in out.iter_mut().enumerate() {
-            while k + 1 < self.vertex.len() && self.from[k + 1] < q as f64 {
-                k += 1;
+        // Cell x from the columns at x - dx and x + dx: both in one pass where both
+        // exist, one at either end of the row.
+        if 2 * dx < width {
+            let both = out[dx..width - dx]
+                .iter_mut()
+                .zip(&lifted[..width - 2 * dx])
+                .zip(&lifted[2 * dx..]);
+            for ((o, &l), &r) in both {
+                *o = (*o).min(l.min(r) + reach);
             }
-            let p = self.vertex[k];
-            let dq = q as f64 - p as f64;
-            *slot = dq * dq + f[p];
+        }
+        let ends = dx.min(width - dx);
+        for (o, &r) in out[..ends].iter_mut().zip(&lifted[dx..]) {
+            *o = (*o).min(r + reach);
+        }
+        let from = (width - dx).max(dx);
+        for (o, &l) in out[from..].iter_mut().zip(&lifted[from - dx..]) {
+            *o = (*o).min(l + reach);
         }
     }
 }
@@ -531,6 +618,58 @@ mod tests {
                 assert!((got - brute).abs() < 1e-4, "({x},{y}) {got} != {brute}");
             }
         }
+    }
+
+    #[test]
+    fn distances_and_margins_match_brute_force_near_and_far() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        // Narrow, wide, cluttered and sparse windows; the sparse ones have cells far
+        // beyond the eager distance, found on demand.
+        let windows = [
+            (1, 9, 0.2, 2),
+            (13, 1, 0.3, 3),
+            (31, 17, 0.05, 4),
+            (24, 40, 0.4, 30),
+            (90, 70, 0.0005, 6),
+            // A margin past the short row pass's reach takes the wide one.
+            (300, 3, 0.003, 128),
+        ];
+        for (width, height, density, margin) in windows {
+            let mut obstacles: Vec<(usize, usize)> = (0..width * height)
+                .filter(|_| rng.random_bool(density))
+                .map(|i| (i % width, i / width))
+                .collect();
+            obstacles.push((width / 3, height / 2));
+            let g = grid(width, height, &obstacles, margin);
+            for y in 0..height {
+                for x in 0..width {
+                    let brute = obstacles
+                        .iter()
+                        .map(|&(ox, oy)| x.abs_diff(ox).pow(2) + y.abs_diff(oy).pow(2))
+                        .min()
+                        .unwrap();
+                    let got = g.clearance_at(g.cell_centre(x, y)).unwrap() / 0.05;
+                    let want = (brute as f64).sqrt();
+                    assert!(
+                        (got - want).abs() < 1e-6,
+                        "{width}x{height} ({x},{y}) {got} != {want}"
+                    );
+                    let margin_cell = brute > 0 && brute <= (margin * margin) as usize;
+                    assert_eq!(
+                        g.class(x, y) == Some(CellClass::Margin),
+                        margin_cell,
+                        "({x},{y})"
+                    );
+                }
+            }
+        }
+        let g = grid(5, 4, &[], u32::MAX);
+        assert_eq!(
+            g.class(2, 2),
+            Some(CellClass::Free),
+            "no obstacle, no margin"
+        );
     }
 
     #[test]

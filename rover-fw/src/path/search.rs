@@ -71,6 +71,14 @@ const ESCALATE_AFTER: usize = 200;
 /// Factor on the heuristic weight past `ESCALATE_AFTER` expansions.
 const ESCALATE_FACTOR: f64 = 2.5;
 
+/// The clock is read on every this many queue pops (the first one included): a
+/// thread CPU clock is a system call, dearer than a pop, and the budget is
+/// milliseconds while a pop is about a microsecond.
+const DEADLINE_EVERY_POPS: usize = 16;
+
+/// Nodes the search's tables are first sized for.
+const INITIAL_NODES: usize = 2048;
+
 /// Key of the goal node (never closed).
 const GOAL_KEY: u64 = u64::MAX;
 
@@ -217,10 +225,12 @@ pub(crate) fn search(
         block_cells: config.state_block_cells as usize,
         weight: config.heuristic_weight,
         goal_distance: None,
-        nodes: Vec::new(),
-        open: BinaryHeap::new(),
-        closed: KeySet::default(),
-        expanded: Vec::new(),
+        // Sized for a typical search (tens of expansions, 16 children each), so
+        // most plans never regrow or rehash them.
+        nodes: Vec::with_capacity(INITIAL_NODES),
+        open: BinaryHeap::with_capacity(INITIAL_NODES),
+        closed: KeySet::with_capacity_and_hasher(INITIAL_NODES / 8, Default::default()),
+        expanded: Vec::with_capacity(INITIAL_NODES / 8),
     };
     let heading = {
         let (sin, cos) = start.heading.sin_cos();
@@ -246,8 +256,11 @@ pub(crate) fn search(
         path
     };
 
+    let mut pops = 0usize;
     while let Some(entry) = s.open.pop() {
-        if deadline.expired() || s.nodes.len() >= config.max_nodes {
+        let check_clock = pops.is_multiple_of(DEADLINE_EVERY_POPS);
+        pops += 1;
+        if (check_clock && deadline.expired()) || s.nodes.len() >= config.max_nodes {
             let path = s.best_partial();
             return Ok(finish(path, s.expanded.len()));
         }
