@@ -10,6 +10,9 @@
 //!   onto the ground and the grid map (thesis 6.1-6.2).
 //! - [`path`]: A* over window waypoints with Hermite-curve checks and a speed
 //!   schedule (thesis 6.3).
+//! - [`navigation`]: the loop of thesis chapter 6 that ties them together: the
+//!   cameras onto the map, the path checked and re-planned, the plan to goal
+//!   management.
 //! - [`agent`]: the rover as a mission agent: the link client, the state machine of
 //!   the executive's commands, the task routines and the link failsafes.
 //! - [`config`]: the rover's config file, checked at load.
@@ -20,6 +23,7 @@ pub mod app;
 pub mod config;
 pub mod drivers;
 pub mod nav;
+pub mod navigation;
 pub mod path;
 pub mod perception;
 pub mod runtime;

@@ -3,6 +3,10 @@
 //! The stack runs in the rover's start frame (dead reckoning starts at the origin,
 //! heading zero); the mission names places in its own frame, where the rover starts
 //! at `[agent] start` facing `start_heading_rad`. [`NavBody`] converts both ways.
+//!
+//! With a navigation loop (the rover has cameras), a Goto is the loop's goal: it
+//! maps, plans around what it sees and publishes the plans; without one, the
+//! straight line to the goal is the plan.
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -11,6 +15,7 @@ use super::mission::Observation;
 use crate::config::NavConfig;
 use crate::nav::goal::{GoalMode, Plan};
 use crate::nav::pose::{Point, Pose};
+use crate::navigation::{NavLoop, NavPhase};
 use crate::runtime::shared::Shared;
 
 /// The rover's body as the agent drives it.
@@ -59,6 +64,8 @@ pub struct NavBody {
     /// A plan was published and the wheels are released once goal management has
     /// taken it: before, the control loop would still steer for the old target.
     release_when_taken: bool,
+    /// The navigation loop, and the id of the goal it was given last.
+    navigation: Option<(NavLoop, u64)>,
 }
 
 impl NavBody {
@@ -72,7 +79,21 @@ impl NavBody {
             spacing_m: nav.goal.waypoint_spacing_m,
             cruise_mps: nav.goal.cruise_speed_mps,
             release_when_taken: false,
+            navigation: None,
         }
+    }
+
+    /// The same body with Gotos through the navigation loop `nav_loop`.
+    pub fn with_navigation(mut self, nav_loop: NavLoop) -> Self {
+        self.navigation = Some((nav_loop, 0));
+        self
+    }
+
+    /// The navigation loop's phase for its current goal, once it took it.
+    fn navigation_phase(&self) -> Option<NavPhase> {
+        let (nav_loop, id) = self.navigation.as_ref()?;
+        let status = nav_loop.status();
+        (status.phase_goal_id == *id && *id > 0).then_some(status.phase)
     }
 }
 
@@ -86,6 +107,17 @@ impl RoverBody for NavBody {
                 && state.new_plan.is_none()
                 && !self.release_when_taken;
             (state.pose, state.speed_mps, state.odometer_m, done)
+        };
+        let phase = self.navigation_phase();
+        // With the loop, the plan goal management holds may be a partial one:
+        // only the loop says when the goal is reached.
+        let plan_done = match (&self.navigation, &phase) {
+            (None, _) => plan_done,
+            (Some(_), phase) => matches!(phase, Some(NavPhase::Arrived)),
+        };
+        let drive_failure = match phase {
+            Some(NavPhase::Failed(failure)) => Some(failure.to_string()),
+            _ => None,
         };
         let failsafe = self.shared.failsafe();
         let fault = failsafe.reason().map(|reason| {
@@ -103,14 +135,19 @@ impl RoverBody for NavBody {
             odometer_m,
             plan_done,
             fault,
+            drive_failure,
         }
     }
 
     fn drive_to(&mut self, goal: Point) {
-        let from = self.shared.state().pose.position();
         let to = self.frame.to_start(goal);
-        self.shared
-            .publish_plan(Plan::through(from, &[to], self.spacing_m, self.cruise_mps));
+        if let Some((nav_loop, id)) = self.navigation.as_mut() {
+            *id = nav_loop.goto(to);
+        } else {
+            let from = self.shared.state().pose.position();
+            self.shared
+                .publish_plan(Plan::through(from, &[to], self.spacing_m, self.cruise_mps));
+        }
         self.release_when_taken = true;
     }
 
@@ -118,11 +155,16 @@ impl RoverBody for NavBody {
         self.release_when_taken = false;
         self.shared.failsafe().hold();
         // Goal management forgets the old plan, so nothing steers for it later.
-        self.shared.publish_plan(Plan::default());
+        match self.navigation.as_mut() {
+            Some((nav_loop, _)) => nav_loop.stop(),
+            None => self.shared.publish_plan(Plan::default()),
+        }
     }
 
     fn step(&mut self) {
-        if self.release_when_taken && self.shared.state().new_plan.is_none() {
+        // With the loop, its first plan for the goal must be out and taken.
+        let loop_ready = self.navigation.is_none() || self.navigation_phase().is_some();
+        if self.release_when_taken && loop_ready && self.shared.state().new_plan.is_none() {
             self.release_when_taken = false;
             self.shared.failsafe().release();
         }

@@ -15,6 +15,9 @@
 //!   (the protocol has no fault message), for the task under way or, with no task,
 //!   as a failure of task [`NO_TASK`] of type `GOTO`; every later Goto and Execute
 //!   is refused the same way.
+//! - **A Goto that cannot be driven** (the navigation loop found no path): the
+//!   wheels are held and the executive told with a failure of task [`NO_TASK`] of
+//!   type `GOTO` naming why; the next command is taken as usual.
 
 use std::collections::BTreeMap;
 use std::time::Duration;
@@ -96,6 +99,9 @@ pub struct Observation {
     pub plan_done: bool,
     /// Why the failsafe stopped the rover, once it has.
     pub fault: Option<String>,
+    /// Why the current Goto cannot be driven (the navigation loop found no way
+    /// and holds the wheels); unlike a fault, later commands are taken.
+    pub drive_failure: Option<String>,
 }
 
 /// A task to start.
@@ -316,6 +322,18 @@ impl Mission {
             self.on_fault(fault, &mut out);
         }
         self.watch_link(obs.now, &mut out);
+        if let (Activity::Driving { goal }, Some(reason)) =
+            (self.activity.clone(), &obs.drive_failure)
+        {
+            tracing::warn!(?goal, %reason, "goto failed");
+            self.activity = Activity::Idle;
+            out.push(Effect::Hold);
+            out.push(fault_report(
+                GOTO_TASK_TYPE,
+                NO_TASK,
+                &format!("goto failed: {reason}"),
+            ));
+        }
         if let Activity::Driving { goal } = self.activity
             && (obs.plan_done
                 || obs.pose.position().distance_to(goal) <= self.rules.arrival_tolerance_m)

@@ -57,6 +57,7 @@ struct BodyState {
     pose: Pose,
     commands: Vec<BodyCommand>,
     fault: Option<String>,
+    drive_failure: Option<String>,
 }
 
 #[derive(Clone, Default)]
@@ -81,6 +82,7 @@ impl RoverBody for FakeBody {
             odometer_m: state.pose.x,
             plan_done: false,
             fault: state.fault.clone(),
+            drive_failure: state.drive_failure.clone(),
         }
     }
     fn drive_to(&mut self, goal: Point) {
@@ -553,5 +555,29 @@ fn a_dropped_connection_is_dialled_again_with_a_new_hello() {
         matches!(rig.heard.first(), Some(ToExecutive::Hello(_))),
         "{:?}",
         rig.heard.first()
+    );
+}
+
+#[test]
+fn a_goto_the_navigation_loop_cannot_drive_fails_and_the_next_goto_is_taken() {
+    let mut rig = rig();
+    rig.say(ToAgent::Goto { x: 3.0, y: 0.0 });
+    rig.body.0.lock().unwrap().drive_failure =
+        Some("no path to the goal for 3 cycles: every reachable waypoint was tried".into());
+    rig.run_for(Duration::from_millis(20));
+    let completions = rig.completions();
+    assert_eq!(completions.len(), 1, "reported once: {completions:?}");
+    let (task_type, task, outcome) = completions[0].clone();
+    assert_eq!((task_type.as_str(), task), (GOTO_TASK_TYPE, NO_TASK));
+    let reason = failure_reason(&outcome);
+    assert!(reason.starts_with("goto failed: no path"), "{reason}");
+    assert_eq!(rig.body.commands().last(), Some(&BodyCommand::Hold));
+    assert!(rig.arrivals().is_empty());
+    // Not a fault: the next Goto drives.
+    rig.body.0.lock().unwrap().drive_failure = None;
+    rig.say(ToAgent::Goto { x: 0.0, y: 1.0 });
+    assert_eq!(
+        rig.body.commands().last(),
+        Some(&BodyCommand::Drive(Point::new(0.0, 1.0)))
     );
 }

@@ -1,7 +1,8 @@
 //! The rover's configuration file (`rover.toml`): device paths, baud rates, the
 //! servo map and calibration ([`devices`]), the navigation table `[nav]`
 //! ([`nav`]), and what `rover-fw run` needs as a mission agent: `[agent]`,
-//! `[link]`, `[energy]`, `[tasks.NAME]` and `[camera]` ([`agent`]).
+//! `[link]`, `[energy]`, `[tasks.NAME]` and `[camera]` ([`agent`]), and the
+//! navigation loop's `[navigation]` ([`navigation`]).
 //!
 //! Every key is checked at load ([`validation`]); an error names the key and what
 //! to put there. Device paths that are relative are taken relative to a device
@@ -16,6 +17,7 @@ pub mod agent;
 pub mod devices;
 mod exact;
 pub mod nav;
+pub mod navigation;
 pub mod validation;
 
 pub use agent::{
@@ -27,6 +29,7 @@ pub use devices::{
     SteeringCalibrationConfig,
 };
 pub use nav::NavConfig;
+pub use navigation::{NavigationConfig, StereoCamerasConfig};
 pub use validation::Problem;
 
 /// A config that could not be loaded.
@@ -88,6 +91,9 @@ pub struct Config {
     /// The picture routine's camera (`rover-fw run`).
     #[serde(default)]
     pub camera: CameraConfig,
+    /// The navigation loop a Goto goes through (`rover-fw run`, `navigate`).
+    #[serde(default)]
+    pub navigation: NavigationConfig,
 }
 
 impl Config {

@@ -19,6 +19,7 @@ use super::agent::{
 };
 use super::devices::{CounterConfig, ImuConfig, ServoLineConfig, servo_address};
 use super::nav::NavConfig;
+use super::navigation::NavigationConfig;
 use super::{Config, ConfigError};
 use crate::drivers::gx1::{FAST_BAUD, reply_len};
 use crate::drivers::sv203::{ServoAddress, SpeedLevel};
@@ -350,7 +351,18 @@ impl Config {
         self.link.validate()?;
         self.energy.validate()?;
         validate_tasks(&self.tasks)?;
-        self.camera.validate()
+        self.camera.validate()?;
+        check(navigation_rows(
+            &self.navigation,
+            self.nav.goal.cruise_speed_mps,
+        ))?;
+        if let Some(model) = &self.navigation.model {
+            check_path("navigation.model", model)?;
+        }
+        if let Some(path) = &self.navigation.cameras.right_path {
+            check_path("navigation.cameras.right_path", path)?;
+        }
+        Ok(())
     }
 
     /// What `rover-fw run` needs beyond a valid config: a base station to call,
@@ -770,6 +782,82 @@ impl CameraConfig {
             ),
         ])
     }
+}
+
+/// Every `[navigation]` row; `cruise_mps` (nav.goal.cruise_speed_mps) caps the
+/// loop's own speeds.
+fn navigation_rows(n: &NavigationConfig, cruise_mps: f64) -> Vec<Row> {
+    let c = &n.cameras;
+    let speed = || Allowed::above(0.0, cruise_mps).note("at most nav.goal.cruise_speed_mps");
+    let servo = || Allowed::closed(1.0, 255.0).note("0 switches the servo's pulses off");
+    let mut rows = vec![
+        row("navigation.rate_hz", n.rate_hz, Allowed::closed(0.5, 10.0)),
+        row(
+            "navigation.margin_cells",
+            n.margin_cells,
+            Allowed::closed(0.0, 40.0),
+        ),
+        row("navigation.cell_m", n.cell_m, Allowed::closed(0.01, 0.5)),
+        row(
+            "navigation.plan_time_limit_ms",
+            n.plan_time_limit_ms,
+            Allowed::closed(5.0, 5_000.0),
+        ),
+        row(
+            "navigation.detour_m",
+            n.detour_m,
+            Allowed::closed(0.2, 20.0),
+        ),
+        row(
+            "navigation.max_range_m",
+            n.max_range_m,
+            Allowed::closed(0.3, 20.0),
+        ),
+        row("navigation.unknown_speed_mps", n.unknown_speed_mps, speed()),
+        row("navigation.slow_speed_mps", n.slow_speed_mps, speed()),
+        row(
+            "navigation.give_up_cycles",
+            n.give_up_cycles,
+            Allowed::closed(1.0, 100.0),
+        ),
+        row("navigation.pan_position", n.pan_position, servo()),
+        row("navigation.tilt_position", n.tilt_position, servo()),
+        row(
+            "navigation.cameras.height_m",
+            c.height_m,
+            Allowed::closed(0.05, 5.0),
+        ),
+        row(
+            "navigation.cameras.forward_m",
+            c.forward_m,
+            Allowed::closed(-2.0, 2.0),
+        ),
+        row(
+            "navigation.cameras.baseline_m",
+            c.baseline_m,
+            Allowed::closed(0.0, 2.0),
+        ),
+        row(
+            "navigation.cameras.focal_px",
+            c.focal_px,
+            Allowed::closed(10.0, 20_000.0),
+        ),
+        row(
+            "navigation.cameras.tilt_neutral_deg",
+            c.tilt_neutral_deg,
+            Allowed::closed(-90.0, 30.0),
+        ),
+        row(
+            "navigation.cameras.counts_per_degree",
+            c.counts_per_degree,
+            Allowed::closed(0.1, 20.0),
+        ),
+    ];
+    if let Some(base) = &n.base {
+        let field = Allowed::closed(-1e5, 1e5).note("metres in the mission frame");
+        rows.extend(list_rows("navigation.base", base, &field, Entries::Any));
+    }
+    rows
 }
 
 /// Every `[nav]` row, in an order where a range only uses keys above it;
