@@ -84,10 +84,10 @@ pub struct ObstacleNet {
     output_bias: f32,
 }
 
-/// The JSON form of a network.
-#[derive(Serialize, Deserialize)]
+/// The JSON form of a network (also embedded in a model file).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct NetFile {
+pub(crate) struct NetFile {
     format: String,
     inputs: usize,
     hidden: usize,
@@ -185,9 +185,9 @@ impl ObstacleNet {
         error * error
     }
 
-    /// The network as JSON.
-    pub fn to_json(&self) -> String {
-        let file = NetFile {
+    /// The network's JSON form, as a value to serialise.
+    pub(crate) fn to_file(&self) -> NetFile {
+        NetFile {
             format: FORMAT.to_owned(),
             inputs: FEATURE_COUNT,
             hidden: self.hidden(),
@@ -199,15 +199,25 @@ impl ObstacleNet {
             hidden_bias: self.hidden_bias.iter().copied().collect(),
             output_weights: self.output_weights.iter().copied().collect(),
             output_bias: self.output_bias,
-        };
+        }
+    }
+
+    /// The network as JSON.
+    pub fn to_json(&self) -> String {
         // Plain vectors and numbers always serialise.
-        serde_json::to_string_pretty(&file).expect("a net file always serialises")
+        serde_json::to_string_pretty(&self.to_file()).expect("a net file always serialises")
     }
 
     /// A network from JSON, checking the format tag, every dimension and that every
     /// weight is finite.
     pub fn from_json(text: &str) -> Result<Self, NetError> {
         let file: NetFile = serde_json::from_str(text).map_err(NetError::Json)?;
+        Self::from_file(file)
+    }
+
+    /// A network from its parsed JSON form, checking the format tag, every
+    /// dimension and that every weight is finite.
+    pub(crate) fn from_file(file: NetFile) -> Result<Self, NetError> {
         let invalid = |why: String| Err(NetError::Invalid(why));
         if file.format != FORMAT {
             return invalid(format!("format is {:?}, expected {FORMAT:?}", file.format));
