@@ -61,6 +61,25 @@ enum Command {
         #[arg(long)]
         device_dir: Option<PathBuf>,
     },
+    /// Drive to one goal through the navigation loop (cameras, obstacle map,
+    /// re-planning); the last line on stdout is a JSON report, the exit status
+    /// non-zero when the goal was not reached.
+    Navigate {
+        /// The rover's config file (see rover-fw/rover.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Take relative device paths of the config relative to this directory;
+        /// its `control.sock`, when present, gives the simulator's ground truth.
+        #[arg(long)]
+        device_dir: Option<PathBuf>,
+        /// The goal "x,y" in metres, from a start at (0,0) facing +x.
+        #[arg(long, allow_hyphen_values = true)]
+        goal: String,
+        /// Save the obstacle map made on the way here (ROS map_server YAML, with
+        /// its PGM beside it).
+        #[arg(long)]
+        map_out: Option<PathBuf>,
+    },
     /// Plan one path on a map file (ROS map_server YAML + PGM) and print it as one
     /// JSON object; the exit status is non-zero when there is no path.
     Path(super::path::PathArgs),
@@ -88,6 +107,12 @@ where
             device_dir,
             waypoints,
         } => run_drive(&config, device_dir.as_deref(), &waypoints),
+        Command::Navigate {
+            config,
+            device_dir,
+            goal,
+            map_out,
+        } => run_navigate(&config, device_dir.as_deref(), &goal, map_out.as_deref()),
         Command::Path(args) => super::path::main(&args),
         Command::Run { config, device_dir } => run_agent(&config, device_dir.as_deref()),
     }
@@ -149,6 +174,40 @@ fn run_drive(
         None => Ok(ExitCode::SUCCESS),
         Some(reason) => {
             eprintln!("rover-fw drive: path not completed: {reason}");
+            Ok(ExitCode::FAILURE)
+        }
+    }
+}
+
+fn run_navigate(
+    config: &Path,
+    device_dir: Option<&Path>,
+    goal: &str,
+    map_out: Option<&Path>,
+) -> anyhow::Result<ExitCode> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let report = super::navigate::parse_goal(goal).and_then(|goal| {
+        let config = Config::load(config, device_dir).context("cannot start navigate")?;
+        super::navigate::run_navigate(&config, device_dir, goal, map_out)
+    });
+    let report = match report {
+        Ok(report) => report,
+        Err(err) => {
+            println!("{}", super::navigate::failure_line(&format!("{err:#}")));
+            return Err(err);
+        }
+    };
+    println!("{}", serde_json::to_string(&report)?);
+    match &report.reason {
+        None => Ok(ExitCode::SUCCESS),
+        Some(reason) => {
+            eprintln!("rover-fw navigate: goal not reached: {reason}");
             Ok(ExitCode::FAILURE)
         }
     }

@@ -7,6 +7,9 @@
 //!   onboard stack on the real devices, reading the simulator's ground truth
 //!   ([`truth`]) when it runs on hal-sim.
 //!
+//! - `rover-fw navigate` ([`navigate`]): one Goto through the navigation loop
+//!   ([`crate::navigation`], built by [`nav_setup`]), with the re-plans, the
+//!   closest approach and the simulator's collisions in its report.
 //! - `rover-fw path` ([`path`]): plan one path on a map file and print it.
 //! - `rover-fw run` ([`run`]): the rover as a mission agent, on the link to the
 //!   base station (the agent itself is [`crate::agent`]).
@@ -21,6 +24,8 @@ pub mod device_error;
 pub mod devices;
 pub mod drive;
 pub mod drive_command;
+pub mod nav_setup;
+pub mod navigate;
 pub mod path;
 pub mod run;
 pub mod truth;

@@ -2,6 +2,7 @@
 //! starts every loop of the stack (localisation, goal management, control, the
 //! servo line's writer), connects to the base station and runs the agent until
 //! SIGTERM or SIGINT, when it stops the wheels, says goodbye if it can and exits 0.
+//! With cameras (and `navigation.enabled`), a Goto goes through the navigation loop.
 //! Once the stack is up it prints one JSON line on stdout, `{"agent", "base_station"}`,
 //! its ready line.
 
@@ -15,6 +16,7 @@ use anyhow::Context as _;
 use nix::sys::signal::{SigSet, Signal};
 
 use super::devices::Devices;
+use super::nav_setup::start_nav_loop;
 use crate::agent::body::{MissionFrame, NavBody};
 use crate::agent::camera::Camera;
 use crate::agent::camera::sim::SimCamera;
@@ -31,6 +33,7 @@ use crate::config::{Config, Endpoint};
 use crate::drivers::serial::{SerialError, SerialPort, StdDelay};
 use crate::drivers::sv203::{ServoAddress, ServoPosition};
 use crate::nav::pose::Pose;
+use crate::navigation::NavLoop;
 use crate::runtime::clock::{Clock, SystemClock};
 use crate::runtime::drive_path::calibrate_gyro_bias;
 use crate::runtime::servo_writer::ServoHandle;
@@ -133,8 +136,11 @@ fn run_with<C: Connector>(
         );
     }
     let picture = picture_routine(config, servos.line())?;
+    let nav_line = servos.line();
     let stack = NavStack::new(&nav, Pose::default(), imu, odometry, servos);
     let shared = Arc::clone(&stack.shared);
+    let nav_loop = start_nav_loop(config, Arc::clone(&shared), nav_line, Arc::clone(&clock))
+        .context("cannot start the agent")?;
     let loops = {
         let (clock, shared, shutdown) = (Arc::clone(&clock), Arc::clone(&shared), shutdown.clone());
         std::thread::Builder::new()
@@ -153,7 +159,7 @@ fn run_with<C: Connector>(
         connector,
         key,
         Arc::clone(&shared),
-        &nav,
+        (&nav, nav_loop),
         picture,
         clock.now(),
     )?;
@@ -200,7 +206,7 @@ fn build_agent<C: Connector>(
     connector: C,
     key: Option<protocol::Key>,
     shared: Arc<crate::runtime::shared::Shared>,
-    nav: &crate::config::NavConfig,
+    (nav, nav_loop): (&crate::config::NavConfig, Option<NavLoop>),
     picture: Option<PictureRoutine>,
     now: Duration,
 ) -> anyhow::Result<Agent<C, NavBody, ThreadExecutor>> {
@@ -252,6 +258,10 @@ fn build_agent<C: Connector>(
         },
     };
     let body = NavBody::new(shared, nav, frame);
+    let body = match nav_loop {
+        Some(nav_loop) => body.with_navigation(nav_loop),
+        None => body,
+    };
     Ok(Agent::new(
         client,
         mission,

@@ -37,10 +37,75 @@ struct TruthLine {
     x: f64,
     y: f64,
     heading: f64,
+    #[serde(default)]
+    collisions: Option<u64>,
+    #[serde(default)]
+    objects: Vec<ObjectLine>,
+}
+
+#[derive(Deserialize)]
+struct ObjectLine {
+    x: f64,
+    y: f64,
+    radius_m: f64,
+}
+
+/// The simulator's world as the truth line gives it: the rover's pose, the
+/// collisions counted since start and the objects on the ground.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldTruth {
+    /// The rover's true pose, world frame.
+    pub pose: Pose,
+    /// Collisions of the rover with objects since the simulator started
+    /// (`None` from a simulator that does not count them).
+    pub collisions: Option<u64>,
+    /// Objects on the ground: centre (world frame) and radius, metres.
+    pub objects: Vec<(crate::nav::Point, f64)>,
+}
+
+impl WorldTruth {
+    /// Distance from the rover's reference point to the nearest object's edge,
+    /// metres; `None` without objects.
+    pub fn clearance_m(&self) -> Option<f64> {
+        let at = self.pose.position();
+        self.objects
+            .iter()
+            .map(|&(centre, radius)| at.distance_to(centre) - radius)
+            .reduce(f64::min)
+    }
+}
+
+/// Asks the control socket at `path` for the rover's pose, its collisions and the
+/// objects.
+pub fn query_world_truth(path: &Path, timeout: Duration) -> Result<WorldTruth, TruthError> {
+    let truth = query_line(path, timeout)?;
+    Ok(WorldTruth {
+        pose: Pose {
+            x: truth.x,
+            y: truth.y,
+            heading: truth.heading,
+        },
+        collisions: truth.collisions,
+        objects: truth
+            .objects
+            .iter()
+            .filter(|o| o.x.is_finite() && o.y.is_finite() && o.radius_m.is_finite())
+            .map(|o| (crate::nav::Point::new(o.x, o.y), o.radius_m))
+            .collect(),
+    })
 }
 
 /// Asks the control socket at `path` for the rover's true pose.
 pub fn query_truth(path: &Path, timeout: Duration) -> Result<Pose, TruthError> {
+    let truth = query_line(path, timeout)?;
+    Ok(Pose {
+        x: truth.x,
+        y: truth.y,
+        heading: truth.heading,
+    })
+}
+
+fn query_line(path: &Path, timeout: Duration) -> Result<TruthLine, TruthError> {
     let io = |source| TruthError::Io {
         path: path.to_owned(),
         source,
@@ -53,15 +118,9 @@ pub fn query_truth(path: &Path, timeout: Duration) -> Result<Pose, TruthError> {
     // Bounded read: a misbehaving peer cannot make us buffer without limit.
     let mut reader = BufReader::new(Read::take(stream, 1 << 20));
     reader.read_line(&mut line).map_err(io)?;
-    let truth: TruthLine =
-        serde_json::from_str(line.trim()).map_err(|source| TruthError::Parse {
-            path: path.to_owned(),
-            source,
-        })?;
-    Ok(Pose {
-        x: truth.x,
-        y: truth.y,
-        heading: truth.heading,
+    serde_json::from_str(line.trim()).map_err(|source| TruthError::Parse {
+        path: path.to_owned(),
+        source,
     })
 }
 

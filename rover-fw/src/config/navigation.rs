@@ -30,6 +30,13 @@ pub struct NavigationConfig {
     pub detour_m: f64,
     /// Ground beyond this distance from a camera is not mapped, metres.
     pub max_range_m: f64,
+    /// Consecutive-cell adjustment (thesis 6.2.3): factor per cell up a run of
+    /// obstacle cells in an image column (1 turns it off).
+    pub run_decay: f32,
+    /// Value the far cells of a run tend to. Below the model's threshold, the
+    /// ground "behind" an obstacle (where its side projects to) is soon free on the
+    /// map, not an obstacle that blocks the goal until seen from elsewhere.
+    pub run_floor: f32,
     /// Speed on path stretches over cells no camera has seen yet, m/s: the path is
     /// driven slowly there and re-planned as they become known.
     pub unknown_speed_mps: f64,
@@ -60,6 +67,8 @@ impl Default for NavigationConfig {
             plan_time_limit_ms: 250,
             detour_m: 1.5,
             max_range_m: 2.5,
+            run_decay: 0.5,
+            run_floor: 0.4,
             unknown_speed_mps: 0.05,
             slow_speed_mps: 0.05,
             give_up_cycles: 3,

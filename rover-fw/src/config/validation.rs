@@ -813,6 +813,16 @@ fn navigation_rows(n: &NavigationConfig, cruise_mps: f64) -> Vec<Row> {
             n.max_range_m,
             Allowed::closed(0.3, 20.0),
         ),
+        row(
+            "navigation.run_decay",
+            n.run_decay,
+            Allowed::closed(0.0, 1.0),
+        ),
+        row(
+            "navigation.run_floor",
+            n.run_floor,
+            Allowed::closed(0.0, 1.0),
+        ),
         row("navigation.unknown_speed_mps", n.unknown_speed_mps, speed()),
         row("navigation.slow_speed_mps", n.slow_speed_mps, speed()),
         row(

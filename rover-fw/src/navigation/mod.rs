@@ -43,7 +43,7 @@ pub use navigator::{Eyes, NavFailure, NavPhase, Navigator, NavigatorSettings, Pl
 
 use crate::config::Config;
 use crate::path::PlannerConfig;
-use crate::perception::{CameraMount, MapConfig, MappingConfig, PanTilt, StereoRig};
+use crate::perception::{CameraMount, MapConfig, MappingConfig, PanTilt, RunAdjustment, StereoRig};
 
 /// Servo position of the pan-tilt unit's neutral.
 const SERVO_NEUTRAL: f64 = 128.0;
@@ -90,7 +90,11 @@ pub fn settings_of(config: &Config) -> NavigatorSettings {
         },
         mapping: MappingConfig {
             max_range_m: n.max_range_m,
-            ..MappingConfig::default()
+            adjustment: RunAdjustment {
+                decay: n.run_decay,
+                floor: n.run_floor,
+                ..RunAdjustment::default()
+            },
         },
         planner: PlannerConfig {
             cruise_speed_mps: goal.cruise_speed_mps,

@@ -90,7 +90,7 @@ pub struct NavLoop {
     inner: Arc<LoopShared>,
     stack: Arc<Shared>,
     next_id: u64,
-    thread: Option<JoinHandle<()>>,
+    thread: Option<JoinHandle<Navigator>>,
 }
 
 /// What the loop thread owns.
@@ -151,6 +151,13 @@ impl NavLoop {
     pub fn status(&self) -> NavLoopStatus {
         lock(&self.inner.status).clone()
     }
+
+    /// Ends the loop and hands back its navigator (with the map it made); `None`
+    /// when the loop's thread panicked.
+    pub fn finish(mut self) -> Option<Navigator> {
+        self.inner.quit.store(true, Ordering::Release);
+        self.thread.take()?.join().ok()
+    }
 }
 
 impl Drop for NavLoop {
@@ -181,7 +188,7 @@ fn mean(slot: (u64, f64, f64)) -> (f64, f64) {
     (slot.1 / slot.0.max(1) as f64, slot.2)
 }
 
-fn run(mut parts: LoopParts, inner: &LoopShared, stack: &Shared, clock: &dyn Clock) {
+fn run(mut parts: LoopParts, inner: &LoopShared, stack: &Shared, clock: &dyn Clock) -> Navigator {
     let period = Duration::from_secs_f64(1.0 / parts.rate_hz);
     let now = || clock.now();
     let mut goal_id = 0;
@@ -228,6 +235,7 @@ fn run(mut parts: LoopParts, inner: &LoopShared, stack: &Shared, clock: &dyn Clo
         status.perceive_ms = mean(timing.perceive);
         status.plan_ms = mean(timing.plan);
     }
+    parts.navigator
 }
 
 /// Takes the request waiting, if any, into the navigator.
