@@ -221,6 +221,7 @@ fn run(mut parts: LoopParts, inner: &LoopShared, stack: &Shared, clock: &dyn Clo
         if report.planned.is_some() {
             add(&mut timing.plan, report.plan.as_secs_f64() * 1e3);
         }
+        tracing::debug!(goal_id, phase = ?report.phase, planned = ?report.planned, "navigation: cycle");
         let mut status = lock(&inner.status);
         if report.planned.is_some() && parts.navigator.replans() > status.replans {
             status.replan_poses.push(pose);

@@ -10,10 +10,54 @@ use std::time::Duration;
 use crate::nav::goal::{Plan, Waypoint as GoalWaypoint};
 use crate::nav::{Point, Pose};
 use crate::path::{self, CellClass, PlanGrid, PlanRequest, PlannedPath, PlannerConfig};
+use crate::perception::mapping::integrate_view;
 use crate::perception::{
-    CellProbabilities, GridMap, MapConfig, MapError, MappingConfig, PanTilt, StereoRig,
-    integrate_frame,
+    CellProbabilities, GridMap, MapConfig, MapError, MappingConfig, PanTilt, RunAdjustment,
+    StereoRig,
 };
+
+/// Cells below the threshold a run of obstacle cells may skip and go on.
+const RUN_BRIDGE_CELLS: usize = 2;
+
+/// The consecutive-cell adjustment of thesis 6.2.3 as navigation applies it: up
+/// each image column from the bottom, the first obstacle cell is taken at its
+/// word and every cell further up the run is pulled towards `floor` by `decay`
+/// per cell. Unlike [`crate::perception::mapping::adjust_consecutive`], a run goes
+/// on across up to [`RUN_BRIDGE_CELLS`] cells the detector missed: its recall is
+/// far from 1 on an obstacle's side, and each miss would otherwise start a new run
+/// at full strength, an obstacle on the ground far behind the real one.
+pub fn weaken_runs(cells: &mut CellProbabilities, adjustment: &RunAdjustment) {
+    let RunAdjustment {
+        threshold,
+        decay,
+        floor,
+    } = *adjustment;
+    for col in 0..cells.cols {
+        let mut factor = 1.0f32;
+        let mut in_run = false;
+        let mut gap = 0;
+        for row in (0..cells.rows).rev() {
+            let p = &mut cells.probabilities[row * cells.cols + col];
+            if *p < threshold {
+                gap += 1;
+                if gap > RUN_BRIDGE_CELLS {
+                    in_run = false;
+                }
+                continue;
+            }
+            factor = if in_run {
+                factor * decay.powi(gap as i32 + 1)
+            } else {
+                1.0
+            };
+            in_run = true;
+            gap = 0;
+            if *p > floor {
+                *p = floor + (*p - floor) * factor;
+            }
+        }
+    }
+}
 
 /// What a navigation cycle sees: both cameras' obstacle probabilities per cell.
 pub trait Eyes {
@@ -261,17 +305,19 @@ impl Navigator {
     /// map keeps what it knew), more give the goal up.
     fn perceive(&mut self, pose: Pose, eyes: &mut dyn Eyes) -> Result<(), NavFailure> {
         match eyes.look() {
-            Ok([left, right]) => {
+            Ok(frames) => {
                 self.blind_cycles = 0;
-                integrate_frame(
-                    &mut self.map,
-                    &self.settings.rig,
-                    pose,
-                    self.settings.pan_tilt,
-                    [&left, &right],
-                    &self.settings.mapping,
-                )
-                .map_err(NavFailure::Map)?;
+                let views = self.settings.rig.views(pose, self.settings.pan_tilt);
+                for (view, mut cells) in views.iter().zip(frames) {
+                    weaken_runs(&mut cells, &self.settings.mapping.adjustment);
+                    integrate_view(
+                        &mut self.map,
+                        view,
+                        &cells,
+                        self.settings.mapping.max_range_m,
+                    )
+                    .map_err(NavFailure::Map)?;
+                }
                 Ok(())
             }
             Err(reason) => {
@@ -368,6 +414,10 @@ impl Navigator {
                     partial = planned.partial,
                     elapsed_ms = planned.elapsed_ms,
                     "navigation: planned"
+                );
+                tracing::debug!(
+                    path = ?planned.waypoints.iter().map(|w| (w.x, w.y)).collect::<Vec<_>>(),
+                    "navigation: the new path"
                 );
                 report.planned = Some(reason);
                 self.path = planned.waypoints;

@@ -294,3 +294,39 @@ fn the_goal_within_the_tolerance_is_arrived_and_stop_forgets_it() {
     let report = step(&mut nav, &mut eyes, near);
     assert_eq!((report.phase, report.publish), (NavPhase::Idle, None));
 }
+
+#[test]
+fn a_run_goes_on_across_cells_the_detector_missed_and_only_its_foot_stays_an_obstacle() {
+    use crate::perception::RunAdjustment;
+    // One column, rows top to bottom: a run from the bottom with two misses.
+    let mut cells = CellProbabilities {
+        cols: 1,
+        rows: 6,
+        cell: CellSize::square(8),
+        probabilities: vec![0.9, 0.9, 0.1, 0.1, 0.9, 0.9],
+    };
+    let adjustment = RunAdjustment {
+        threshold: 0.5,
+        decay: 0.3,
+        floor: 0.3,
+    };
+    super::navigator::weaken_runs(&mut cells, &adjustment);
+    let p = &cells.probabilities;
+    assert!((p[5] - 0.9).abs() < 1e-6, "the foot keeps its value: {p:?}");
+    assert!(
+        p[..5].iter().all(|&v| v < 0.5),
+        "the rest is no obstacle: {p:?}"
+    );
+    // Three misses end the run: a new one starts at full strength.
+    let mut far = CellProbabilities {
+        probabilities: vec![0.9, 0.1, 0.1, 0.1, 0.9],
+        rows: 5,
+        ..cells.clone()
+    };
+    super::navigator::weaken_runs(&mut far, &adjustment);
+    assert!(
+        (far.probabilities[0] - 0.9).abs() < 1e-6,
+        "{:?}",
+        far.probabilities
+    );
+}

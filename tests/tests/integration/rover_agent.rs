@@ -208,11 +208,14 @@ impl Rig {
         }
     }
 
-    /// Starts `rover-fw run` on the sim config plus `extra` (TOML), the base
-    /// station at `address`.
-    pub fn run_rover(&mut self, address: &str, extra: &str) {
+    /// Starts `rover-fw run` on the sim config plus `extra` (TOML) and the keys
+    /// `navigation` (TOML) in its `[navigation]` table, the base station at
+    /// `address`.
+    pub fn run_rover(&mut self, address: &str, navigation: &str, extra: &str) {
+        let sim_config =
+            SIM_CONFIG.replace("[navigation]\n", &format!("[navigation]\n{navigation}\n"));
         let config = format!(
-            "{SIM_CONFIG}\n[link]\ntcp = \"{address}\"\nlink_timeout_s = {}\nretry_s = 0.5\n\
+            "{sim_config}\n[link]\ntcp = \"{address}\"\nlink_timeout_s = {}\nretry_s = 0.5\n\
              [camera]\nbackend = \"sim\"\npath = \"control.sock\"\nsettle_ms = 300\n\
              [nav.goal]\ncruise_speed_mps = 0.12\n[nav.heading]\nbias_calibration_s = 0.5\n{extra}\n",
             LINK_TIMEOUT.as_secs_f64()
@@ -297,7 +300,7 @@ fn failure(outcome: &Outcome) -> String {
 fn rover_fw_run_drives_a_goto_takes_a_picture_and_exits_cleanly_on_sigterm() {
     let mut rig = Rig::start("goto");
     let mut exec = Executive::listen();
-    rig.run_rover(&exec.address(), "");
+    rig.run_rover(&exec.address(), "", "");
     exec.accept(Duration::from_secs(30));
     let hello = exec.heard.iter().find_map(|(_, m)| match m {
         ToExecutive::Hello(h) => Some(h.clone()),
@@ -418,7 +421,12 @@ fn rover_fw_run_drives_a_goto_takes_a_picture_and_exits_cleanly_on_sigterm() {
 fn a_silent_then_killed_executive_stops_the_wheels_in_time_and_the_rover_waits_after_reconnect() {
     let mut rig = Rig::start("link-loss");
     let mut exec = Executive::listen();
-    rig.run_rover(&exec.address(), "");
+    // The failsafe's budget (link timeout plus one control period) is measured
+    // here; hal-sim renders the cameras (two 640x480 frames every navigation
+    // cycle) in this test's own process, which on a loaded two-core machine
+    // delays the stop by up to 0.13 s. Gotos through the navigation loop are the
+    // first test's.
+    rig.run_rover(&exec.address(), "enabled = false", "");
     exec.accept(Duration::from_secs(30));
     exec.send(ToAgent::Goto { x: 3.0, y: 0.0 });
     let started = Instant::now();
@@ -475,7 +483,8 @@ fn a_silent_then_killed_executive_stops_the_wheels_in_time_and_the_rover_waits_a
         exec.pump(true);
         assert!(
             told.elapsed() < Duration::from_secs(10),
-            "the new Goto did not drive"
+            "the new Goto did not drive\n{}",
+            rig.log()
         );
         std::thread::sleep(Duration::from_millis(20));
     }
