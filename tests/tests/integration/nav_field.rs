@@ -88,7 +88,7 @@ fn second_set() -> Vec<ObstacleObject> {
 
 /// The sim config at the safe top speed (every stretch at it, so the traverse
 /// fits in a test's time), a margin of 6 cells (the rover's half-diagonal is
-/// 0.29 m), and a 0.2 m arrival tolerance.
+/// 0.29 m), and a 0.25 m arrival tolerance.
 fn config(rig: &Rig) -> Config {
     let mut config = Config::parse(SIM_CONFIG).expect("the example sim config is valid");
     config.relocate_devices(&rig.dir);
@@ -99,7 +99,9 @@ fn config(rig: &Rig) -> Config {
     config.navigation.margin_cells = 6;
     config.navigation.unknown_speed_mps = 0.12;
     config.navigation.slow_speed_mps = 0.12;
-    config.agent.arrival_tolerance_m = 0.2;
+    config.agent.arrival_tolerance_m = 0.25;
+    // Round the second set and no wider: the traverse fits in the test's time.
+    config.navigation.detour_m = 1.2;
     config
 }
 
@@ -121,16 +123,21 @@ fn navigate_replans_round_a_hidden_second_set_and_reaches_the_goal_without_a_col
     let miss = (truth.x - GOAL.x).hypot(truth.y - GOAL.y);
     assert!(miss < 0.35, "truly {miss:.2} m from the goal: {truth:?}");
     // A re-plan once the rover was on its way round the first set, where the
-    // second set comes into view: from the start it is hidden.
-    let on_the_way = report.replans_at.iter().filter(|[x, _]| *x > 0.5).count();
+    // second set comes into view: from the start it is hidden. (In the first
+    // 0.35 m the plans change as the map of the first set fills in.)
+    let on_the_way = report.replans_at.iter().filter(|[x, _]| *x > 0.35).count();
     assert!(
         on_the_way >= 1,
         "no re-plan on the way round the first set: {:?}",
         report.replans_at
     );
     assert_eq!(report.closest_approach_from, "truth");
+    // The path keeps 6 cells (0.30 m) from every obstacle cell; the rover's
+    // reference point so stays at least that less half a cell's diagonal from an
+    // object's edge. Without re-planning (the second set met with the start's
+    // plan) it passed at 0.24 m.
     let closest = report.closest_approach_m.expect("objects in the world");
-    assert!(closest > 0.15, "closest approach {closest:.2} m");
+    assert!(closest > 0.265, "closest approach {closest:.3} m");
     assert!(report.stop_sent);
 }
 
