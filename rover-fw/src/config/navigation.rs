@@ -49,9 +49,6 @@ pub struct NavigationConfig {
     /// Tilt servo position while navigating (hal-sim's mount: 128 is 20 degrees
     /// down, the ground from about half a metre ahead to the range).
     pub tilt_position: u8,
-    /// The base station's place in the mission frame, metres: a Goto there ends
-    /// with the beacon search (thesis 7.3). None: no beacon.
-    pub base: Option<[f64; 2]>,
     /// The stereo pair.
     pub cameras: StereoCamerasConfig,
 }
@@ -74,7 +71,6 @@ impl Default for NavigationConfig {
             give_up_cycles: 6,
             pan_position: 128,
             tilt_position: 128,
-            base: None,
             cameras: StereoCamerasConfig::default(),
         }
     }
@@ -150,7 +146,6 @@ mod tests {
             ("give_up_cycles = 0", "navigation.give_up_cycles"),
             ("tilt_position = 0", "navigation.tilt_position"),
             ("model = \"\"", "navigation.model"),
-            ("base = [1.0, 1e9]", "navigation.base[1]"),
             ("cameras.focal_px = -1.0", "navigation.cameras.focal_px"),
             ("cameras.height_m = 0.0", "navigation.cameras.height_m"),
         ];
@@ -161,8 +156,8 @@ mod tests {
                 Err(err) => assert!(err.to_string().contains(key), "{extra}: {err}"),
             }
         }
-        let ok = SIM_TOML.replace("[navigation]\n", "[navigation]\nbase = [2.0, -1.0]\n");
+        let ok = SIM_TOML.replace("[navigation]\n", "[navigation]\nrate_hz = 5.0\n");
         let config = Config::parse(&ok).expect("in range");
-        assert_eq!(config.navigation.base, Some([2.0, -1.0]));
+        assert_eq!(config.navigation.rate_hz, 5.0);
     }
 }

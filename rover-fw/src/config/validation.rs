@@ -790,7 +790,7 @@ fn navigation_rows(n: &NavigationConfig, cruise_mps: f64) -> Vec<Row> {
     let c = &n.cameras;
     let speed = || Allowed::above(0.0, cruise_mps).note("at most nav.goal.cruise_speed_mps");
     let servo = || Allowed::closed(1.0, 255.0).note("0 switches the servo's pulses off");
-    let mut rows = vec![
+    vec![
         row("navigation.rate_hz", n.rate_hz, Allowed::closed(0.5, 10.0)),
         row(
             "navigation.margin_cells",
@@ -862,12 +862,7 @@ fn navigation_rows(n: &NavigationConfig, cruise_mps: f64) -> Vec<Row> {
             c.counts_per_degree,
             Allowed::closed(0.1, 20.0),
         ),
-    ];
-    if let Some(base) = &n.base {
-        let field = Allowed::closed(-1e5, 1e5).note("metres in the mission frame");
-        rows.extend(list_rows("navigation.base", base, &field, Entries::Any));
-    }
-    rows
+    ]
 }
 
 /// Every `[nav]` row, in an order where a range only uses keys above it;
