@@ -330,3 +330,55 @@ fn a_run_goes_on_across_cells_the_detector_missed_and_only_its_foot_stays_an_obs
         far.probabilities
     );
 }
+
+#[test]
+fn a_partial_path_driven_to_its_end_is_extended_towards_the_goal() {
+    let mut settings = settings();
+    settings.plan_budget = Duration::from_millis(3);
+    let mut nav = Navigator::new(settings).unwrap();
+    let mut eyes = FakeEyes::new();
+    // A cup on the straight line: the search has to work round it.
+    eyes.discs.push(Disc {
+        centre: Point::new(1.4, 0.0),
+        radius_m: 0.12,
+    });
+    nav.set_goal(Point::new(3.0, 0.0));
+    // A clock that runs a millisecond a reading: the search stops early.
+    let ticks = Cell::new(0u64);
+    let slow_clock = || {
+        ticks.set(ticks.get() + 1);
+        Duration::from_millis(ticks.get())
+    };
+    eyes.pose = Pose::default();
+    let first = nav.step(Pose::default(), &mut eyes, &slow_clock);
+    assert_eq!(first.planned, Some(PlanReason::NoPath), "{:?}", first.phase);
+    let end = *nav.path().last().expect("a partial path");
+    let goal = Point::new(3.0, 0.0);
+    assert!(
+        Point::new(end.x, end.y).distance_to(goal) > 0.5,
+        "partial: {end:?}"
+    );
+    // Driven along to its end, the rest is planned (with time enough now).
+    let partial: Vec<_> = nav.path().to_vec();
+    let mut extended = None;
+    for pair in partial.windows(2) {
+        let heading = (pair[1].y - pair[0].y).atan2(pair[1].x - pair[0].x);
+        let at = Pose {
+            x: pair[0].x,
+            y: pair[0].y,
+            heading,
+        };
+        let report = step(&mut nav, &mut eyes, at);
+        if report.planned.is_some() {
+            extended = report.planned;
+            break;
+        }
+    }
+    assert_eq!(extended, Some(PlanReason::Exhausted));
+    let last = *nav.path().last().expect("a path");
+    assert!(
+        Point::new(last.x, last.y).distance_to(goal) < 0.05,
+        "{last:?}"
+    );
+    assert_eq!(nav.replans(), 1);
+}
