@@ -300,7 +300,9 @@ fn failure(outcome: &Outcome) -> String {
 fn rover_fw_run_drives_a_goto_takes_a_picture_and_exits_cleanly_on_sigterm() {
     let mut rig = Rig::start("goto");
     let mut exec = Executive::listen();
-    rig.run_rover(&exec.address(), "", "");
+    // The Goto goes through the navigation loop, at 1 Hz: hal-sim renders its
+    // frames in this process, beside the link-loss test's timing.
+    rig.run_rover(&exec.address(), "rate_hz = 1.0", "");
     exec.accept(Duration::from_secs(30));
     let hello = exec.heard.iter().find_map(|(_, m)| match m {
         ToExecutive::Hello(h) => Some(h.clone()),
