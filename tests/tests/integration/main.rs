@@ -14,6 +14,7 @@ mod executive_stall;
 mod executive_tool_help;
 mod hal_sim_serialport;
 mod nav_drive;
+mod nav_field;
 mod nav_world;
 mod perception_train;
 mod rover_agent;
