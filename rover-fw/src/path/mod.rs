@@ -12,7 +12,8 @@
 //! Beyond the thesis: the start heading is the first tangent (a goal behind the
 //! rover gives a turn it can drive, not a kink); no path with a turn under the
 //! minimum radius is returned; and when the time budget runs out the best partial
-//! path is returned, marked partial. Time comes from an injected clock, so a test
+//! path is returned, marked partial; and when the search runs out of candidates
+//! with budget left it is retried once with denser ones near the start. Time comes from an injected clock, so a test
 //! decides when the budget ends.
 
 pub mod goal_distance;
@@ -208,8 +209,11 @@ pub struct PlannedPath {
     pub elapsed_ms: f64,
     /// Tightest turn along the curve, metres (eq. 6.19); `None` when straight.
     pub min_turn_radius_m: Option<f64>,
-    /// Nodes the search expanded.
+    /// Nodes the search expanded (both runs when it was retried).
     pub expansions: usize,
+    /// True when the first search ran out of candidates and this path came from
+    /// the retry with denser candidates near the start.
+    pub dense_retry: bool,
 }
 
 /// Why no path came back.
@@ -332,6 +336,7 @@ pub fn plan(
             elapsed_ms: deadline.elapsed().as_secs_f64() * 1000.0,
             min_turn_radius_m: None,
             expansions: 0,
+            dense_retry: false,
         });
     }
     search::search(grid, start, request.goal, config, &deadline)

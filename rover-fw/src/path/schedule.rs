@@ -189,6 +189,7 @@ pub(crate) fn build(
         elapsed_ms: 0.0,
         min_turn_radius_m: walk.min_radius_m.is_finite().then_some(walk.min_radius_m),
         expansions: 0,
+        dense_retry: false,
     };
     drivable(grid, &path, start, config).then_some(path)
 }

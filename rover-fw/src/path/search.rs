@@ -2,7 +2,12 @@
 //! 6.12-6.13, eqs. 6.20-6.21).
 //!
 //! Expanding a node puts one child on each of `directions` rays, a window out (and
-//! with `half_steps` a second one half a window out). When a child is popped its
+//! with `half_steps` a second one half a window out). When the queue empties with
+//! budget left, the search is run once more with twice the rays and half steps on
+//! every node within `DENSE_RETRY_WINDOWS` windows of the start: a start close
+//! in front of blocked cells has its full-window children blocked and its
+//! shortened children too short for the turn they ask, so the default candidates
+//! may hold no drivable first segment while a finer set near the start does. When a child is popped its
 //! straight line from the parent is traced (the thesis's first test); if the ray
 //! meets a blocked cell first, the child is moved in along the ray to just short of
 //! it (Figure 6.12's "additional neighbouring cells") and pushed again, if that is
@@ -76,6 +81,12 @@ const ESCALATE_FACTOR: f64 = 2.5;
 /// milliseconds while a pop is about a microsecond.
 const DEADLINE_EVERY_POPS: usize = 16;
 
+/// How far from the start, in windows, the retry after an empty queue tries the
+/// denser candidates (twice the rays, half steps): the dead ends the retry is for
+/// are within the first two segments, and dense candidates everywhere would cost
+/// several times the search on the rare long retry.
+const DENSE_RETRY_WINDOWS: f64 = 2.0;
+
 /// Nodes the search's tables are first sized for.
 const INITIAL_NODES: usize = 2048;
 
@@ -114,7 +125,8 @@ struct Node {
     dist: f64,
     turn: f64,
     key: u64,
-    /// Index of the ray from the parent this node lies on (unused for the goal).
+    /// Index into `Search::directions` of the ray from the parent this node lies
+    /// on (unused for the goal).
     ray: u16,
     /// Whether the straight line from the parent has been traced.
     line_checked: bool,
@@ -177,7 +189,12 @@ struct Search<'a> {
     start: Pose,
     goal: Point,
     config: &'a PlannerConfig,
+    /// Twice `directions` rays: the default candidates use every second one, the
+    /// dense ones near the start (on the retry) all of them.
     directions: Vec<Unit>,
+    /// Nodes this close to the start get the dense candidates, metres (negative:
+    /// none do).
+    dense_within_m: f64,
     window_m: f64,
     min_step_m: f64,
     line_step_m: f64,
@@ -193,7 +210,9 @@ struct Search<'a> {
     expanded: Vec<u32>,
 }
 
-/// Runs the search; see the module text.
+/// Runs the search; see the module text. When the queue empties with budget
+/// left, runs it once more with dense candidates near the start; the expansions
+/// reported are those of both runs.
 pub(crate) fn search(
     grid: &PlanGrid,
     start: Pose,
@@ -201,8 +220,39 @@ pub(crate) fn search(
     config: &PlannerConfig,
     deadline: &Deadline<'_>,
 ) -> Result<PlannedPath, PlanError> {
+    let first = search_once(grid, start, goal, config, deadline, -1.0);
+    let Err(PlanError::NoPath { expansions }) = first else {
+        return first;
+    };
+    if deadline.expired() {
+        return first;
+    }
+    let within_m = DENSE_RETRY_WINDOWS * f64::from(config.window_cells) * grid.resolution_m();
+    match search_once(grid, start, goal, config, deadline, within_m) {
+        Ok(mut path) => {
+            path.expansions += expansions;
+            path.dense_retry = true;
+            Ok(path)
+        }
+        Err(PlanError::NoPath { expansions: more }) => Err(PlanError::NoPath {
+            expansions: expansions + more,
+        }),
+        Err(e) => Err(e),
+    }
+}
+
+/// One A* run; nodes within `dense_within_m` of the start get the dense
+/// candidates.
+fn search_once(
+    grid: &PlanGrid,
+    start: Pose,
+    goal: Point,
+    config: &PlannerConfig,
+    deadline: &Deadline<'_>,
+    dense_within_m: f64,
+) -> Result<PlannedPath, PlanError> {
     let r = grid.resolution_m();
-    let count = config.directions;
+    let count = 2 * config.directions;
     let mut s = Search {
         grid,
         start,
@@ -214,6 +264,7 @@ pub(crate) fn search(
                 (cos, sin)
             })
             .collect(),
+        dense_within_m,
         window_m: f64::from(config.window_cells) * r,
         min_step_m: f64::from(config.min_step_cells) * r,
         line_step_m: r / 2.0,
@@ -364,17 +415,20 @@ impl Search<'_> {
 
     /// Pushes the children of node `n` (Figure 6.12): one per ray a window out (and
     /// one half a window out with `half_steps`), each straight line traced only when
-    /// its child is popped.
+    /// its child is popped. Within `dense_within_m` of the start: twice the rays and
+    /// half steps.
     fn expand(&mut self, n: u32) {
         let node = self.nodes[n as usize];
-        for k in 0..self.directions.len() {
+        let dense = dist(node.pos, self.start.position()) <= self.dense_within_m;
+        let stride = if dense { 1 } else { 2 };
+        for k in (0..self.directions.len()).step_by(stride) {
             let u = self.directions[k];
             if dot(u, node.dir_in) < MIN_TURN_COS {
                 continue;
             }
             let half = 0.5 * self.window_m;
             let steps = [self.window_m, half];
-            let count = if self.config.half_steps && half >= self.min_step_m {
+            let count = if (self.config.half_steps || dense) && half >= self.min_step_m {
                 2
             } else {
                 1
@@ -571,6 +625,7 @@ impl Search<'_> {
             elapsed_ms: 0.0,
             min_turn_radius_m: None,
             expansions: 0,
+            dense_retry: false,
         }
     }
 }

@@ -557,3 +557,52 @@ fn a_path_far_from_every_obstacle_still_reports_its_closest_approach() {
     assert!((closest - 1.95).abs() < 1e-9, "{closest}");
     assert!(path.waypoints.iter().all(|w| w.speed_mps == 0.08));
 }
+
+/// A 5 m x 5 m cut of the timing bench's room (seed 2024) round one start that
+/// used to give "no path": boxes as (x0, y0, x1, y1) cells, end exclusive.
+fn bench_cut_facing_a_box() -> Maze {
+    const BOXES: [(u32, u32, u32, u32); 12] = [
+        (68, 78, 76, 86),
+        (64, 11, 73, 17),
+        (49, 49, 56, 53),
+        (97, 20, 100, 28),
+        (73, 77, 77, 86),
+        (34, 1, 44, 3),
+        (87, 34, 93, 42),
+        (91, 90, 100, 100),
+        (23, 46, 33, 57),
+        (77, 65, 85, 71),
+        (50, 21, 61, 27),
+        (23, 83, 30, 86),
+    ];
+    let mut m = Maze::new(5.0, 5.0);
+    let at = |c: u32| f64::from(c) * RES;
+    for (x0, y0, x1, y1) in BOXES {
+        m.wall(at(x0), at(y0), at(x1), at(y1));
+    }
+    m
+}
+
+#[test]
+fn a_start_facing_a_box_close_ahead_still_gets_a_drivable_path() {
+    // The rover faces east along the grid A*'s way, 0.7 m short of the margin
+    // round a box; the goal is past the box. The default candidates all fail the
+    // turn radius within the first two segments and the queue empties; the
+    // retry with denser candidates near the start finds the way round.
+    let grid = bench_cut_facing_a_box().grid(4);
+    let (start, goal) = (pose(2.525, 4.425, 0.0), Point::new(4.725, 3.725));
+    let path = plan(
+        &grid,
+        &request(start, goal),
+        &PlannerConfig::default(),
+        &frozen(),
+    )
+    .expect("the way round the box is drivable");
+    assert!(!path.partial);
+    let last = path.waypoints.last().unwrap();
+    assert!(Point::new(last.x, last.y).distance_to(goal) < 1e-6);
+    assert_clear(&grid, start, &path);
+    assert_round(start, &path);
+    assert_spacing(&path, start);
+    assert!(path.dense_retry);
+}
