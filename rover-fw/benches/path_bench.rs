@@ -5,7 +5,10 @@
 //! milliseconds. Run with `cargo bench -p rover-fw --bench path_bench`.
 //!
 //! Both planners get the same start/goal pairs on the same cells, blocked where an
-//! obstacle cell's centre is within the margin. Each pair is timed twice:
+//! obstacle cell's centre is within the margin.
+//! A "no path" is checked against a forward-only search on arcs of the
+//! minimum radius (untimed): the grid A* ignores the heading, so a start facing
+//! a wall may have a grid path and no drivable one. Each pair is timed twice:
 //! - the start moved, the map unchanged: ours is `plan` on a built `PlanGrid` (the
 //!   wall-aware goal-distance field, the search with its line and curve checks, the
 //!   resampling and the speed schedule); theirs is `astar` on a built bitmap of
@@ -179,6 +182,72 @@ fn grid_astar(grid: &PlanGrid, blocked: &[bool], from: Point, to: Point) -> Opti
     Some((f64::from(cost) / 1000.0 * RES, direction))
 }
 
+/// Whether a forward-only rover can drive from `start` to within 15 cm of `goal`
+/// on arcs of at least 1.05 x the minimum turning radius and straight lines, all
+/// on free cells: a best-first search over 5 cm moves (straight, full left, full
+/// right), one state kept per cell and 5 degree heading bin. A path it finds is
+/// drivable (so a "no path" from the planner there is false); not finding one
+/// within its state budget is strong evidence, not proof, that none exists.
+fn drivable_reference(grid: &PlanGrid, start: Pose, goal: Point, radius_m: f64) -> bool {
+    use std::cmp::Reverse;
+    use std::collections::{BinaryHeap, HashSet};
+    const STEP_M: f64 = 0.05;
+    const BINS: f64 = 72.0;
+    const MAX_STATES: usize = 2_000_000;
+    let free = |p: Point| {
+        matches!(
+            grid.class_at(p),
+            Some(rover_fw::path::CellClass::Free | rover_fw::path::CellClass::Unknown)
+        )
+    };
+    let key = |x: f64, y: f64, h: f64| {
+        let b = (h.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU * BINS) as u64;
+        ((x / RES) as u64) << 32 | ((y / RES) as u64) << 8 | b
+    };
+    let d = |x: f64, y: f64| Point::new(x, y).distance_to(goal);
+    let mut seen = HashSet::new();
+    let mut open = BinaryHeap::new();
+    let mut states = vec![(start.x, start.y, start.heading)];
+    open.push(Reverse(((d(start.x, start.y) * 1e4) as u64, 0usize)));
+    seen.insert(key(start.x, start.y, start.heading));
+    while let Some(Reverse((_, i))) = open.pop() {
+        let (x, y, h) = states[i];
+        if d(x, y) < 0.15 {
+            return true;
+        }
+        if states.len() > MAX_STATES {
+            return false;
+        }
+        for k in [-1.0, 0.0, 1.0] {
+            let kappa = k / radius_m;
+            let at = |s: f64| {
+                if kappa == 0.0 {
+                    (x + s * h.cos(), y + s * h.sin(), h)
+                } else {
+                    let h1 = h + kappa * s;
+                    (
+                        x + (h1.sin() - h.sin()) / kappa,
+                        y - (h1.cos() - h.cos()) / kappa,
+                        h1,
+                    )
+                }
+            };
+            if !(1..=5).all(|j| {
+                let (px, py, _) = at(STEP_M * f64::from(j) / 5.0);
+                free(Point::new(px, py))
+            }) {
+                continue;
+            }
+            let (nx, ny, nh) = at(STEP_M);
+            if seen.insert(key(nx, ny, nh)) {
+                states.push((nx, ny, nh));
+                open.push(Reverse(((d(nx, ny) * 1e4) as u64, states.len() - 1)));
+            }
+        }
+    }
+    false
+}
+
 fn random_free(grid: &PlanGrid, rng: &mut ChaCha8Rng) -> Point {
     loop {
         let (x, y) = (
@@ -201,6 +270,10 @@ struct Trials {
     expansions: Vec<f64>,
     partial: usize,
     failed: usize,
+    /// Full paths found by the planner's dense retry.
+    retried: usize,
+    /// "No path" where the forward-only reference drives to the goal.
+    failed_drivable: usize,
 }
 
 fn run_trials(
@@ -220,6 +293,8 @@ fn run_trials(
         expansions: Vec::new(),
         partial: 0,
         failed: 0,
+        retried: 0,
+        failed_drivable: 0,
     };
     while t.ours.len() < TRIALS {
         let start = random_free(grid, rng);
@@ -267,10 +342,17 @@ fn run_trials(
         match result {
             Ok(p) if p.partial => t.partial += 1,
             Ok(p) => {
+                t.retried += usize::from(p.dense_retry);
                 t.length_ratio.push(p.length_m / reference);
                 t.expansions.push(p.expansions as f64);
             }
-            Err(_) => t.failed += 1,
+            Err(_) => {
+                t.failed += 1;
+                let radius_m = config.min_turn_radius_m * 1.05;
+                if drivable_reference(grid, request.start, goal, radius_m) {
+                    t.failed_drivable += 1;
+                }
+            }
         }
     }
     t
@@ -315,10 +397,15 @@ fn report(title: &str, mut t: Trials) {
         );
     }
     println!(
-        "  full paths {}, partial (200 ms budget) {}, no path {}",
+        "  full paths {} ({} from the dense retry), partial (200 ms budget) {}, no path {}",
         t.length_ratio.len(),
+        t.retried,
         t.partial,
         t.failed
+    );
+    println!(
+        "  no path where a forward-only arc search drives to the goal: {}",
+        t.failed_drivable
     );
 }
 
