@@ -586,9 +586,9 @@ fn bench_cut_facing_a_box() -> Maze {
 #[test]
 fn a_start_facing_a_box_close_ahead_still_gets_a_drivable_path() {
     // The rover faces east along the grid A*'s way, 0.7 m short of the margin
-    // round a box; the goal is past the box. The default candidates all fail the
-    // turn radius within the first two segments and the queue empties; the
-    // retry with denser candidates near the start finds the way round.
+    // round a box; the goal is past the box. With the default candidates alone
+    // the queue empties after 21 expansions ("no path"); the retry with denser
+    // candidates near the start finds the way round.
     let grid = bench_cut_facing_a_box().grid(4);
     let (start, goal) = (pose(2.525, 4.425, 0.0), Point::new(4.725, 3.725));
     let path = plan(
