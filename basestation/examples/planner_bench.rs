@@ -2,7 +2,7 @@
 //! 24- and 100-task cases, emergency re-plan latency, and search throughput.
 //!
 //! Run with `cargo run --release -p basestation --example planner_bench [quick]`;
-//! `quick` skips the 10 s column. Figures go to `basestation/BENCHMARKS.md`.
+//! `quick` skips the 10 s column; `emergency` runs only the emergency re-plan. Figures go to `basestation/BENCHMARKS.md`.
 
 use std::time::{Duration, Instant};
 
@@ -172,6 +172,10 @@ fn throughput() {
 }
 
 fn main() {
+    if std::env::args().any(|a| a == "emergency") {
+        emergency_latency(200);
+        return;
+    }
     let quick = std::env::args().any(|a| a == "quick");
     let limits: &[u64] = if quick {
         &[10, 100, 1000]

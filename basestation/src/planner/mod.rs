@@ -230,23 +230,23 @@ fn plan_from(
             .load(Ordering::Relaxed)
             .max(shared.width_now.load(Ordering::Relaxed)),
     };
-    std::thread::scope(|scope| {
-        let shared = &shared;
-        let widths = &widths;
-        scope.spawn(move || {
-            Worker::new(shared, budget.seed, threads == 1, max_width).run_walk(widths)
-        });
-        // The second worker improves complete plans; any others dive.
-        if threads > 1 {
-            let seed = budget.seed.wrapping_add(1);
-            scope.spawn(move || improve::run(shared, seed));
-        }
-        for i in 2..threads {
-            let seed = budget.seed.wrapping_add(i as u64);
-            scope.spawn(move || Worker::new(shared, seed, false, max_width).run_dives());
-        }
-        report_improvements(shared, &roots, &stats, &mut on_improve);
-    });
+    if budget.time_limit <= INLINE_LIMIT {
+        // One worker on the calling thread: no thread to start, and none to wake
+        // this one at the end.
+        shared.running.store(1, Ordering::Relaxed);
+        Worker::new(&shared, budget.seed, true, max_width).run_walk(&widths);
+    } else {
+        run_threads(
+            &shared,
+            &widths,
+            budget.seed,
+            threads,
+            max_width,
+            &roots,
+            &stats,
+            &mut on_improve,
+        );
+    }
     let final_stats = stats(&shared);
     let history = shared.history.into_inner().unwrap_or_default();
     let best = shared.best.into_inner().ok().flatten().unwrap_or_default();
@@ -256,7 +256,38 @@ fn plan_from(
         &best.steps,
         final_stats,
     );
+    if budget.time_limit <= INLINE_LIMIT && !history.is_empty() {
+        on_improve(&plan);
+    }
     Ok((PlanOutcome { plan, warnings }, history))
+}
+
+/// Runs `threads` workers on threads of their own and waits for them, handing every
+/// new best plan to `on_improve`.
+#[allow(clippy::too_many_arguments)]
+fn run_threads(
+    shared: &Shared<'_>,
+    widths: &[usize],
+    seed: u64,
+    threads: usize,
+    max_width: usize,
+    roots: &[Root],
+    stats: &dyn Fn(&Shared<'_>) -> SearchStats,
+    on_improve: &mut impl FnMut(&Plan),
+) {
+    std::thread::scope(|scope| {
+        scope.spawn(move || Worker::new(shared, seed, threads == 1, max_width).run_walk(widths));
+        // The second worker improves complete plans; any others dive.
+        if threads > 1 {
+            let seed = seed.wrapping_add(1);
+            scope.spawn(move || improve::run(shared, seed));
+        }
+        for i in 2..threads {
+            let seed = seed.wrapping_add(i as u64);
+            scope.spawn(move || Worker::new(shared, seed, false, max_width).run_dives());
+        }
+        report_improvements(shared, roots, stats, on_improve);
+    });
 }
 
 /// Waits for the workers, handing every new best plan to `on_improve`.
@@ -310,6 +341,11 @@ fn worker_threads(requested: usize) -> usize {
     let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     requested.clamp(1, cpus.saturating_mul(THREADS_PER_CPU).max(1))
 }
+
+/// Budgets up to this run one worker on the calling thread, whatever
+/// [`Budget::threads`] asks: under load, starting a thread and waking the caller at the
+/// end can each take longer than a short budget (an emergency re-plan has 5 ms).
+pub const INLINE_LIMIT: Duration = Duration::from_millis(10);
 
 /// When a search started at `started` must stop; a limit past the clock's range
 /// (`Duration::MAX`, say) saturates to a century, which no planning call outlives.

@@ -25,17 +25,21 @@ pub(crate) enum Destroy {
     Critical,
     /// The tasks whose members travel the longest detour for them.
     Detour,
+    /// Close in space to a task the plan leaves out (see [`room_for`]), which the
+    /// repair then inserts before the tasks taken out: value before makespan.
+    Room,
 }
 
 impl Destroy {
     /// Every operator, in the order of the adaptive weights.
-    pub const ALL: [Destroy; 6] = [
+    pub const ALL: [Destroy; 7] = [
         Destroy::Random,
         Destroy::Place,
         Destroy::Time,
         Destroy::Agent,
         Destroy::Critical,
         Destroy::Detour,
+        Destroy::Room,
     ];
 }
 
@@ -88,7 +92,39 @@ pub(crate) fn destroy(
                 .collect();
             related(&planned, q, rng, |t| -cost[t])
         }
+        Destroy::Room => {
+            let seed = room_for(ctx, sol, rng).unwrap_or(planned[rng.below(planned.len())]);
+            return near(ctx, sol, seed, q, rng);
+        }
     };
+    take_out(ctx, sol, chosen)
+}
+
+/// A task the plan leaves out whose prerequisites it does, at random: the task
+/// [`Destroy::Room`] makes room for. `None` when there is none.
+pub(crate) fn room_for(ctx: &Context<'_>, sol: &Solution, rng: &mut SplitMix64) -> Option<usize> {
+    let left_out: Vec<usize> = (ctx.plannable.iter().copied())
+        .filter(|&t| sol.coalition[t] == 0 && sol.prerequisites_met(ctx, t))
+        .collect();
+    (!left_out.is_empty()).then(|| left_out[rng.below(left_out.len())])
+}
+
+/// Takes about `q` planned tasks close in space to `seed` out of `sol`, as
+/// [`destroy`] does.
+pub(crate) fn near(
+    ctx: &Context<'_>,
+    sol: &mut Solution,
+    seed: usize,
+    q: usize,
+    rng: &mut SplitMix64,
+) -> Vec<usize> {
+    let planned: Vec<usize> = (0..sol.coalition.len())
+        .filter(|&t| sol.coalition[t] != 0)
+        .collect();
+    let at = ctx.model.tasks[seed].position;
+    let chosen = related(&planned, q.min(planned.len()), rng, |t| {
+        ctx.model.tasks[t].position.distance(at)
+    });
     take_out(ctx, sol, chosen)
 }
 

@@ -25,6 +25,17 @@ const MAX_COMBINATIONS: usize = 512;
 const MAX_TRIALS: usize = 3;
 const ENOUGH_FEASIBLE: usize = 1;
 
+/// Model size (tasks x agents) below which the insertion reads the clock less often
+/// than once per task ranked: a ranking there takes about a microsecond.
+const CLOCK_SIZE: usize = 6400;
+
+/// How many rankings (or insertions) go between reads of the clock: up to 8 on a
+/// small model, every one on a large one, whose rankings are slow.
+pub(crate) fn clock_spacing(ctx: &Context<'_>) -> u64 {
+    let size = (ctx.model.tasks.len() * ctx.model.agents.len()).max(1);
+    (CLOCK_SIZE / size).clamp(1, 8) as u64
+}
+
 /// What an insertion minimises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Criterion {
@@ -150,8 +161,16 @@ impl Inserter {
             .filter(|&&p| sol.coalition[p] != 0)
             .map(|&p| sol.timing.end[p])
             .fold(0.0f64, f64::max);
-        for &c in &ctx.coalitions[t] {
-            if self.deadline.is_some_and(|d| Instant::now() >= d) {
+        let check_every = clock_spacing(ctx);
+        for (i, &c) in ctx.coalitions[t].iter().enumerate() {
+            // Reading the clock took an eighth of the improver's time on the 100-task
+            // case when done for every ranking, so small models read it less often.
+            let due = if i == 0 {
+                self.ranking.is_multiple_of(check_every)
+            } else {
+                i.is_multiple_of(16)
+            };
+            if due && self.deadline.is_some_and(|d| Instant::now() >= d) {
                 self.candidates.clear();
                 return;
             }

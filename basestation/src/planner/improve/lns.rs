@@ -19,8 +19,8 @@
 //! everything here, so a single-threaded run replays exactly. Operators are drawn by
 //! weights that follow how often they found better plans.
 
-use crate::planner::improve::destroy::{Destroy, destroy};
-use crate::planner::improve::insert::{Criterion, Inserter};
+use crate::planner::improve::destroy::{Destroy, destroy, near, room_for};
+use crate::planner::improve::insert::{Criterion, Inserter, clock_spacing};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -190,7 +190,7 @@ pub(crate) struct Lns<'m> {
     best_score: Option<(f64, f64)>,
     /// Chain 0 intensifies, chain 1 explores.
     chains: [Chain; CHAINS],
-    destroys: Weights<6>,
+    destroys: Weights<7>,
     repairs: Weights<4>,
     steps: u64,
     pool: Vec<usize>,
@@ -297,8 +297,19 @@ impl<'m> Lns<'m> {
             .clamp(2, REMOVE_MAX)
             .min(cand.planned);
         let q = 1 + self.rng.below(q_max.max(1));
-        let removed = destroy(&self.ctx, &mut cand, Destroy::ALL[d], q, &mut self.rng);
+        let room = match Destroy::ALL[d] {
+            Destroy::Room => room_for(&self.ctx, &cand, &mut self.rng),
+            _ => None,
+        };
+        let removed = match room {
+            Some(u) => near(&self.ctx, &mut cand, u, q, &mut self.rng),
+            None => destroy(&self.ctx, &mut cand, Destroy::ALL[d], q, &mut self.rng),
+        };
         self.retime(&mut cand);
+        if let Some(u) = room {
+            // The left-out task goes in first, into the room just made.
+            self.fill(&mut cand, &[u], criterion, noise);
+        }
         self.repair(&mut cand, &removed, criterion, greedy, noise);
         let found = self.consider_best(cand.clone());
         let score = match (&found, k) {
@@ -423,6 +434,8 @@ impl<'m> Lns<'m> {
     fn fill(&mut self, sol: &mut Solution, order: &[usize], criterion: Criterion, noise: f64) {
         let mut waiting = true;
         let mut passes = 0;
+        let check_every = clock_spacing(&self.ctx);
+        let mut tried = 0u64;
         while waiting && passes < 4 {
             waiting = false;
             let mut inserted = false;
@@ -430,9 +443,10 @@ impl<'m> Lns<'m> {
                 if sol.coalition[t] != 0 {
                     continue;
                 }
-                if self.halt.now() {
+                if tried.is_multiple_of(check_every) && self.halt.now() {
                     return;
                 }
+                tried += 1;
                 if !sol.prerequisites_met(&self.ctx, t) {
                     waiting = true;
                     continue;
