@@ -284,3 +284,19 @@ fn scenario_random_makes_large_and_coalition_free_teams_and_refuses_bad_sizes() 
     let (ok, _, err) = basestation(&["scenario", "random", "--agents", "500"]);
     assert!(!ok && err.contains("agents must be 1 to 128"), "{err}");
 }
+
+#[test]
+fn a_budget_short_enough_to_plan_on_the_calling_thread_still_reports_its_plan() {
+    let s = builtin::scenario("thesis-24").unwrap();
+    let short = budget(5, 2, 1);
+    assert!(short.time_limit <= basestation::planner::INLINE_LIMIT);
+    let caller = std::thread::current().id();
+    let mut reported: Vec<Plan> = Vec::new();
+    let outcome = Planner::plan(&s, &short, &CancelToken::new(), |p| {
+        assert_eq!(std::thread::current().id(), caller);
+        reported.push(p.clone());
+    })
+    .unwrap();
+    assert!(outcome.plan.tasks_done > 0);
+    assert_eq!(reported.last(), Some(&outcome.plan));
+}
