@@ -56,6 +56,9 @@ pub struct NavigateReport {
     pub collisions: Option<u64>,
     /// Navigation cycles run and their mean rate, Hz.
     pub cycles: u64,
+    /// Camera frames left off the map because the rover moved too far (over 2
+    /// degrees or 3 cm) while they were taken.
+    pub frames_dropped: u64,
     /// Mean navigation cycle rate, Hz.
     pub loop_hz: f64,
     /// Mean and largest capture + detection + mapping time per cycle, ms.
@@ -252,6 +255,7 @@ fn drive_to(
         closest_approach_from: "map",
         collisions: None,
         cycles: status.cycles,
+        frames_dropped: status.frames_dropped,
         loop_hz: if status.mean_period_s > 0.0 {
             1.0 / status.mean_period_s
         } else {

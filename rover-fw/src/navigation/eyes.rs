@@ -1,8 +1,10 @@
 //! The navigation loop's eyes on the rover: both cameras of the pair captured one
 //! after the other and each frame cut into cells by the obstacle detector.
 
-use super::navigator::Eyes;
+use super::navigator::{Eyes, Sighting};
 use crate::agent::camera::{Camera, Frame};
+use crate::config::agent::CameraSide;
+use crate::nav::Pose;
 use crate::perception::{CellProbabilities, ObstacleDetector, RgbImage};
 
 /// The stereo pair and the detector.
@@ -46,10 +48,51 @@ impl CameraEyes {
     }
 }
 
+/// Most the rover may turn while a frame is taken for it to go on the map, rad:
+/// at 2 m a degree moves a cell 3.5 cm sideways.
+pub const MAX_TURN_IN_FRAME_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
+/// Most the rover may move while a frame is taken for it to go on the map, m.
+pub const MAX_MOVE_IN_FRAME_M: f64 = 0.03;
+
+/// Whether the rover moved too far between `before` and `after` for a frame taken
+/// in between to be placed from `before`.
+pub fn moved_too_far(before: Pose, after: Pose) -> bool {
+    let turn = crate::path::hermite::wrap_angle(after.heading - before.heading).abs();
+    let moved = before.position().distance_to(after.position());
+    !(turn <= MAX_TURN_IN_FRAME_RAD && moved <= MAX_MOVE_IN_FRAME_M)
+}
+
+impl CameraEyes {
+    /// One camera's frame with the pose asked just before it; `None` when the
+    /// rover moved too far while it was taken (a slow frame on a busy computer
+    /// while turning would smear obstacles across the map).
+    fn sight(
+        &mut self,
+        side: CameraSide,
+        pose_now: &dyn Fn() -> Pose,
+    ) -> Result<Option<Sighting>, String> {
+        let (name, camera) = match side {
+            CameraSide::Left => ("left", &mut self.left),
+            CameraSide::Right => ("right", &mut self.right),
+        };
+        let before = pose_now();
+        let frame = camera.capture().map_err(|e| format!("{name} {e}"))?;
+        let after = pose_now();
+        if moved_too_far(before, after) {
+            return Ok(None);
+        }
+        let cells = self.detect(name, &frame)?;
+        Ok(Some(Sighting {
+            pose: before,
+            cells,
+        }))
+    }
+}
+
 impl Eyes for CameraEyes {
-    fn look(&mut self) -> Result<[CellProbabilities; 2], String> {
-        let left = self.left.capture().map_err(|e| format!("left {e}"))?;
-        let right = self.right.capture().map_err(|e| format!("right {e}"))?;
-        Ok([self.detect("left", &left)?, self.detect("right", &right)?])
+    fn look(&mut self, pose_now: &dyn Fn() -> Pose) -> Result<[Option<Sighting>; 2], String> {
+        let left = self.sight(CameraSide::Left, pose_now)?;
+        let right = self.sight(CameraSide::Right, pose_now)?;
+        Ok([left, right])
     }
 }

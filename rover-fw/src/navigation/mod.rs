@@ -39,7 +39,9 @@ use std::time::Duration;
 
 pub use eyes::CameraEyes;
 pub use nav_loop::{LoopParts, NavLoop, NavLoopStatus, PanTiltServos};
-pub use navigator::{Eyes, NavFailure, NavPhase, Navigator, NavigatorSettings, PlanReason};
+pub use navigator::{
+    Eyes, NavFailure, NavPhase, Navigator, NavigatorSettings, PlanReason, Sighting,
+};
 
 use crate::config::Config;
 use crate::path::PlannerConfig;

@@ -47,6 +47,9 @@ pub struct NavLoopStatus {
     pub replan_poses: Vec<Pose>,
     /// Least map distance to an obstacle from the believed pose, metres.
     pub closest_map_m: Option<f64>,
+    /// Frames left off the map because the rover moved too far while they were
+    /// taken.
+    pub frames_dropped: u64,
     /// Cycles run.
     pub cycles: u64,
     /// Mean time between cycles, seconds.
@@ -67,6 +70,7 @@ impl Default for NavLoopStatus {
             replans: 0,
             replan_poses: Vec::new(),
             closest_map_m: None,
+            frames_dropped: 0,
             cycles: 0,
             mean_period_s: 0.0,
             perceive_ms: (0.0, 0.0),
@@ -204,8 +208,9 @@ fn run(mut parts: LoopParts, inner: &LoopShared, stack: &Shared, clock: &dyn Clo
             timing.period_sum_s += start.saturating_sub(last).as_secs_f64();
         }
         take_request(&mut parts, inner, &mut goal_id);
-        let pose = stack.state().pose;
-        let report = parts.navigator.step(pose, parts.eyes.as_mut(), &now);
+        let pose_now = || stack.state().pose;
+        let report = parts.navigator.step(&pose_now, parts.eyes.as_mut(), &now);
+        let pose = pose_now();
         {
             // Publish only if no new goal or stop came in while the cycle ran.
             let request = lock(&inner.request);
@@ -231,6 +236,7 @@ fn run(mut parts: LoopParts, inner: &LoopShared, stack: &Shared, clock: &dyn Clo
         status.plans = parts.navigator.plans();
         status.replans = parts.navigator.replans();
         status.closest_map_m = parts.navigator.closest_approach_m();
+        status.frames_dropped = parts.navigator.frames_dropped();
         status.cycles += 1;
         status.mean_period_s = timing.period_sum_s / timing.periods.max(1) as f64;
         status.perceive_ms = mean(timing.perceive);

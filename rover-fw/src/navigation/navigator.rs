@@ -59,10 +59,22 @@ pub fn weaken_runs(cells: &mut CellProbabilities, adjustment: &RunAdjustment) {
     }
 }
 
+/// One camera's frame as the navigator maps it: the cells' obstacle probabilities
+/// and the believed pose the frame was taken from.
+#[derive(Debug, Clone)]
+pub struct Sighting {
+    /// The believed pose when the frame was asked for.
+    pub pose: Pose,
+    /// Obstacle probability per cell.
+    pub cells: CellProbabilities,
+}
+
 /// What a navigation cycle sees: both cameras' obstacle probabilities per cell.
 pub trait Eyes {
-    /// Looks now: `[left, right]`, or why the cameras gave nothing.
-    fn look(&mut self) -> Result<[CellProbabilities; 2], String>;
+    /// Looks now: `[left, right]`, each with the pose `pose_now` gave when its frame
+    /// was taken, `None` for a frame taken while the rover moved too far to place it
+    /// (see [`CameraEyes`](super::CameraEyes)); or why the cameras gave nothing.
+    fn look(&mut self, pose_now: &dyn Fn() -> Pose) -> Result<[Option<Sighting>; 2], String>;
 }
 
 /// Settings of the navigator (from `[navigation]`, `[nav.goal]` and the rig).
@@ -182,6 +194,8 @@ pub struct Navigator {
     replans: u32,
     no_path_cycles: u32,
     blind_cycles: u32,
+    /// Frames not mapped because the rover moved too far while they were taken.
+    frames_dropped: u64,
     closest_m: Option<f64>,
 }
 
@@ -200,6 +214,7 @@ impl Navigator {
             replans: 0,
             no_path_cycles: 0,
             blind_cycles: 0,
+            frames_dropped: 0,
             closest_m: None,
         })
     }
@@ -246,6 +261,12 @@ impl Navigator {
         self.replans
     }
 
+    /// Frames left off the map because the rover moved too far while they were
+    /// taken.
+    pub fn frames_dropped(&self) -> u64 {
+        self.frames_dropped
+    }
+
     /// Least distance from the believed pose to an obstacle on the map seen so
     /// far, metres (cell centre to cell centre).
     pub fn closest_approach_m(&self) -> Option<f64> {
@@ -256,7 +277,7 @@ impl Navigator {
     /// times the parts and bounds the planner.
     pub fn step(
         &mut self,
-        pose: Pose,
+        pose_now: &dyn Fn() -> Pose,
         eyes: &mut dyn Eyes,
         now: &dyn Fn() -> Duration,
     ) -> StepReport {
@@ -274,9 +295,11 @@ impl Navigator {
         if matches!(self.phase, NavPhase::Arrived | NavPhase::Failed(_)) {
             return report;
         }
-        if let Err(failure) = self.perceive(pose, eyes) {
+        if let Err(failure) = self.perceive(pose_now, eyes) {
             return self.give_up(report, failure);
         }
+        // The pose after the frames: the path starts where the rover is now.
+        let pose = pose_now();
         let t1 = now();
         report.perceive = t1.saturating_sub(t0);
         let grid = match PlanGrid::around(&self.map, pose.position(), goal, self.settings.detour_m)
@@ -303,12 +326,20 @@ impl Navigator {
 
     /// Both cameras onto the map; a few blind cycles in a row are ridden out (the
     /// map keeps what it knew), more give the goal up.
-    fn perceive(&mut self, pose: Pose, eyes: &mut dyn Eyes) -> Result<(), NavFailure> {
-        match eyes.look() {
+    fn perceive(
+        &mut self,
+        pose_now: &dyn Fn() -> Pose,
+        eyes: &mut dyn Eyes,
+    ) -> Result<(), NavFailure> {
+        match eyes.look(pose_now) {
             Ok(frames) => {
                 self.blind_cycles = 0;
-                let views = self.settings.rig.views(pose, self.settings.pan_tilt);
-                for (view, mut cells) in views.iter().zip(frames) {
+                for (side, sighting) in frames.into_iter().enumerate() {
+                    let Some(Sighting { pose, mut cells }) = sighting else {
+                        self.frames_dropped += 1;
+                        continue;
+                    };
+                    let view = &self.settings.rig.views(pose, self.settings.pan_tilt)[side];
                     weaken_runs(&mut cells, &self.settings.mapping.adjustment);
                     integrate_view(
                         &mut self.map,

@@ -5,7 +5,9 @@
 use std::cell::Cell;
 use std::time::Duration;
 
-use super::navigator::{Eyes, NavFailure, NavPhase, Navigator, NavigatorSettings, PlanReason};
+use super::navigator::{
+    Eyes, NavFailure, NavPhase, Navigator, NavigatorSettings, PlanReason, Sighting,
+};
 use crate::nav::{Point, Pose};
 use crate::path::PlannerConfig;
 use crate::perception::{
@@ -71,6 +73,8 @@ struct FakeEyes {
     pose: Pose,
     discs: Vec<Disc>,
     blind: bool,
+    /// Frames come back as taken while the rover moved too far to place them.
+    smeared: bool,
     looks: Cell<u32>,
 }
 
@@ -80,6 +84,7 @@ impl FakeEyes {
             pose: Pose::default(),
             discs: Vec::new(),
             blind: false,
+            smeared: false,
             looks: Cell::new(0),
         }
     }
@@ -111,13 +116,22 @@ impl FakeEyes {
 }
 
 impl Eyes for FakeEyes {
-    fn look(&mut self) -> Result<[CellProbabilities; 2], String> {
+    fn look(&mut self, pose_now: &dyn Fn() -> Pose) -> Result<[Option<Sighting>; 2], String> {
         self.looks.set(self.looks.get() + 1);
         if self.blind {
             return Err("camera gave no frame within 5000 ms".into());
         }
-        let [left, right] = rig().views(self.pose, pan_tilt());
-        Ok([self.frame(&left), self.frame(&right)])
+        let pose = pose_now();
+        if self.smeared {
+            return Ok([None, None]);
+        }
+        let [left, right] = rig().views(pose, pan_tilt());
+        Ok([left, right].map(|view| {
+            Some(Sighting {
+                pose,
+                cells: self.frame(&view),
+            })
+        }))
     }
 }
 
@@ -127,7 +141,7 @@ fn clock() -> impl Fn() -> Duration {
 
 fn step(nav: &mut Navigator, eyes: &mut FakeEyes, pose: Pose) -> super::navigator::StepReport {
     eyes.pose = pose;
-    nav.step(pose, eyes, &clock())
+    nav.step(&|| pose, eyes, &clock())
 }
 
 /// Least distance from the path's waypoints to `disc`'s edge.
@@ -194,6 +208,61 @@ fn an_obstacle_seen_on_the_path_makes_a_replan_around_it() {
     assert!(map_closest > 1.0, "{map_closest}");
     // Seen again from the same place, the new path holds.
     assert_eq!(step(&mut nav, &mut eyes, pose).planned, None);
+}
+
+#[test]
+fn frames_taken_while_the_rover_moved_too_far_stay_off_the_map_and_are_counted() {
+    let mut nav = Navigator::new(settings()).unwrap();
+    let mut eyes = FakeEyes::new();
+    nav.set_goal(Point::new(3.0, 0.0));
+    assert!(step(&mut nav, &mut eyes, Pose::default()).publish.is_some());
+    let cup = Disc {
+        centre: Point::new(1.4, 0.0),
+        radius_m: 0.12,
+    };
+    eyes.discs.push(cup);
+    eyes.smeared = true;
+    let pose = Pose {
+        x: 0.2,
+        y: 0.0,
+        heading: 0.0,
+    };
+    let report = step(&mut nav, &mut eyes, pose);
+    assert_eq!(report.planned, None, "nothing new is on the map");
+    assert_eq!(nav.frames_dropped(), 2);
+    assert_eq!(nav.replans(), 0);
+    // Once the frames can be placed, the cup is seen and the path goes round it.
+    eyes.smeared = false;
+    assert_eq!(
+        step(&mut nav, &mut eyes, pose).planned,
+        Some(PlanReason::Blocked)
+    );
+    assert_eq!(nav.frames_dropped(), 2);
+}
+
+#[test]
+fn a_frame_is_placed_only_when_the_rover_barely_moved_while_it_was_taken() {
+    use super::eyes::moved_too_far;
+    let at = |x: f64, y: f64, heading_deg: f64| Pose {
+        x,
+        y,
+        heading: heading_deg.to_radians(),
+    };
+    assert!(!moved_too_far(at(1.0, 1.0, 10.0), at(1.02, 1.0, 11.5)));
+    assert!(
+        moved_too_far(at(1.0, 1.0, 10.0), at(1.0, 1.0, 12.5)),
+        "turned"
+    );
+    assert!(
+        moved_too_far(at(1.0, 1.0, 10.0), at(1.04, 1.0, 10.0)),
+        "drove"
+    );
+    // Across the wrap at pi a small turn stays small.
+    assert!(!moved_too_far(at(0.0, 0.0, 179.5), at(0.0, 0.0, -179.5)));
+    assert!(
+        moved_too_far(at(0.0, 0.0, 0.0), at(f64::NAN, 0.0, 0.0)),
+        "not a number"
+    );
 }
 
 #[test]
@@ -350,7 +419,7 @@ fn a_partial_path_driven_to_its_end_is_extended_towards_the_goal() {
         Duration::from_millis(ticks.get())
     };
     eyes.pose = Pose::default();
-    let first = nav.step(Pose::default(), &mut eyes, &slow_clock);
+    let first = nav.step(&Pose::default, &mut eyes, &slow_clock);
     assert_eq!(first.planned, Some(PlanReason::NoPath), "{:?}", first.phase);
     let end = *nav.path().last().expect("a partial path");
     let goal = Point::new(3.0, 0.0);
@@ -358,7 +427,13 @@ fn a_partial_path_driven_to_its_end_is_extended_towards_the_goal() {
         Point::new(end.x, end.y).distance_to(goal) > 0.5,
         "partial: {end:?}"
     );
-    // Driven along to its end, the rest is planned (with time enough now).
+    // Driven along to its end, the rest is planned (with time enough now: a
+    // clock that runs a microsecond a reading, whatever the machine's load).
+    let fine_ticks = Cell::new(0u64);
+    let fine_clock = || {
+        fine_ticks.set(fine_ticks.get() + 1);
+        Duration::from_micros(fine_ticks.get())
+    };
     let partial: Vec<_> = nav.path().to_vec();
     let mut extended = None;
     for pair in partial.windows(2) {
@@ -368,7 +443,8 @@ fn a_partial_path_driven_to_its_end_is_extended_towards_the_goal() {
             y: pair[0].y,
             heading,
         };
-        let report = step(&mut nav, &mut eyes, at);
+        eyes.pose = at;
+        let report = nav.step(&|| at, &mut eyes, &fine_clock);
         if report.planned.is_some() {
             extended = report.planned;
             break;
