@@ -159,6 +159,16 @@ impl Executive {
         }
     }
 
+    /// Pumps, with heartbeats, until `done` holds.
+    pub fn pump_until(&mut self, within: Duration, what: &str, done: impl Fn() -> bool) {
+        let deadline = Instant::now() + within;
+        while !done() {
+            assert!(Instant::now() < deadline, "not {what} within {within:?}");
+            self.pump(true);
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
     /// Pumps for `time`, with or without heartbeats.
     pub fn pump_for(&mut self, time: Duration, beat: bool) {
         let end = Instant::now() + time;
@@ -180,6 +190,10 @@ pub struct Rig {
 
 impl Drop for Rig {
     fn drop(&mut self) {
+        // A failed assertion anywhere in a test shows what the rover said.
+        if std::thread::panicking() {
+            eprintln!("rover log ({}):\n{}", self.dir.display(), self.log());
+        }
         if let Some(mut rover) = self.rover.take() {
             let _ = rover.kill();
             let _ = rover.wait();
@@ -340,11 +354,26 @@ fn rover_fw_run_drives_a_goto_takes_a_picture_and_exits_cleanly_on_sigterm() {
         truth.x,
         truth.y
     );
-    assert!((f64::from(arrived.0) - 0.8).hypot(f64::from(arrived.1)) <= 0.15);
+    assert!(
+        (f64::from(arrived.0) - 0.8).hypot(f64::from(arrived.1)) <= 0.15,
+        "arrived at {arrived:?}"
+    );
     assert!((truth.x - 0.8).hypot(truth.y) < 0.25, "truth {truth:?}");
+    // The Arrived goes out after the stop is on the wire; hal-sim (in this
+    // process) may take a moment to apply it and to let the rover roll out, so
+    // that is awaited, then the wheels must stay stopped.
+    exec.pump_until(
+        Duration::from_secs(3),
+        "the wheels stopped after arrival",
+        || rig.wheels_stopped() && rig.sim.truth().speed_mps.abs() < 0.01,
+    );
     exec.pump_for(Duration::from_millis(500), true);
-    assert!(rig.wheels_stopped(), "wheels stopped after arrival");
-    assert!(rig.sim.truth().speed_mps.abs() < 0.01);
+    assert!(rig.wheels_stopped(), "wheels restarted after arrival");
+    assert!(
+        rig.sim.truth().speed_mps.abs() < 0.01,
+        "{:?}",
+        rig.sim.truth()
+    );
     // Updates flowed at close to 30 Hz while driving.
     let updates: Vec<Instant> = exec
         .heard
@@ -395,7 +424,11 @@ fn rover_fw_run_drives_a_goto_takes_a_picture_and_exits_cleanly_on_sigterm() {
         tilt_moves.contains(&156),
         "tilted to the horizon: {tilt_moves:?}"
     );
-    assert_eq!(rig.sim.servo_position(1, 8), Some(128), "tilted back");
+    // The tilt back goes through the servo line's scheduler, not the urgent path:
+    // it is on the wire soon after, not necessarily before the completion.
+    exec.pump_until(Duration::from_secs(2), "tilted back", || {
+        rig.sim.servo_position(1, 8) == Some(128)
+    });
 
     // An unknown task type fails at once with a reason.
     exec.send(ToAgent::Execute {
