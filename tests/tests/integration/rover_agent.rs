@@ -78,13 +78,17 @@ impl Executive {
         self.listener.local_addr().expect("address").to_string()
     }
 
-    /// Waits for the rover to connect and say Hello.
-    pub fn accept(&mut self, within: Duration) {
+    /// Waits for `rig`'s rover to connect and say Hello; fails at once if the
+    /// rover exits first (its log says why).
+    pub fn accept(&mut self, within: Duration, rig: &mut Rig) {
         let deadline = Instant::now() + within;
         let stream = loop {
             match self.listener.accept() {
                 Ok((stream, _)) => break stream,
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    if let Some(status) = rig.exited() {
+                        panic!("rover-fw exited ({status}) before connecting");
+                    }
                     assert!(Instant::now() < deadline, "the rover did not connect");
                     std::thread::sleep(Duration::from_millis(20));
                 }
@@ -256,6 +260,11 @@ impl Rig {
         self.rover = Some(child);
     }
 
+    /// The rover's exit status, once it has exited.
+    pub fn exited(&mut self) -> Option<std::process::ExitStatus> {
+        self.rover.as_mut()?.try_wait().ok().flatten()
+    }
+
     /// The rover's log so far.
     pub fn log(&self) -> String {
         std::fs::read_to_string(self.dir.join("rover.log")).unwrap_or_default()
@@ -317,7 +326,7 @@ fn rover_fw_run_drives_a_goto_takes_a_picture_and_exits_cleanly_on_sigterm() {
     // The Goto goes through the navigation loop, at 1 Hz: hal-sim renders its
     // frames in this process, beside the link-loss test's timing.
     rig.run_rover(&exec.address(), "rate_hz = 1.0", "");
-    exec.accept(Duration::from_secs(30));
+    exec.accept(Duration::from_secs(30), &mut rig);
     let hello = exec.heard.iter().find_map(|(_, m)| match m {
         ToExecutive::Hello(h) => Some(h.clone()),
         _ => None,
@@ -462,7 +471,7 @@ fn a_silent_then_killed_executive_stops_the_wheels_in_time_and_the_rover_waits_a
     // delays the stop by up to 0.13 s. Gotos through the navigation loop are the
     // first test's.
     rig.run_rover(&exec.address(), "enabled = false", "");
-    exec.accept(Duration::from_secs(30));
+    exec.accept(Duration::from_secs(30), &mut rig);
     exec.send(ToAgent::Goto { x: 3.0, y: 0.0 });
     let started = Instant::now();
     while rig.sim.truth().speed_mps < 0.05 {
@@ -502,7 +511,7 @@ fn a_silent_then_killed_executive_stops_the_wheels_in_time_and_the_rover_waits_a
     assert!(rig.wheels_stopped());
     // Killed: the rover dials again and says Hello; it does not move until told.
     exec.hang_up();
-    exec.accept(Duration::from_secs(15));
+    exec.accept(Duration::from_secs(15), &mut rig);
     let held_at = rig.sim.truth();
     exec.pump_for(Duration::from_secs(3), true);
     let now = rig.sim.truth();
