@@ -22,6 +22,8 @@ const SIM_CONFIG: &str = include_str!(concat!(
 /// The rover's link timeout in these tests, and its control period.
 const LINK_TIMEOUT: Duration = Duration::from_secs(1);
 const CONTROL_PERIOD: Duration = Duration::from_millis(100);
+/// How long the rover waits for hal-sim's IMU to reply, ms (see `run_rover`).
+const SIM_IMU_REPLY_MS: u32 = 500;
 /// Servo positions a stopped drive wheel may hold (devices.md: |p - 128| <= 10).
 const STOPPED: std::ops::RangeInclusive<u8> = 118..=138;
 
@@ -230,8 +232,22 @@ impl Rig {
     /// `navigation` (TOML) in its `[navigation]` table, the base station at
     /// `address`.
     pub fn run_rover(&mut self, address: &str, navigation: &str, extra: &str) {
-        let sim_config =
-            SIM_CONFIG.replace("[navigation]\n", &format!("[navigation]\n{navigation}\n"));
+        // hal-sim's IMU answers from a thread of this process, beside the
+        // cameras it renders and the tests' own loops: on a loaded two-core
+        // machine a reply can come later than a real GX1's (the driver's 100 ms),
+        // and five late ones in a row are a localisation fault that stops the
+        // rover and refuses the next command. What these tests measure (the
+        // link failsafe, Updates, arrival) does not depend on that timeout.
+        let sim_config = SIM_CONFIG
+            .replace("[navigation]\n", &format!("[navigation]\n{navigation}\n"))
+            .replace(
+                "[imu]\n",
+                &format!("[imu]\nreply_timeout_ms = {SIM_IMU_REPLY_MS}\n"),
+            );
+        assert!(
+            sim_config.contains("[imu]\nreply_timeout_ms"),
+            "the sim config has no [imu] table to set the reply timeout in"
+        );
         let config = format!(
             "{sim_config}\n[link]\ntcp = \"{address}\"\nlink_timeout_s = {}\nretry_s = 0.5\n\
              [camera]\nbackend = \"sim\"\npath = \"control.sock\"\nsettle_ms = 300\n\
