@@ -500,6 +500,13 @@ fn a_silent_then_killed_executive_stops_the_wheels_in_time_and_the_rover_waits_a
         std::thread::sleep(Duration::from_millis(20));
     }
     exec.pump_for(Duration::from_millis(500), true);
+    // Still driving: a stop from anything else (a fault) would be measured as
+    // the link failsafe's.
+    assert!(
+        rig.sim.truth().speed_mps > 0.05,
+        "stopped before the silence: {:?}",
+        rig.sim.truth()
+    );
     // Silence: the socket stays open, nothing is sent.
     let events_from = rig.sim.servo_events().len();
     let last_frame = exec.last_sent();
