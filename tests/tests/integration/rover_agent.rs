@@ -22,6 +22,8 @@ const SIM_CONFIG: &str = include_str!(concat!(
 /// The rover's link timeout in these tests, and its control period.
 const LINK_TIMEOUT: Duration = Duration::from_secs(1);
 const CONTROL_PERIOD: Duration = Duration::from_millis(100);
+/// How long the rover waits for hal-sim's IMU to reply, ms (see `run_rover`).
+const SIM_IMU_REPLY_MS: u32 = 500;
 /// Servo positions a stopped drive wheel may hold (devices.md: |p - 128| <= 10).
 const STOPPED: std::ops::RangeInclusive<u8> = 118..=138;
 
@@ -78,13 +80,17 @@ impl Executive {
         self.listener.local_addr().expect("address").to_string()
     }
 
-    /// Waits for the rover to connect and say Hello.
-    pub fn accept(&mut self, within: Duration) {
+    /// Waits for `rig`'s rover to connect and say Hello; fails at once if the
+    /// rover exits first (its log says why).
+    pub fn accept(&mut self, within: Duration, rig: &mut Rig) {
         let deadline = Instant::now() + within;
         let stream = loop {
             match self.listener.accept() {
                 Ok((stream, _)) => break stream,
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    if let Some(status) = rig.exited() {
+                        panic!("rover-fw exited ({status}) before connecting");
+                    }
                     assert!(Instant::now() < deadline, "the rover did not connect");
                     std::thread::sleep(Duration::from_millis(20));
                 }
@@ -159,6 +165,16 @@ impl Executive {
         }
     }
 
+    /// Pumps, with heartbeats, until `done` holds.
+    pub fn pump_until(&mut self, within: Duration, what: &str, done: impl Fn() -> bool) {
+        let deadline = Instant::now() + within;
+        while !done() {
+            assert!(Instant::now() < deadline, "not {what} within {within:?}");
+            self.pump(true);
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
     /// Pumps for `time`, with or without heartbeats.
     pub fn pump_for(&mut self, time: Duration, beat: bool) {
         let end = Instant::now() + time;
@@ -180,6 +196,10 @@ pub struct Rig {
 
 impl Drop for Rig {
     fn drop(&mut self) {
+        // A failed assertion anywhere in a test shows what the rover said.
+        if std::thread::panicking() {
+            eprintln!("rover log ({}):\n{}", self.dir.display(), self.log());
+        }
         if let Some(mut rover) = self.rover.take() {
             let _ = rover.kill();
             let _ = rover.wait();
@@ -212,8 +232,22 @@ impl Rig {
     /// `navigation` (TOML) in its `[navigation]` table, the base station at
     /// `address`.
     pub fn run_rover(&mut self, address: &str, navigation: &str, extra: &str) {
-        let sim_config =
-            SIM_CONFIG.replace("[navigation]\n", &format!("[navigation]\n{navigation}\n"));
+        // hal-sim's IMU answers from a thread of this process, beside the
+        // cameras it renders and the tests' own loops: on a loaded two-core
+        // machine a reply can come later than a real GX1's (the driver's 100 ms),
+        // and five late ones in a row are a localisation fault that stops the
+        // rover and refuses the next command. What these tests measure (the
+        // link failsafe, Updates, arrival) does not depend on that timeout.
+        let sim_config = SIM_CONFIG
+            .replace("[navigation]\n", &format!("[navigation]\n{navigation}\n"))
+            .replace(
+                "[imu]\n",
+                &format!("[imu]\nreply_timeout_ms = {SIM_IMU_REPLY_MS}\n"),
+            );
+        assert!(
+            sim_config.contains("[imu]\nreply_timeout_ms"),
+            "the sim config has no [imu] table to set the reply timeout in"
+        );
         let config = format!(
             "{sim_config}\n[link]\ntcp = \"{address}\"\nlink_timeout_s = {}\nretry_s = 0.5\n\
              [camera]\nbackend = \"sim\"\npath = \"control.sock\"\nsettle_ms = 300\n\
@@ -240,6 +274,11 @@ impl Rig {
             .spawn()
             .expect("rover-fw starts");
         self.rover = Some(child);
+    }
+
+    /// The rover's exit status, once it has exited.
+    pub fn exited(&mut self) -> Option<std::process::ExitStatus> {
+        self.rover.as_mut()?.try_wait().ok().flatten()
     }
 
     /// The rover's log so far.
@@ -303,7 +342,7 @@ fn rover_fw_run_drives_a_goto_takes_a_picture_and_exits_cleanly_on_sigterm() {
     // The Goto goes through the navigation loop, at 1 Hz: hal-sim renders its
     // frames in this process, beside the link-loss test's timing.
     rig.run_rover(&exec.address(), "rate_hz = 1.0", "");
-    exec.accept(Duration::from_secs(30));
+    exec.accept(Duration::from_secs(30), &mut rig);
     let hello = exec.heard.iter().find_map(|(_, m)| match m {
         ToExecutive::Hello(h) => Some(h.clone()),
         _ => None,
@@ -340,11 +379,26 @@ fn rover_fw_run_drives_a_goto_takes_a_picture_and_exits_cleanly_on_sigterm() {
         truth.x,
         truth.y
     );
-    assert!((f64::from(arrived.0) - 0.8).hypot(f64::from(arrived.1)) <= 0.15);
+    assert!(
+        (f64::from(arrived.0) - 0.8).hypot(f64::from(arrived.1)) <= 0.15,
+        "arrived at {arrived:?}"
+    );
     assert!((truth.x - 0.8).hypot(truth.y) < 0.25, "truth {truth:?}");
+    // The Arrived goes out after the stop is on the wire; hal-sim (in this
+    // process) may take a moment to apply it and to let the rover roll out, so
+    // that is awaited, then the wheels must stay stopped.
+    exec.pump_until(
+        Duration::from_secs(3),
+        "the wheels stopped after arrival",
+        || rig.wheels_stopped() && rig.sim.truth().speed_mps.abs() < 0.01,
+    );
     exec.pump_for(Duration::from_millis(500), true);
-    assert!(rig.wheels_stopped(), "wheels stopped after arrival");
-    assert!(rig.sim.truth().speed_mps.abs() < 0.01);
+    assert!(rig.wheels_stopped(), "wheels restarted after arrival");
+    assert!(
+        rig.sim.truth().speed_mps.abs() < 0.01,
+        "{:?}",
+        rig.sim.truth()
+    );
     // Updates flowed at close to 30 Hz while driving.
     let updates: Vec<Instant> = exec
         .heard
@@ -395,7 +449,11 @@ fn rover_fw_run_drives_a_goto_takes_a_picture_and_exits_cleanly_on_sigterm() {
         tilt_moves.contains(&156),
         "tilted to the horizon: {tilt_moves:?}"
     );
-    assert_eq!(rig.sim.servo_position(1, 8), Some(128), "tilted back");
+    // The tilt back goes through the servo line's scheduler, not the urgent path:
+    // it is on the wire soon after, not necessarily before the completion.
+    exec.pump_until(Duration::from_secs(2), "tilted back", || {
+        rig.sim.servo_position(1, 8) == Some(128)
+    });
 
     // An unknown task type fails at once with a reason.
     exec.send(ToAgent::Execute {
@@ -429,7 +487,7 @@ fn a_silent_then_killed_executive_stops_the_wheels_in_time_and_the_rover_waits_a
     // delays the stop by up to 0.13 s. Gotos through the navigation loop are the
     // first test's.
     rig.run_rover(&exec.address(), "enabled = false", "");
-    exec.accept(Duration::from_secs(30));
+    exec.accept(Duration::from_secs(30), &mut rig);
     exec.send(ToAgent::Goto { x: 3.0, y: 0.0 });
     let started = Instant::now();
     while rig.sim.truth().speed_mps < 0.05 {
@@ -442,6 +500,13 @@ fn a_silent_then_killed_executive_stops_the_wheels_in_time_and_the_rover_waits_a
         std::thread::sleep(Duration::from_millis(20));
     }
     exec.pump_for(Duration::from_millis(500), true);
+    // Still driving: a stop from anything else (a fault) would be measured as
+    // the link failsafe's.
+    assert!(
+        rig.sim.truth().speed_mps > 0.05,
+        "stopped before the silence: {:?}",
+        rig.sim.truth()
+    );
     // Silence: the socket stays open, nothing is sent.
     let events_from = rig.sim.servo_events().len();
     let last_frame = exec.last_sent();
@@ -469,7 +534,7 @@ fn a_silent_then_killed_executive_stops_the_wheels_in_time_and_the_rover_waits_a
     assert!(rig.wheels_stopped());
     // Killed: the rover dials again and says Hello; it does not move until told.
     exec.hang_up();
-    exec.accept(Duration::from_secs(15));
+    exec.accept(Duration::from_secs(15), &mut rig);
     let held_at = rig.sim.truth();
     exec.pump_for(Duration::from_secs(3), true);
     let now = rig.sim.truth();
