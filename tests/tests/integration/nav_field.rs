@@ -24,6 +24,12 @@ const SIM_CONFIG: &str = include_str!(concat!(
     "/../rover-fw/examples/sim.toml"
 ));
 
+/// hal-sim's IMU answers from a thread of this process, beside the cameras it
+/// renders: on a loaded two-core machine a reply can come later than a real
+/// GX1's 100 ms, and five late ones in a row are a localisation fault. What
+/// these tests measure (mapping, re-planning, collisions) does not depend on it.
+const SIM_IMU_REPLY_MS: u32 = 500;
+
 /// Where the goal is, start frame.
 const GOAL: Point = Point::new(3.5, 0.0);
 
@@ -96,6 +102,7 @@ fn config(rig: &Rig) -> Config {
     config.camera.path = rig.dir.join("control.sock");
     config.nav.goal.cruise_speed_mps = 0.12;
     config.nav.heading.bias_calibration_s = 0.5;
+    config.imu.reply_timeout_ms = SIM_IMU_REPLY_MS;
     config.navigation.margin_cells = 6;
     config.navigation.unknown_speed_mps = 0.12;
     config.navigation.slow_speed_mps = 0.12;
@@ -155,7 +162,15 @@ fn a_wall_across_the_way_is_reported_not_reached_with_the_reason_and_exit_status
         "{SIM_CONFIG}\n[camera]\nbackend = \"sim\"\npath = \"control.sock\"\n\
          [nav.goal]\ncruise_speed_mps = 0.12\n[nav.heading]\nbias_calibration_s = 0.5\n"
     )
-    .replace("[navigation]\n", "[navigation]\nmargin_cells = 6\n");
+    .replace("[navigation]\n", "[navigation]\nmargin_cells = 6\n")
+    .replace(
+        "[imu]\n",
+        &format!("[imu]\nreply_timeout_ms = {SIM_IMU_REPLY_MS}\n"),
+    );
+    assert!(
+        config.contains("reply_timeout_ms"),
+        "the sim config has an [imu] table"
+    );
     std::fs::write(&path, config).expect("config written");
     let started = std::time::Instant::now();
     let output = Command::new(env!("CARGO_BIN_EXE_rover-fw-under-test"))
