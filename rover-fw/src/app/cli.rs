@@ -75,6 +75,10 @@ enum Command {
         /// The goal "x,y" in metres, from a start at (0,0) facing +x.
         #[arg(long, allow_hyphen_values = true)]
         goal: String,
+        /// The goal is the base: once there, find the orange beacon ball with the
+        /// cameras and drive to it (the report's `beacon`).
+        #[arg(long)]
+        base: bool,
         /// Save the obstacle map made on the way here (ROS map_server YAML, with
         /// its PGM beside it).
         #[arg(long)]
@@ -118,8 +122,15 @@ where
             config,
             device_dir,
             goal,
+            base,
             map_out,
-        } => run_navigate(&config, device_dir.as_deref(), &goal, map_out.as_deref()),
+        } => run_navigate(
+            &config,
+            device_dir.as_deref(),
+            &goal,
+            map_out.as_deref(),
+            base,
+        ),
         Command::Path(args) => super::path::main(&args),
         Command::Train(args) => super::train::main_train(&args),
         Command::Evaluate(args) => super::train::main_evaluate(&args),
@@ -193,6 +204,7 @@ fn run_navigate(
     device_dir: Option<&Path>,
     goal: &str,
     map_out: Option<&Path>,
+    base: bool,
 ) -> anyhow::Result<ExitCode> {
     tracing_subscriber::fmt()
         .with_env_filter(
@@ -203,7 +215,7 @@ fn run_navigate(
         .init();
     let report = super::navigate::parse_goal(goal).and_then(|goal| {
         let config = Config::load(config, device_dir).context("cannot start navigate")?;
-        super::navigate::run_navigate(&config, device_dir, goal, map_out)
+        super::navigate::run_navigate_to(&config, device_dir, goal, map_out, base)
     });
     let report = match report {
         Ok(report) => report,

@@ -20,6 +20,7 @@
 //! [`devices`] opens the devices for the commands that drive; [`device_error`] is
 //! what every command reports when a device fails.
 
+pub mod base;
 pub mod check;
 pub mod cli;
 pub mod device_error;

@@ -15,6 +15,7 @@ use std::time::Duration;
 use anyhow::Context as _;
 use serde::Serialize;
 
+use super::base::{BeaconReport, camera_to_ball_m, run_beacon_phase};
 use super::devices::Devices;
 use super::drive::ReportPose;
 use super::nav_setup::start_nav_loop;
@@ -67,6 +68,9 @@ pub struct NavigateReport {
     pub plan_ms: [f64; 2],
     /// Whether the last stop reached the servo boards.
     pub stop_sent: bool,
+    /// The beacon phase at the base (`null` when the goal is not the base or was
+    /// not reached).
+    pub beacon: Option<BeaconReport>,
 }
 
 /// What the command watches on the simulator: the start pose and collision
@@ -133,6 +137,18 @@ pub fn run_navigate(
     goal: Point,
     map_out: Option<&Path>,
 ) -> anyhow::Result<NavigateReport> {
+    run_navigate_to(config, device_dir, goal, map_out, false)
+}
+
+/// [`run_navigate`], and when `base` is set and the goal was reached, the beacon
+/// phase there ([`super::base`]): the goal is reached only when it ends done.
+pub fn run_navigate_to(
+    config: &Config,
+    device_dir: Option<&Path>,
+    goal: Point,
+    map_out: Option<&Path>,
+    base: bool,
+) -> anyhow::Result<NavigateReport> {
     if !config.navigation.enabled {
         anyhow::bail!("navigation.enabled is false: navigate needs the navigation loop");
     }
@@ -165,6 +181,7 @@ pub fn run_navigate(
             })
             .context("cannot start the navigation stack's loops")?
     };
+    let beacon_line = line.clone();
     let result = start_nav_loop(config, Arc::clone(&shared), line, Arc::clone(&clock))
         .and_then(|nav_loop| {
             let nav_loop = nav_loop.context(
@@ -178,6 +195,33 @@ pub fn run_navigate(
                 (device_dir, map_out),
                 goal,
             ))
+        })
+        .map(|(mut report, mut watch)| {
+            if base && report.reached {
+                let beacon = match run_beacon_phase(config, &shared, beacon_line, clock.as_ref()) {
+                    Ok((mut beacon, pan_rad)) => {
+                        beacon.ball_distance_m = watch
+                            .read()
+                            .and_then(|truth| camera_to_ball_m(config, &truth, pan_rad));
+                        beacon
+                    }
+                    Err(err) => BeaconReport {
+                        done: false,
+                        reason: Some(format!("{err:#}")),
+                        ball_distance_m: None,
+                        sightings: 0,
+                    },
+                };
+                if !beacon.done {
+                    report.reached = false;
+                    report.reason = Some(format!(
+                        "the beacon was not reached: {}",
+                        beacon.reason.as_deref().unwrap_or("unknown")
+                    ));
+                }
+                report.beacon = Some(beacon);
+            }
+            (report, watch)
         });
     shared.failsafe().halt();
     clock.sleep_until(clock.now() + STOP_SETTLE);
@@ -264,6 +308,7 @@ fn drive_to(
         perceive_ms: [status.perceive_ms.0, status.perceive_ms.1],
         plan_ms: [status.plan_ms.0, status.plan_ms.1],
         stop_sent: false,
+        beacon: None,
     };
     (report, watch)
 }

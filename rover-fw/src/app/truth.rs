@@ -48,6 +48,8 @@ struct ObjectLine {
     x: f64,
     y: f64,
     radius_m: f64,
+    #[serde(default)]
+    kind: Option<String>,
 }
 
 /// The simulator's world as the truth line gives it: the rover's pose, the
@@ -61,6 +63,8 @@ pub struct WorldTruth {
     pub collisions: Option<u64>,
     /// Objects on the ground: centre (world frame) and radius, metres.
     pub objects: Vec<(crate::nav::Point, f64)>,
+    /// The beacon ball's centre (world frame), when the simulator has one.
+    pub ball: Option<crate::nav::Point>,
 }
 
 impl WorldTruth {
@@ -92,6 +96,12 @@ pub fn query_world_truth(path: &Path, timeout: Duration) -> Result<WorldTruth, T
             .filter(|o| o.x.is_finite() && o.y.is_finite() && o.radius_m.is_finite())
             .map(|o| (crate::nav::Point::new(o.x, o.y), o.radius_m))
             .collect(),
+        ball: truth
+            .objects
+            .iter()
+            .filter(|o| o.kind.as_deref() == Some("ball") && o.x.is_finite() && o.y.is_finite())
+            .map(|o| crate::nav::Point::new(o.x, o.y))
+            .next(),
     })
 }
 

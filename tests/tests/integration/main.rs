@@ -13,6 +13,7 @@ mod executive_serial;
 mod executive_stall;
 mod executive_tool_help;
 mod hal_sim_serialport;
+mod nav_base;
 mod nav_drive;
 mod nav_field;
 mod nav_world;
