@@ -138,7 +138,7 @@ pub fn camera_to_ball_m(
 }
 
 /// Runs the beacon phase on `shared` until the seeker is done or fails, the
-/// failsafe fires or the time limit passes. Returns the report and the pan the cameras were left at.
+/// failsafe fires, the stack shuts down or the time limit passes. Returns the report and the pan the cameras were left at.
 pub fn run_beacon_phase(
     config: &Config,
     shared: &Shared,
@@ -179,6 +179,9 @@ pub fn run_beacon_phase(
         last = now;
         if let Some(reason) = shared.failsafe().reason() {
             break Some(format!("stopped by the failsafe: {reason}"));
+        }
+        if !shared.running() {
+            break Some("the rover was shut down".to_owned());
         }
         if now.saturating_sub(start) > TIME_LIMIT {
             break Some(format!(
