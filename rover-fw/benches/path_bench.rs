@@ -1,8 +1,8 @@
 //! Navigation timing figures, printed: re-planning on a 20 m x 20 m map at 5 cm
 //! cells with scattered obstacles, side by side with the `pathfinding` crate's A* on
-//! the same occupancy grid; obstacle detection per 640x480 frame; map update per
-//! frame. Times are the thread's CPU time (the machine may be shared), in
-//! milliseconds. Run with `cargo bench -p rover-fw --bench path_bench`.
+//! the same occupancy grid. Times are the thread's CPU time (the machine may be
+//! shared), in milliseconds. Run with `cargo bench -p rover-fw --bench path_bench`;
+//! detection and map update per frame are `perception_bench`'s.
 //!
 //! Both planners get the same start/goal pairs on the same cells, blocked where an
 //! obstacle cell's centre is within the margin.
@@ -18,56 +18,23 @@
 //!   clearance and free-radius tables) then `plan`; theirs the margin bitmap (a disk
 //!   stamped around every obstacle cell on an obstacle's edge) then `astar`.
 
-use std::hint::black_box;
+mod common;
+
 use std::time::Duration;
 
-use nix::time::{ClockId, clock_gettime};
 use pathfinding::prelude::astar;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use rover_fw::nav::{Point, Pose};
 use rover_fw::path::{Occupancy, PlanGrid, PlanRequest, PlannerConfig, plan};
-use rover_fw::perception::{
-    CellIndex, CellSize, GridMap, MapConfig, MappingConfig, ObstacleDetector, PanTilt, RgbImage,
-    Sample, StereoRig, TrainConfig, extract_features, integrate_frame, train,
-};
+
+use common::{cpu_ms, cpu_now, load_average, pct, summary};
 
 const RES: f64 = 0.05;
 const SIDE: usize = 400;
 const MARGIN: u32 = 4;
 const TRIALS: usize = 500;
-
-/// CPU time of this thread: what a figure costs on one core, whatever else runs.
-fn cpu_now() -> Duration {
-    let t =
-        clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID).expect("the thread CPU clock is readable");
-    Duration::new(t.tv_sec() as u64, t.tv_nsec() as u32)
-}
-
-/// Runs `f`, returning its result and the CPU milliseconds it took.
-fn cpu_ms<T>(f: impl FnOnce() -> T) -> (T, f64) {
-    let t = cpu_now();
-    let out = black_box(f());
-    (out, (cpu_now() - t).as_secs_f64() * 1e3)
-}
-
-/// Sorted durations' percentile, milliseconds.
-fn pct(sorted: &[f64], p: f64) -> f64 {
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i]
-}
-
-fn summary(name: &str, mut ms: Vec<f64>) -> (f64, f64) {
-    ms.sort_by(f64::total_cmp);
-    let (p50, p99) = (pct(&ms, 0.5), pct(&ms, 0.99));
-    println!(
-        "{name:<36} p50 {p50:8.3} ms   p99 {p99:8.3} ms   max {:8.3} ms   (n = {})",
-        ms[ms.len() - 1],
-        ms.len()
-    );
-    (p50, p99)
-}
 
 /// A 20 m x 20 m room at 5 cm with scattered boxes and a few short walls.
 fn scattered_room(rng: &mut ChaCha8Rng) -> Vec<Occupancy> {
@@ -453,116 +420,7 @@ fn bench_planning() {
     );
 }
 
-/// A lab scene: grey-brown noisy floor, red cups in some cells.
-fn lab_scene(width: usize, height: usize, cell: usize, seed: u64) -> (Vec<u8>, Vec<bool>) {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (cols, rows) = (width / cell, height / cell);
-    let labels: Vec<bool> = (0..cols * rows).map(|_| rng.random_bool(0.2)).collect();
-    let mut data = vec![0u8; width * height * 3];
-    for y in 0..height {
-        for x in 0..width {
-            let cup = labels
-                .get((y / cell) * cols + x / cell)
-                .copied()
-                .unwrap_or(false);
-            let base = if cup { [200, 40, 35] } else { [120, 105, 90] };
-            for c in 0..3 {
-                let v: i32 = base[c] + rng.random_range(-20..20);
-                data[(y * width + x) * 3 + c] = v.clamp(0, 255) as u8;
-            }
-        }
-    }
-    (data, labels)
-}
-
-fn bench_perception() {
-    let cell = CellSize::square(16);
-    let (data, labels) = lab_scene(640, 480, 16, 1);
-    let image = RgbImage::new(640, 480, &data).unwrap();
-    let features = extract_features(&image, cell).unwrap();
-    let samples: Vec<Sample> = features
-        .features
-        .iter()
-        .zip(&labels)
-        .map(|(&features, &obstacle)| Sample { features, obstacle })
-        .collect();
-    let (outcome, train_ms) = cpu_ms(|| train(&samples, &TrainConfig::default()));
-    let outcome = outcome.unwrap();
-    println!(
-        "training on 1200 cells (60 epochs): {train_ms:.1} ms, validation accuracy {:.3} precision {:.3} recall {:.3}",
-        outcome.accuracy, outcome.precision, outcome.recall
-    );
-    let mut detector = ObstacleDetector::new(outcome.net, cell).unwrap();
-    let frames: Vec<Vec<u8>> = (0..4).map(|s| lab_scene(640, 480, 16, 10 + s).0).collect();
-    let mut times = Vec::new();
-    let mut last = None;
-    for i in 0..300 {
-        let image = RgbImage::new(640, 480, &frames[i % frames.len()]).unwrap();
-        let (cells, ms) = cpu_ms(|| detector.detect(&image));
-        last = Some(cells.unwrap());
-        times.push(ms);
-    }
-    summary("detection 640x480, 16 px cells", times);
-    let mut fine = ObstacleDetector::new(detector.net().clone(), CellSize::square(8)).unwrap();
-    let mut times = Vec::new();
-    for i in 0..300 {
-        let image = RgbImage::new(640, 480, &frames[i % frames.len()]).unwrap();
-        let (cells, ms) = cpu_ms(|| fine.detect(&image));
-        cells.unwrap();
-        times.push(ms);
-    }
-    summary("detection 640x480, 8 px cells", times);
-
-    let cells = last.unwrap();
-    let rig = StereoRig::default();
-    let pan_tilt = PanTilt {
-        pan_rad: 0.0,
-        tilt_from_vertical_rad: 1.0,
-    };
-    let mut map = GridMap::new(MapConfig::default()).unwrap();
-    let mut times = Vec::new();
-    let mut updated = 0;
-    for i in 0..300 {
-        let pose = Pose {
-            x: 0.02 * i as f64,
-            y: 0.01 * i as f64,
-            heading: 0.003 * i as f64,
-        };
-        let (n, ms) = cpu_ms(|| {
-            integrate_frame(
-                &mut map,
-                &rig,
-                pose,
-                pan_tilt,
-                [&cells, &cells],
-                &MappingConfig::default(),
-            )
-        });
-        updated = n.unwrap();
-        times.push(ms);
-    }
-    summary("map update, both cameras", times);
-    println!(
-        "  ({updated} map cells updated per frame, {} tiles allocated)",
-        map.tile_count()
-    );
-    let (grid, ms) = cpu_ms(|| PlanGrid::from_map(&map, CellIndex::new(-200, -200), 400, 400));
-    println!(
-        "planning window 20 m x 20 m from the map: {ms:.3} ms CPU ({} cells)",
-        grid.unwrap().width() * 400
-    );
-}
-
-/// The 1, 5 and 15 minute load averages, for the record beside the figures.
-fn load_average() -> String {
-    std::fs::read_to_string("/proc/loadavg")
-        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
-        .unwrap_or_else(|_| "unknown".into())
-}
-
 fn main() {
     bench_planning();
-    println!("load {}", load_average());
-    bench_perception();
     println!("load {}", load_average());
 }

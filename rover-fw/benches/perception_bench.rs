@@ -5,10 +5,8 @@
 //! milliseconds; the goal for detection is under 5 ms a frame on one core. Run
 //! with `cargo bench -p rover-fw --bench perception_bench`.
 
-use std::hint::black_box;
-use std::time::Duration;
+mod common;
 
-use nix::time::{ClockId, clock_gettime};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -18,40 +16,11 @@ use rover_fw::perception::{
     extract_features, integrate_frame,
 };
 
+use common::{cpu_ms, load_average, summary};
+
 const WIDTH: usize = 640;
 const HEIGHT: usize = 480;
 const FRAMES: usize = 500;
-
-/// CPU time of this thread: what a figure costs on one core, whatever else runs.
-fn cpu_now() -> Duration {
-    let t =
-        clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID).expect("the thread CPU clock is readable");
-    Duration::new(t.tv_sec() as u64, t.tv_nsec() as u32)
-}
-
-/// Runs `f`, returning its result and the CPU milliseconds it took.
-fn cpu_ms<T>(f: impl FnOnce() -> T) -> (T, f64) {
-    let t = cpu_now();
-    let out = black_box(f());
-    (out, (cpu_now() - t).as_secs_f64() * 1e3)
-}
-
-/// Sorted durations' percentile, milliseconds.
-fn pct(sorted: &[f64], p: f64) -> f64 {
-    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[i]
-}
-
-fn summary(name: &str, mut ms: Vec<f64>) {
-    ms.sort_by(f64::total_cmp);
-    println!(
-        "{name:<40} p50 {:7.3} ms   p99 {:7.3} ms   max {:7.3} ms   (n = {})",
-        pct(&ms, 0.5),
-        pct(&ms, 0.99),
-        ms[ms.len() - 1],
-        ms.len()
-    );
-}
 
 /// A textured ground of random colour with a few uniform blobs: what the
 /// detector's cost depends on is the pixel count, not the content.
@@ -101,6 +70,7 @@ fn main() {
         model.net.hidden(),
         model.features
     );
+    println!("load {}", load_average());
     let frames: Vec<Vec<u8>> = (0..8).map(frame).collect();
     let image = |i: usize| RgbImage::new(WIDTH, HEIGHT, &frames[i % frames.len()]).unwrap();
 
@@ -159,4 +129,5 @@ fn main() {
         "  ({updated} map cells updated per frame, {} tiles allocated)",
         map.tile_count()
     );
+    println!("load {}", load_average());
 }

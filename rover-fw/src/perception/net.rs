@@ -4,11 +4,11 @@
 //! output: the probability that the cell is an obstacle. Training is the classical
 //! back-propagation of Figure 6.3 (gradient descent on the squared error, one
 //! sample at a time). Weights start from a seeded generator so a training run is
-//! reproducible. The network is saved as JSON; loading checks every dimension and
-//! value, since a network file comes from outside.
+//! reproducible. The network goes to and from JSON inside a model file
+//! ([`super::model`]); reading checks every dimension and value, since a model
+//! file comes from outside.
 
 use std::fmt;
-use std::path::Path;
 
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
@@ -20,9 +20,6 @@ use super::features::{CellFeatures, FEATURE_COUNT};
 /// Largest hidden layer accepted (a network file is outside input).
 pub const MAX_HIDDEN: usize = 256;
 
-/// Largest network file read, bytes.
-pub const MAX_NET_FILE_BYTES: u64 = 4 * 1024 * 1024;
-
 /// Tag written into every network file.
 const FORMAT: &str = "rover-fw obstacle net";
 
@@ -32,15 +29,6 @@ const FORMAT: &str = "rover-fw obstacle net";
 pub enum NetError {
     /// The hidden layer size is zero or above [`MAX_HIDDEN`].
     HiddenSize(usize),
-    /// The file could not be read or written.
-    Io {
-        /// The file.
-        path: String,
-        /// What the OS said.
-        source: std::io::Error,
-    },
-    /// The file is larger than [`MAX_NET_FILE_BYTES`].
-    TooLarge(u64),
     /// The JSON does not parse as a network file.
     Json(serde_json::Error),
     /// The JSON parses but the network in it is not usable.
@@ -53,11 +41,6 @@ impl fmt::Display for NetError {
             Self::HiddenSize(n) => {
                 write!(f, "hidden layer size {n} is outside 1..={MAX_HIDDEN}")
             }
-            Self::Io { path, source } => write!(f, "obstacle net file {path}: {source}"),
-            Self::TooLarge(n) => write!(
-                f,
-                "obstacle net file is {n} bytes, more than the {MAX_NET_FILE_BYTES} allowed"
-            ),
             Self::Json(e) => write!(f, "obstacle net file is not valid JSON: {e}"),
             Self::Invalid(why) => write!(f, "obstacle net file is unusable: {why}"),
         }
@@ -67,7 +50,6 @@ impl fmt::Display for NetError {
 impl std::error::Error for NetError {
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
-            Self::Io { source, .. } => Some(source),
             Self::Json(e) => Some(e),
             _ => None,
         }
@@ -279,29 +261,6 @@ impl ObstacleNet {
             output_bias: file.output_bias,
         })
     }
-
-    /// Writes the network as JSON to `path`.
-    pub fn save(&self, path: &Path) -> Result<(), NetError> {
-        std::fs::write(path, self.to_json()).map_err(|source| NetError::Io {
-            path: path.display().to_string(),
-            source,
-        })
-    }
-
-    /// Reads a network saved by [`ObstacleNet::save`], refusing files over
-    /// [`MAX_NET_FILE_BYTES`].
-    pub fn load(path: &Path) -> Result<Self, NetError> {
-        let io = |source| NetError::Io {
-            path: path.display().to_string(),
-            source,
-        };
-        let size = std::fs::metadata(path).map_err(io)?.len();
-        if size > MAX_NET_FILE_BYTES {
-            return Err(NetError::TooLarge(size));
-        }
-        let text = std::fs::read_to_string(path).map_err(io)?;
-        Self::from_json(&text)
-    }
 }
 
 #[cfg(test)]
@@ -370,12 +329,6 @@ mod tests {
         let net = ObstacleNet::new(6, 99).unwrap();
         let back = ObstacleNet::from_json(&net.to_json()).unwrap();
         assert_eq!(net, back);
-        let dir = std::env::temp_dir().join(format!("obstacle-net-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("net.json");
-        net.save(&path).unwrap();
-        assert_eq!(ObstacleNet::load(&path).unwrap(), net);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
