@@ -20,3 +20,4 @@ mod nav_world;
 mod perception_train;
 mod rover_agent;
 mod rover_agent_unplugged_line;
+mod sim_rig;

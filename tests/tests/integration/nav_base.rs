@@ -3,59 +3,29 @@
 //! orange ball 3 m ahead) drives to a goal 1.5 m short of the ball, then finds
 //! the ball with the cameras and drives up to it.
 
-use std::path::PathBuf;
-use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Instant;
 
-use hal_sim::{ObjectKind, Simulator, StartOptions, World};
+use hal_sim::{ObjectKind, World};
 use rover_fw::app::base::beacon_config;
 use rover_fw::app::navigate::run_navigate_to;
 use rover_fw::config::Config;
 use rover_fw::nav::Point;
 
-/// The example config for hal-sim, with the device paths relative to its directory.
-const SIM_CONFIG: &str = include_str!(concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../rover-fw/examples/sim.toml"
-));
+use super::sim_rig::{self, Rig};
 
 /// The base goal: 1.5 m short of the built-in ball at (3, 0), 0.4 m from the
 /// cup at (1.5, 0.3), and with the cup at (2.2, -0.4) 0.35 m from the line on
 /// to the ball.
 const GOAL: Point = Point::new(1.5, -0.1);
 
-struct Rig {
-    sim: Simulator,
-    dir: PathBuf,
-}
-
-impl Drop for Rig {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
-}
-
 fn start(world: World) -> Rig {
-    static NEXT: AtomicU32 = AtomicU32::new(0);
-    let n = NEXT.fetch_add(1, Ordering::Relaxed);
-    let dir = std::env::temp_dir().join(format!("nav-base-{}-{n}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("test directory can be created");
-    let sim = Simulator::start(StartOptions {
-        dir: dir.clone(),
-        world,
-        seed: 5,
-    })
-    .expect("simulator starts");
-    Rig { sim, dir }
+    sim_rig::start("nav-base", world, 5)
 }
 
 /// The sim config with hal-sim's cameras, at a traverse speed that fits the
 /// test's time.
 fn config(rig: &Rig) -> Config {
-    let mut config = Config::parse(SIM_CONFIG).expect("the example sim config is valid");
-    config.relocate_devices(&rig.dir);
-    config.camera.backend = rover_fw::config::CameraBackend::Sim;
-    config.camera.path = rig.dir.join("control.sock");
+    let mut config = rig.config_with_cameras();
     config.nav.goal.cruise_speed_mps = 0.12;
     config.nav.heading.bias_calibration_s = 0.5;
     config.navigation.unknown_speed_mps = 0.12;

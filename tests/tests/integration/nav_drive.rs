@@ -6,54 +6,26 @@
 //! speed, 0.12 m/s); the full 2 m square and the half turn run in `nav_world`
 //! against the same simulator physics on a simulated clock.
 
-use std::path::PathBuf;
-use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
-use hal_sim::{Device, ServoEvent, Simulator, StartOptions, StartPose, World};
+use hal_sim::{Device, ServoEvent, StartPose, World};
 use rover_fw::app::drive_command::run_drive;
 use rover_fw::config::Config;
 use rover_fw::nav::{Point, Pose};
 
-/// The example config for hal-sim, with the device paths relative to its directory.
-const SIM_CONFIG: &str = include_str!(concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../rover-fw/examples/sim.toml"
-));
-
-struct Rig {
-    sim: Simulator,
-    dir: PathBuf,
-}
-
-impl Drop for Rig {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
-}
+use super::sim_rig::{self, Rig};
 
 fn start(name: &str) -> Rig {
     start_in(name, World::default())
 }
 
 fn start_in(name: &str, world: World) -> Rig {
-    static NEXT: AtomicU32 = AtomicU32::new(0);
-    let n = NEXT.fetch_add(1, Ordering::Relaxed);
-    let dir = std::env::temp_dir().join(format!("nav-drive-{}-{n}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("test directory can be created");
-    let sim = Simulator::start(StartOptions {
-        dir: dir.clone(),
-        world,
-        seed: 5,
-    })
-    .expect("simulator starts");
-    Rig { sim, dir }
+    sim_rig::start(&format!("nav-drive-{name}"), world, 5)
 }
 
 /// The sim config at the safe top speed, so a path fits in a test's time.
 fn config(rig: &Rig) -> Config {
-    let mut config = Config::parse(SIM_CONFIG).expect("the example sim config is valid");
-    config.relocate_devices(&rig.dir);
+    let mut config = rig.config();
     config.nav.goal.cruise_speed_mps = 0.12;
     config.nav.heading.bias_calibration_s = 1.0;
     config

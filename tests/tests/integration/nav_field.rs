@@ -9,20 +9,14 @@
 //! shipped model finds (blue and green: it misses most red and yellow cells; the
 //! model file states its recall).
 
-use std::path::PathBuf;
 use std::process::Command;
-use std::sync::atomic::{AtomicU32, Ordering};
 
-use hal_sim::{ObjectKind, ObstacleObject, Simulator, StartOptions, World};
+use hal_sim::{ObjectKind, ObstacleObject, World};
 use rover_fw::app::navigate::run_navigate;
 use rover_fw::config::Config;
 use rover_fw::nav::Point;
 
-/// The example config for hal-sim, with the device paths relative to its directory.
-const SIM_CONFIG: &str = include_str!(concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../rover-fw/examples/sim.toml"
-));
+use super::sim_rig::{self, Rig, SIM_CONFIG};
 
 /// hal-sim's IMU answers from a thread of this process, beside the cameras it
 /// renders: on a loaded two-core machine a reply can come later than a real
@@ -33,29 +27,8 @@ const SIM_IMU_REPLY_MS: u32 = 500;
 /// Where the goal is, start frame.
 const GOAL: Point = Point::new(3.5, 0.0);
 
-struct Rig {
-    sim: Simulator,
-    dir: PathBuf,
-}
-
-impl Drop for Rig {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
-    }
-}
-
 fn start(name: &str, world: World) -> Rig {
-    static NEXT: AtomicU32 = AtomicU32::new(0);
-    let n = NEXT.fetch_add(1, Ordering::Relaxed);
-    let dir = std::env::temp_dir().join(format!("nav-field-{}-{n}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("test directory can be created");
-    let sim = Simulator::start(StartOptions {
-        dir: dir.clone(),
-        world,
-        seed: 3,
-    })
-    .expect("simulator starts");
-    Rig { sim, dir }
+    sim_rig::start(&format!("nav-field-{name}"), world, 3)
 }
 
 /// A cup (upright cylinder) of `radius_m` and `height_m` at (`x`, `y`).
@@ -96,10 +69,7 @@ fn second_set() -> Vec<ObstacleObject> {
 /// fits in a test's time), a margin of 6 cells (the rover's half-diagonal is
 /// 0.29 m), and a 0.25 m arrival tolerance.
 fn config(rig: &Rig) -> Config {
-    let mut config = Config::parse(SIM_CONFIG).expect("the example sim config is valid");
-    config.relocate_devices(&rig.dir);
-    config.camera.backend = rover_fw::config::CameraBackend::Sim;
-    config.camera.path = rig.dir.join("control.sock");
+    let mut config = rig.config_with_cameras();
     config.nav.goal.cruise_speed_mps = 0.12;
     config.nav.heading.bias_calibration_s = 0.5;
     config.imu.reply_timeout_ms = SIM_IMU_REPLY_MS;
