@@ -159,8 +159,14 @@ fn the_demo_starts_from_the_scenarios_state() {
         stdout.contains(&format!(" of {total}\n")),
         "the done task is not counted again: {stdout}"
     );
+    // Served at once when a rescuer is connected as the emergency comes in ("sent
+    // to"), else by the plan made when one connects: either way one arrives.
+    let arrived = "\"kind\":\"help_arrived\"";
+    let target = format!("\"target\":\"{astronaut}\"");
     assert!(
-        stdout.contains(&format!("sent to {astronaut}")),
+        stdout
+            .lines()
+            .any(|line| line.contains(arrived) && line.contains(&target)),
         "the open emergency is served: {stdout}"
     );
     for line in stdout.lines() {
