@@ -11,7 +11,7 @@
 
 use std::time::Instant;
 
-use crate::planner::improve::solution::{Context, ORIGIN, Scheduler, Solution, Timing};
+use crate::planner::improve::solution::{Context, ORIGIN, Scheduler, Solution, Timing, new_stamp};
 use crate::planner::model::{AgentSet, members};
 use crate::planner::rng::SplitMix64;
 use crate::planner::search_state::ENERGY_EPS;
@@ -81,6 +81,10 @@ pub(crate) struct Inserter {
     by_agent: Vec<Vec<Slot>>,
     filled_in: Vec<u64>,
     ranking: u64,
+    /// For each task and agent (task-major), the stamp of a route of that agent with
+    /// no energy-feasible position for the task. Most tasks a step tries to add do
+    /// not fit, and most routes did not change since they last did not fit.
+    no_room: Vec<u64>,
     picked: Vec<Slot>,
     combo: Vec<usize>,
     candidates: Vec<Candidate>,
@@ -154,6 +158,11 @@ impl Inserter {
             self.by_agent.resize_with(agents, Vec::new);
             self.filled_in.resize(agents, 0);
         }
+        let cells = ctx.model.tasks.len() * agents;
+        if self.no_room.len() != cells {
+            self.no_room.clear();
+            self.no_room.resize(cells, 0);
+        }
         let task = &ctx.model.tasks[t];
         let pred_end = task
             .after
@@ -178,12 +187,18 @@ impl Inserter {
             if self.slots.len() < n {
                 self.slots.resize_with(n, Vec::new);
             }
+            if members(c).any(|m| self.no_room[t * agents + m] == sol.stamp[m]) {
+                continue;
+            }
             let mut product = 1usize;
             let mut empty = false;
             for (k, m) in members(c).enumerate() {
                 if self.filled_in[m] != self.ranking {
                     self.filled_in[m] = self.ranking;
                     self.fill_slots(ctx, sol, t, m);
+                    if self.by_agent[m].is_empty() {
+                        self.no_room[t * agents + m] = sol.stamp[m];
+                    }
                 }
                 self.slots[k].clear();
                 self.slots[k].extend_from_slice(&self.by_agent[m]);
@@ -400,6 +415,9 @@ impl Inserter {
         let cand = self.candidates[i];
         let n = cand.coalition.count_ones() as usize;
         self.place(sol, t, cand, n);
+        for s in &self.picked[cand.at..cand.at + n] {
+            sol.stamp[s.agent] = new_stamp();
+        }
         std::mem::swap(&mut sol.timing, &mut self.chosen);
         true
     }

@@ -7,12 +7,17 @@
 //! - chain 0 intensifies by record-to-record travel (Dueck 1993) from the best plan: a
 //!   plan with the best plan's value is kept when its cost is within a threshold of
 //!   the best one's, the threshold shrinking to nothing over the cycle;
-//! - chain 1 explores by simulated annealing from the best plan, and may give up a
-//!   task at a penalty: an energy-limited plan can then pass through a plan with one
-//!   task fewer to reach a shorter one with as many;
+//! - chain 1 explores by simulated annealing from the best plan, ranking plans of
+//!   equal value by the energy they spend as well as by time ([`lean_cost`]), and may
+//!   give up a task at a penalty: an energy-limited plan can then pass through a plan
+//!   with one task fewer that spends much less, and so reach one with a task more;
 //! - chain 2 anneals the same way from a new plan built in random order each cycle:
 //!   energy-limited cases have basins (which tasks are left out) that moves from the
 //!   best plan rarely leave, and a fresh start lands in another.
+//!
+//! After each repair that leaves tasks out, the routes are also shortened at the same
+//! tasks (2-opt and moves of single tasks, [`shorten`]) and the left-out tasks tried
+//! again in the energy saved.
 //!
 //! The best plan is always ranked by the spec's order, value first, so no task is ever
 //! traded for a shorter makespan in what is returned. Counts, not the clock, drive
@@ -21,12 +26,13 @@
 
 use crate::planner::improve::destroy::{Destroy, destroy, near, room_for};
 use crate::planner::improve::insert::{Criterion, Inserter, clock_spacing};
+use crate::planner::improve::shorten::shorten;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use crate::planner::CancelToken;
-use crate::planner::improve::solution::{Context, Found, Scheduler, Solution};
-use crate::planner::model::Model;
+use crate::planner::improve::solution::{Context, Found, Scheduler, Solution, new_stamp};
+use crate::planner::model::{AgentSet, Model};
 use crate::planner::rng::SplitMix64;
 use crate::planner::search_state::{Root, TIME_EPS, VALUE_EPS};
 
@@ -41,11 +47,16 @@ const CYCLE_MAX: u64 = 4000;
 /// Record-to-record threshold of chain 0 at the start of a cycle, as a share of the
 /// best plan's cost; it falls linearly to zero by the cycle's end.
 const THRESHOLD: f64 = 0.03;
-/// Start and end temperatures of chain 1's cycles, as shares of the best plan's cost.
+/// Start and end temperatures of the exploring chains' cycles, as shares of the best
+/// plan's [`lean_cost`].
 const T_START: f64 = 0.02;
 const T_END: f64 = 0.0005;
-/// Chain 1's penalty for each unit of value given up, as a share of the best cost.
-const VALUE_PENALTY: f64 = 0.1;
+/// The exploring chains' penalty for each unit of value given up, as a share of the
+/// best plan's [`lean_cost`]: on the thesis's 100-task case about the energy one task
+/// takes (0.015 of 800 energy and 140 s). Measured on that case at 100 ms, 0.1 (a
+/// plan with a task fewer almost never accepted) left 15 % of seeds two tasks short
+/// of the 10 s plan, 0.015 one or two in a hundred.
+const VALUE_PENALTY: f64 = 0.015;
 /// Largest share of the planned tasks one step takes out (at least 2, at most 30).
 const REMOVE_SHARE: f64 = 0.5;
 const REMOVE_MAX: usize = 30;
@@ -194,6 +205,9 @@ pub(crate) struct Lns<'m> {
     repairs: Weights<4>,
     steps: u64,
     pool: Vec<usize>,
+    /// Scratch space of [`shorten`], and the routes [`Lns::shorter`] may put back.
+    path: Vec<usize>,
+    undo: Vec<(usize, Vec<usize>)>,
     halt: Halt<'m>,
 }
 
@@ -221,6 +235,8 @@ impl<'m> Lns<'m> {
             repairs: Weights::new(),
             steps: 0,
             pool: Vec::new(),
+            path: Vec::new(),
+            undo: Vec::new(),
             halt,
         }
     }
@@ -311,6 +327,19 @@ impl<'m> Lns<'m> {
             self.fill(&mut cand, &[u], criterion, noise);
         }
         self.repair(&mut cand, &removed, criterion, greedy, noise);
+        if cand.planned < self.ctx.plannable.len() {
+            // Room for a left-out task, by travelling less at the same tasks.
+            if let Some(mut alt) = self.shorter(&cand) {
+                self.fill_left_out(&mut alt, Criterion::Distance, 0.0);
+                let gained = alt.timing.value > cand.timing.value + VALUE_EPS;
+                // The exploring chains rank by energy too, so a shorter plan of the
+                // same value is a better one for them.
+                let kept = k != 0 && alt.timing.value >= cand.timing.value - VALUE_EPS;
+                if gained || kept {
+                    cand = alt;
+                }
+            }
+        }
         let found = self.consider_best(cand.clone());
         let score = match (&found, k) {
             (Some(_), _) => SCORE_BEST,
@@ -350,9 +379,10 @@ impl<'m> Lns<'m> {
     /// Annealing acceptance by chain `k`, with a penalty per unit of value given up.
     fn accept_annealing(&mut self, k: usize, cand: Solution) -> f64 {
         let chain = &self.chains[k];
-        let scale = cost(&self.best).max(1e-9);
+        let lean = |s: &Solution| lean_cost(&self.ctx, s);
+        let scale = lean(&self.best).max(1e-9);
         let lost = (chain.current.timing.value - cand.timing.value).max(0.0);
-        let delta = cost(&cand) - cost(&chain.current) + VALUE_PENALTY * scale * lost;
+        let delta = lean(&cand) - lean(&chain.current) + VALUE_PENALTY * scale * lost;
         let temperature = scale * T_START * (T_END / T_START).powf(chain.phase());
         let gained = cand.timing.value > chain.current.timing.value + VALUE_EPS;
         if !gained && delta > TIME_EPS && self.rng.next_f64() >= (-delta / temperature).exp() {
@@ -364,7 +394,8 @@ impl<'m> Lns<'m> {
     }
 
     /// Recomputes `sol`'s times after tasks were taken out (which keeps it feasible:
-    /// by the triangle inequality no route gets longer).
+    /// by the triangle inequality no route gets longer) or after routes that were
+    /// timed before were put back.
     fn retime(&mut self, sol: &mut Solution) {
         let ok = self.sched.run(
             &self.ctx,
@@ -373,7 +404,10 @@ impl<'m> Lns<'m> {
             sol.planned,
             &mut sol.timing,
         );
-        debug_assert!(ok, "taking tasks out keeps a plan feasible");
+        debug_assert!(
+            ok,
+            "taking tasks out or putting routes back keeps a plan feasible"
+        );
     }
 
     /// Puts `removed` back (cheapest first when `greedy`, else in random order), then
@@ -393,6 +427,11 @@ impl<'m> Lns<'m> {
             shuffle(&mut order, &mut self.rng);
             self.fill(sol, &order, criterion, noise);
         }
+        self.fill_left_out(sol, criterion, noise);
+    }
+
+    /// Tries every task `sol` leaves out, in random order.
+    fn fill_left_out(&mut self, sol: &mut Solution, criterion: Criterion, noise: f64) {
         self.pool.clear();
         self.pool.extend(
             (self.ctx.plannable.iter())
@@ -403,6 +442,93 @@ impl<'m> Lns<'m> {
         shuffle(&mut pool, &mut self.rng);
         self.fill(sol, &pool, criterion, noise);
         self.pool = pool;
+    }
+
+    /// `sol` with its routes shortened where the other routes still allow it, or
+    /// `None` when none got shorter. Each route in turn is shortened and timed with
+    /// the others, and put back when the new order clashes with them (coalition
+    /// members meeting their tasks in orders that wait on each other, a prerequisite
+    /// moved after its dependant). Shortening every route at once and timing them
+    /// together was tried: on the thesis's 24-task case it made the 100 ms plans 2 %
+    /// longer (mean of 50 seeds), and it gained no tasks on the 100-task case.
+    pub(super) fn shorter(&mut self, sol: &Solution) -> Option<Solution> {
+        let mut alt = sol.clone();
+        let (mut any, mut stale) = (false, false);
+        for m in 0..alt.routes.len() {
+            self.undo.clear();
+            self.reorder(&mut alt, m);
+            if self.undo.is_empty() {
+                continue;
+            }
+            if self.timed(&mut alt) {
+                (any, stale) = (true, false);
+            } else {
+                self.put_back(&mut alt);
+                stale = true;
+            }
+        }
+        if !any {
+            return None;
+        }
+        if stale {
+            self.retime(&mut alt);
+        }
+        Some(alt)
+    }
+
+    /// Shortens agent `m`'s route in `sol` and has the other members of its tasks
+    /// follow its new order, keeping each changed route's old order in `undo`.
+    fn reorder(&mut self, sol: &mut Solution, m: usize) {
+        let old = sol.routes[m].clone();
+        if !shorten(&self.ctx, m, &mut sol.routes[m], &mut self.path) {
+            return;
+        }
+        self.undo.push((m, old));
+        sol.stamp[m] = new_stamp();
+        let bit: AgentSet = 1 << m;
+        for p in (0..sol.routes.len()).filter(|&p| p != m) {
+            let shared: Vec<usize> = (sol.routes[p].iter().enumerate())
+                .filter(|&(_, &t)| sol.coalition[t] & bit != 0)
+                .map(|(i, _)| i)
+                .collect();
+            if shared.len() < 2 {
+                continue;
+            }
+            let p_bit: AgentSet = 1 << p;
+            let lead = (sol.routes[m].iter().copied()).filter(|&t| sol.coalition[t] & p_bit != 0);
+            let order: Vec<usize> = lead.collect();
+            if shared
+                .iter()
+                .zip(&order)
+                .all(|(&i, &t)| sol.routes[p][i] == t)
+            {
+                continue;
+            }
+            self.undo.push((p, sol.routes[p].clone()));
+            for (&i, &t) in shared.iter().zip(&order) {
+                sol.routes[p][i] = t;
+            }
+            sol.stamp[p] = new_stamp();
+        }
+    }
+
+    /// Puts back the routes kept in `undo` (times are then stale).
+    fn put_back(&mut self, sol: &mut Solution) {
+        for (m, route) in self.undo.drain(..).rev() {
+            sol.routes[m] = route;
+            sol.stamp[m] = new_stamp();
+        }
+    }
+
+    /// Times `sol` by the forward pass; whether its routes can be done.
+    fn timed(&mut self, sol: &mut Solution) -> bool {
+        self.sched.run(
+            &self.ctx,
+            &sol.routes,
+            &sol.coalition,
+            sol.planned,
+            &mut sol.timing,
+        )
     }
 
     /// Inserts the tasks of `removed` cheapest first: ranked once by their best
@@ -513,6 +639,17 @@ fn cost(sol: &Solution) -> f64 {
     let free = &sol.timing.free_at;
     let mean = free.iter().sum::<f64>() / free.len().max(1) as f64;
     sol.timing.makespan + FINISH_WEIGHT * mean
+}
+
+/// The cost the exploring chains minimise between plans of equal value: the energy
+/// the plan spends (in the scenario's units) plus [`cost`]. On an energy-limited case
+/// the energy a plan leaves is room for more tasks, and a plan that gives up a task
+/// for much less energy is then a good way to a plan with one more.
+fn lean_cost(ctx: &Context<'_>, sol: &Solution) -> f64 {
+    let spent: f64 = (ctx.root.timelines.iter().zip(&sol.timing.energy_left))
+        .map(|(tl, left)| tl.energy_left - left)
+        .sum();
+    spent + cost(sol)
 }
 
 /// Fisher-Yates.

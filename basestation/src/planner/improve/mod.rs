@@ -18,6 +18,7 @@ mod history;
 mod insert;
 mod lns;
 mod share;
+mod shorten;
 mod solution;
 
 use std::sync::atomic::Ordering;

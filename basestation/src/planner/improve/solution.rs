@@ -8,6 +8,8 @@
 //! [`SearchState`], so a plan replays there to the bit; [`Context::steps`] does that
 //! replay before any plan leaves this module.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use crate::planner::model::{AgentSet, Model, members};
 use crate::planner::search_state::{ENERGY_EPS, Root, SearchState};
 
@@ -180,6 +182,7 @@ impl<'m> Context<'m> {
         for &(t, c) in steps {
             for m in members(c) {
                 sol.routes[m].push(t);
+                sol.stamp[m] = new_stamp();
             }
             sol.coalition[t] = c;
             sol.planned += 1;
@@ -230,6 +233,16 @@ pub(crate) struct Solution {
     pub planned: usize,
     /// Times of the current routes.
     pub timing: Timing,
+    /// Each route's stamp, new whenever the route changes (see [`new_stamp`]): two
+    /// routes of one agent with the same stamp are the same route, with the same
+    /// energy left at its end.
+    pub stamp: Vec<u64>,
+}
+
+/// A stamp no route has had before.
+pub(crate) fn new_stamp() -> u64 {
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
 impl Solution {
@@ -240,6 +253,7 @@ impl Solution {
             routes: vec![Vec::new(); agents],
             coalition: vec![0; tasks],
             planned: 0,
+            stamp: (0..agents).map(|_| new_stamp()).collect(),
             timing: Timing {
                 start: vec![0.0; tasks],
                 end: vec![0.0; tasks],
@@ -262,6 +276,7 @@ impl Solution {
             if let Some(i) = self.routes[m].iter().position(|&x| x == t) {
                 self.routes[m].remove(i);
             }
+            self.stamp[m] = new_stamp();
         }
         self.coalition[t] = 0;
         self.planned -= 1;

@@ -258,3 +258,121 @@ fn the_improver_stops_inserting_when_told_to() {
     assert!(first.is_none_or(|f| f.steps.is_empty()));
     assert!(started.elapsed() < Duration::from_millis(200));
 }
+
+fn line_rover(id: &str, competence: &str, energy: f64) -> AgentSpec {
+    AgentSpec {
+        id: id.into(),
+        kind: AgentKind::Rover,
+        position: [0.0, 0.0],
+        speed: 1.0,
+        energy,
+        energy_per_meter: 1.0,
+        competences: vec![competence.into()],
+        life_support: false,
+    }
+}
+
+fn line_task(id: &str, x: f64, competences: &[&str]) -> TaskSpec {
+    TaskSpec {
+        id: id.into(),
+        kind: "SURVEY".into(),
+        position: [x, 0.0],
+        competences: competences.iter().map(|c| c.to_string()).collect(),
+        duration: 2.0,
+        energy: 1.0,
+        after: Vec::new(),
+        approval: false,
+        value: 1.0,
+    }
+}
+
+#[test]
+fn shortening_straightens_a_zigzag_and_the_coalition_partner_follows() {
+    // Four samples on a line, each for both rovers together, planned in the order
+    // 40, 10, 30, 20 m: 100 m each, where 40 m would do.
+    let s = Scenario {
+        name: "zigzag".into(),
+        seed: None,
+        agents: vec![
+            line_rover("drill", "DRILLING", 1000.0),
+            line_rover("store", "STORAGE", 1000.0),
+        ],
+        tasks: [40.0, 10.0, 30.0, 20.0]
+            .iter()
+            .enumerate()
+            .map(|(i, &x)| line_task(&format!("s{i}"), x, &["DRILLING", "STORAGE"]))
+            .collect(),
+        state: Default::default(),
+    };
+    let model = Model::new(&s).unwrap();
+    let (roots, _) = emergency::roots(&model);
+    let cancel = CancelToken::new();
+    let ctx = Context::new(&model, &roots, 0, &|| false);
+    let mut sched = Scheduler::default();
+    let both = model.tasks[0].coalitions[0];
+    let steps: Vec<_> = (0..4).map(|t| (t, both)).collect();
+    let sol = ctx.solution(&steps, &mut sched);
+    let spent =
+        |sol: &super::solution::Solution| 2000.0 - sol.timing.energy_left.iter().sum::<f64>();
+    assert!((spent(&sol) - 2.0 * (100.0 + 4.0)).abs() < 1e-9);
+    let mut lns = Lns::new(&model, &roots, 1, halt(&cancel));
+    let short = lns.shorter(&sol).expect("a shorter plan");
+    assert_eq!(short.routes[0], [1, 3, 2, 0]);
+    assert_eq!(short.routes[1], short.routes[0]);
+    assert!((spent(&short) - 2.0 * (40.0 + 4.0)).abs() < 1e-9);
+    let found = ctx.found(&short).expect("the shorter plan replays");
+    assert_eq!(found.value, 4.0);
+    assert_valid(&model, &roots, &found);
+    // Already as short as it gets.
+    assert!(lns.shorter(&short).is_none());
+}
+
+#[test]
+fn a_task_that_did_not_fit_goes_in_once_its_route_has_room() {
+    use super::insert::{Criterion, Inserter};
+    // 30 energy: the task at 10 m (11 with its own) leaves too little for the one
+    // at -14 m on either side of it, but alone the one at -14 m fits.
+    let s = Scenario {
+        name: "room".into(),
+        seed: None,
+        agents: vec![line_rover("r", "DRILLING", 30.0)],
+        tasks: vec![
+            line_task("east", 10.0, &["DRILLING"]),
+            line_task("west", -14.0, &["DRILLING"]),
+        ],
+        state: Default::default(),
+    };
+    let model = Model::new(&s).unwrap();
+    let (roots, _) = emergency::roots(&model);
+    let ctx = Context::new(&model, &roots, 0, &|| false);
+    let mut sched = Scheduler::default();
+    let mut rng = SplitMix64::new(1);
+    let mut inserter = Inserter::default();
+    let solo = model.tasks[0].coalitions[0];
+    let mut sol = ctx.solution(&[(0, solo)], &mut sched);
+    for _ in 0..2 {
+        let fits = inserter.insert(
+            &ctx,
+            &mut sched,
+            &mut sol,
+            1,
+            Criterion::Distance,
+            0.0,
+            &mut rng,
+        );
+        assert!(!fits);
+    }
+    sol.remove(0);
+    let planned = sol.planned;
+    assert!(sched.run(&ctx, &sol.routes, &sol.coalition, planned, &mut sol.timing));
+    assert!(inserter.insert(
+        &ctx,
+        &mut sched,
+        &mut sol,
+        1,
+        Criterion::Distance,
+        0.0,
+        &mut rng
+    ));
+    assert_eq!(sol.routes[0], [1]);
+}
