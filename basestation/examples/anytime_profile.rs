@@ -1,7 +1,9 @@
-//! Where a short planning budget goes: the improvements log of each seed's call.
+//! Where a short planning budget goes: the improvements log of each seed's call, then
+//! how many seeds ended at each number of tasks.
 //!
 //! `cargo run --release -p basestation --example anytime_profile -- SCENARIO MS [SEEDS] [THREADS]`
 
+use std::collections::BTreeMap;
 use std::time::Duration;
 
 use basestation::planner::builtin;
@@ -17,6 +19,8 @@ fn main() {
         eprintln!("no built-in scenario {name}");
         return;
     };
+    let mut ends: BTreeMap<usize, usize> = BTreeMap::new();
+    let mut makespans = Vec::new();
     for seed in 1..=seeds {
         let budget = Budget {
             time_limit: Duration::from_millis(ms),
@@ -32,6 +36,8 @@ fn main() {
             return;
         };
         let most = out.plan.tasks_done;
+        *ends.entry(most).or_default() += 1;
+        makespans.push(out.plan.makespan_s);
         let log: Vec<String> = (most.saturating_sub(3)..=most)
             .map(|n| {
                 let at = history.iter().find(|i| i.tasks_done >= n);
@@ -47,4 +53,15 @@ fn main() {
             log.join(" ")
         );
     }
+    let runs = makespans.len().max(1) as f64;
+    let mean_tasks = ends.iter().map(|(t, n)| (t * n) as f64).sum::<f64>() / runs;
+    let mean_makespan = makespans.iter().sum::<f64>() / runs;
+    let spread: Vec<String> = (ends.iter().rev())
+        .map(|(t, n)| format!("{t} tasks x{n}"))
+        .collect();
+    println!(
+        "{} seeds at {ms} ms: mean {mean_tasks:.2} tasks, {mean_makespan:.1} s; {}",
+        makespans.len(),
+        spread.join(", ")
+    );
 }

@@ -7,10 +7,12 @@
 //! - chain 0 intensifies by record-to-record travel (Dueck 1993) from the best plan: a
 //!   plan with the best plan's value is kept when its cost is within a threshold of
 //!   the best one's, the threshold shrinking to nothing over the cycle;
-//! - chain 1 explores by simulated annealing from the best plan, ranking plans of
-//!   equal value by the energy they spend as well as by time ([`lean_cost`]), and may
-//!   give up a task at a penalty: an energy-limited plan can then pass through a plan
-//!   with one task fewer that spends much less, and so reach one with a task more;
+//! - chain 1 explores by simulated annealing from the best plan, and may give up a
+//!   task at a penalty. While the best plan leaves tasks out, it ranks plans of equal
+//!   value by the energy they spend as well as by time ([`lean_cost`]), with a
+//!   penalty of about one task's energy: an energy-limited plan can then pass
+//!   through a plan with one task fewer that spends much less, and so reach one with
+//!   a task more;
 //! - chain 2 anneals the same way from a new plan built in random order each cycle:
 //!   energy-limited cases have basins (which tasks are left out) that moves from the
 //!   best plan rarely leave, and a fresh start lands in another.
@@ -48,15 +50,18 @@ const CYCLE_MAX: u64 = 4000;
 /// best plan's cost; it falls linearly to zero by the cycle's end.
 const THRESHOLD: f64 = 0.03;
 /// Start and end temperatures of the exploring chains' cycles, as shares of the best
-/// plan's [`lean_cost`].
+/// plan's cost (the chain's: [`lean_cost`] or [`cost`]).
 const T_START: f64 = 0.02;
 const T_END: f64 = 0.0005;
 /// The exploring chains' penalty for each unit of value given up, as a share of the
-/// best plan's [`lean_cost`]: on the thesis's 100-task case about the energy one task
-/// takes (0.015 of 800 energy and 140 s). Measured on that case at 100 ms, 0.1 (a
-/// plan with a task fewer almost never accepted) left 15 % of seeds two tasks short
-/// of the 10 s plan, 0.015 one or two in a hundred.
-const VALUE_PENALTY: f64 = 0.015;
+/// best plan's [`cost`] when it does every task.
+const VALUE_PENALTY: f64 = 0.1;
+/// The same as a share of its [`lean_cost`] when it leaves tasks out: on the thesis's
+/// 100-task case about the energy one task takes (0.015 of 800 energy and 140 s).
+/// Measured on that case at 100 ms, 0.1 (a plan with a task fewer almost never
+/// accepted) left 15 % of seeds two tasks short of the 10 s plan, 0.015 one or two
+/// in a hundred.
+const LEAN_VALUE_PENALTY: f64 = 0.015;
 /// Largest share of the planned tasks one step takes out (at least 2, at most 30).
 const REMOVE_SHARE: f64 = 0.5;
 const REMOVE_MAX: usize = 30;
@@ -379,10 +384,23 @@ impl<'m> Lns<'m> {
     /// Annealing acceptance by chain `k`, with a penalty per unit of value given up.
     fn accept_annealing(&mut self, k: usize, cand: Solution) -> f64 {
         let chain = &self.chains[k];
-        let lean = |s: &Solution| lean_cost(&self.ctx, s);
-        let scale = lean(&self.best).max(1e-9);
+        // Energy is worth saving only while the best plan leaves tasks out.
+        let lean = self.best.planned < self.ctx.plannable.len();
+        let (c, penalty) = if lean {
+            (
+                lean_cost as fn(&Context<'_>, &Solution) -> f64,
+                LEAN_VALUE_PENALTY,
+            )
+        } else {
+            (
+                time_cost as fn(&Context<'_>, &Solution) -> f64,
+                VALUE_PENALTY,
+            )
+        };
+        let c = |s: &Solution| c(&self.ctx, s);
+        let scale = c(&self.best).max(1e-9);
         let lost = (chain.current.timing.value - cand.timing.value).max(0.0);
-        let delta = lean(&cand) - lean(&chain.current) + VALUE_PENALTY * scale * lost;
+        let delta = c(&cand) - c(&chain.current) + penalty * scale * lost;
         let temperature = scale * T_START * (T_END / T_START).powf(chain.phase());
         let gained = cand.timing.value > chain.current.timing.value + VALUE_EPS;
         if !gained && delta > TIME_EPS && self.rng.next_f64() >= (-delta / temperature).exp() {
@@ -641,8 +659,9 @@ fn cost(sol: &Solution) -> f64 {
     sol.timing.makespan + FINISH_WEIGHT * mean
 }
 
-/// The cost the exploring chains minimise between plans of equal value: the energy
-/// the plan spends (in the scenario's units) plus [`cost`]. On an energy-limited case
+/// The cost the exploring chains minimise between plans of equal value while the best
+/// plan leaves tasks out: the energy the plan spends (in the scenario's units) plus
+/// [`cost`]. On an energy-limited case
 /// the energy a plan leaves is room for more tasks, and a plan that gives up a task
 /// for much less energy is then a good way to a plan with one more.
 fn lean_cost(ctx: &Context<'_>, sol: &Solution) -> f64 {
@@ -650,6 +669,11 @@ fn lean_cost(ctx: &Context<'_>, sol: &Solution) -> f64 {
         .map(|(tl, left)| tl.energy_left - left)
         .sum();
     spent + cost(sol)
+}
+
+/// [`cost`], in the form of [`lean_cost`].
+fn time_cost(_: &Context<'_>, sol: &Solution) -> f64 {
+    cost(sol)
 }
 
 /// Fisher-Yates.
