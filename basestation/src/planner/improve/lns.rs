@@ -212,7 +212,7 @@ pub(crate) struct Lns<'m> {
     pool: Vec<usize>,
     /// Scratch space of [`shorten`], and the routes [`Lns::shorter`] may put back.
     path: Vec<usize>,
-    undo: Vec<(usize, Vec<usize>)>,
+    undo: Vec<(usize, Vec<usize>, u64)>,
     halt: Halt<'m>,
 }
 
@@ -264,6 +264,8 @@ impl<'m> Lns<'m> {
         if found.root != self.ctx.root_index {
             let halt = self.halt;
             self.ctx = Context::new(self.model, self.roots, found.root, &|| halt.now());
+            // What the inserter remembers of routes holds for one root only.
+            self.inserter = Inserter::until(halt.deadline);
         }
         let sol = self.ctx.solution(&found.steps, &mut self.sched);
         self.best_score = Some((found.value, found.makespan));
@@ -337,9 +339,12 @@ impl<'m> Lns<'m> {
             if let Some(mut alt) = self.shorter(&cand) {
                 self.fill_left_out(&mut alt, Criterion::Distance, 0.0);
                 let gained = alt.timing.value > cand.timing.value + VALUE_EPS;
-                // The exploring chains rank by energy too, so a shorter plan of the
-                // same value is a better one for them.
-                let kept = k != 0 && alt.timing.value >= cand.timing.value - VALUE_EPS;
+                // The exploring chains rank by energy too while tasks are left out,
+                // and take the reordered plan of the same value as it is: keeping it
+                // only when its [`lean_cost`] is no higher made thesis-24's 100 ms
+                // plans 0.5 % longer (150 seeds) and gained no task on thesis-100.
+                let lean = self.best.planned < self.ctx.plannable.len();
+                let kept = k != 0 && lean && alt.timing.value >= cand.timing.value - VALUE_EPS;
                 if gained || kept {
                     cand = alt;
                 }
@@ -462,8 +467,10 @@ impl<'m> Lns<'m> {
         self.pool = pool;
     }
 
-    /// `sol` with its routes shortened where the other routes still allow it, or
-    /// `None` when none got shorter. Each route in turn is shortened and timed with
+    /// `sol` with routes reordered to travel less where the other routes still allow
+    /// it, or `None` when no new order was kept. A route that gets shorter can make a
+    /// coalition partner's longer (it follows the new order), so the plan as a whole
+    /// need not travel less: the caller compares. Each route in turn is shortened and timed with
     /// the others, and put back when the new order clashes with them (coalition
     /// members meeting their tasks in orders that wait on each other, a prerequisite
     /// moved after its dependant). Shortening every route at once and timing them
@@ -495,13 +502,14 @@ impl<'m> Lns<'m> {
     }
 
     /// Shortens agent `m`'s route in `sol` and has the other members of its tasks
-    /// follow its new order, keeping each changed route's old order in `undo`.
+    /// follow its new order, keeping each changed route's old order and stamp in
+    /// `undo`.
     fn reorder(&mut self, sol: &mut Solution, m: usize) {
         let old = sol.routes[m].clone();
         if !shorten(&self.ctx, m, &mut sol.routes[m], &mut self.path) {
             return;
         }
-        self.undo.push((m, old));
+        self.undo.push((m, old, sol.stamp[m]));
         sol.stamp[m] = new_stamp();
         let bit: AgentSet = 1 << m;
         for p in (0..sol.routes.len()).filter(|&p| p != m) {
@@ -515,6 +523,7 @@ impl<'m> Lns<'m> {
             let p_bit: AgentSet = 1 << p;
             let lead = (sol.routes[m].iter().copied()).filter(|&t| sol.coalition[t] & p_bit != 0);
             let order: Vec<usize> = lead.collect();
+            debug_assert_eq!(shared.len(), order.len(), "both hold the tasks of m and p");
             if shared
                 .iter()
                 .zip(&order)
@@ -522,7 +531,7 @@ impl<'m> Lns<'m> {
             {
                 continue;
             }
-            self.undo.push((p, sol.routes[p].clone()));
+            self.undo.push((p, sol.routes[p].clone(), sol.stamp[p]));
             for (&i, &t) in shared.iter().zip(&order) {
                 sol.routes[p][i] = t;
             }
@@ -530,11 +539,12 @@ impl<'m> Lns<'m> {
         }
     }
 
-    /// Puts back the routes kept in `undo` (times are then stale).
+    /// Puts back the routes kept in `undo`, with their stamps (times are then
+    /// stale).
     fn put_back(&mut self, sol: &mut Solution) {
-        for (m, route) in self.undo.drain(..).rev() {
+        for (m, route, stamp) in self.undo.drain(..).rev() {
             sol.routes[m] = route;
-            sol.stamp[m] = new_stamp();
+            sol.stamp[m] = stamp;
         }
     }
 

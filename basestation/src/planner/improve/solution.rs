@@ -234,8 +234,8 @@ pub(crate) struct Solution {
     /// Times of the current routes.
     pub timing: Timing,
     /// Each route's stamp, new whenever the route changes (see [`new_stamp`]): two
-    /// routes of one agent with the same stamp are the same route, with the same
-    /// energy left at its end.
+    /// routes of one agent with the same stamp are the same route, and so, from the
+    /// same root and once timed, have the same energy left at their end.
     pub stamp: Vec<u64>,
 }
 
