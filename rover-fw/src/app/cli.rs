@@ -156,13 +156,7 @@ fn run_check(config: &Path, device_dir: Option<&Path>) -> anyhow::Result<ExitCod
 fn run_agent(config: &Path, device_dir: Option<&Path>) -> anyhow::Result<ExitCode> {
     // Before any thread starts, so that every thread leaves the signals to one.
     let shutdown = super::run::Shutdown::on_signals()?;
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    log_to_stderr("info");
     super::run::run(config, device_dir, &shutdown)?;
     Ok(ExitCode::SUCCESS)
 }
@@ -172,13 +166,7 @@ fn run_drive(
     device_dir: Option<&Path>,
     waypoints: &str,
 ) -> anyhow::Result<ExitCode> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    log_to_stderr("warn");
     let summary = match drive_summary(config, device_dir, waypoints) {
         Ok(summary) => summary,
         Err(err) => {
@@ -206,13 +194,7 @@ fn run_navigate(
     map_out: Option<&Path>,
     base: bool,
 ) -> anyhow::Result<ExitCode> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    log_to_stderr("warn");
     let report = super::navigate::parse_goal(goal).and_then(|goal| {
         let config = Config::load(config, device_dir).context("cannot start navigate")?;
         super::navigate::run_navigate_to(&config, device_dir, goal, map_out, base)
@@ -253,4 +235,16 @@ fn with_flag(err: WaypointError) -> anyhow::Error {
         WaypointError::Malformed { .. } => anyhow::anyhow!(r#"{err}, e.g. --waypoints "2,0 2,2""#),
         other => other.into(),
     }
+}
+
+/// Logs to stderr at `RUST_LOG`'s levels, or at `default` when it is unset or bad:
+/// stdout is kept for the commands' results.
+fn log_to_stderr(default: &str) {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default)),
+        )
+        .with_writer(std::io::stderr)
+        .init();
 }

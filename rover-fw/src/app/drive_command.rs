@@ -42,9 +42,7 @@ pub fn run_drive(
     device_dir: Option<&Path>,
     goals: &[Point],
 ) -> Result<DriveSummary, DriveCommandError> {
-    let mut nav = config.nav.clone();
-    // The IMU's mounting is a property of the IMU section, not a navigation tunable.
-    nav.heading.imu_yaw_sign = config.imu.yaw_sign;
+    let nav = config.nav_settings();
     let actuator = open_servos(config)?;
     let imu = open_imu(config)?;
     let control = device_dir

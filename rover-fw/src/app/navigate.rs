@@ -25,7 +25,7 @@ use crate::nav::{Point, Pose};
 use crate::navigation::{NavLoop, NavPhase};
 use crate::perception::map_file::save_map;
 use crate::runtime::clock::{Clock, SystemClock};
-use crate::runtime::drive_path::{STOP_SETTLE, calibrate_gyro_bias, time_limit};
+use crate::runtime::drive_path::{STOP_SETTLE, measure_gyro_bias, time_limit};
 use crate::runtime::shared::Shared;
 use crate::runtime::stack::NavStack;
 
@@ -152,18 +152,14 @@ pub fn run_navigate_to(
     if !config.navigation.enabled {
         anyhow::bail!("navigation.enabled is false: navigate needs the navigation loop");
     }
-    let mut nav = config.nav.clone();
-    nav.heading.imu_yaw_sign = config.imu.yaw_sign;
+    let mut nav = config.nav_settings();
     let Devices {
         servos,
         mut imu,
         odometry,
     } = Devices::open(config).context("cannot start navigate")?;
     let clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
-    if nav.heading.bias_calibration_s > 0.0 {
-        nav.heading.gyro_bias_rps =
-            calibrate_gyro_bias(&mut imu, clock.as_ref(), &nav).context("cannot start navigate")?;
-    }
+    measure_gyro_bias(&mut imu, clock.as_ref(), &mut nav).context("cannot start navigate")?;
     let line = servos.line();
     let stack = NavStack::new(&nav, Pose::default(), imu, odometry, servos);
     let shared = Arc::clone(&stack.shared);

@@ -35,7 +35,7 @@ use crate::drivers::sv203::{ServoAddress, ServoPosition};
 use crate::nav::pose::Pose;
 use crate::navigation::NavLoop;
 use crate::runtime::clock::{Clock, SystemClock};
-use crate::runtime::drive_path::calibrate_gyro_bias;
+use crate::runtime::drive_path::measure_gyro_bias;
 use crate::runtime::servo_writer::ServoHandle;
 use crate::runtime::stack::NavStack;
 
@@ -117,9 +117,7 @@ fn run_with<C: Connector>(
     key: Option<protocol::Key>,
     shutdown: &Shutdown,
 ) -> anyhow::Result<()> {
-    let mut nav = config.nav.clone();
-    // The IMU's mounting is a property of the IMU section, not a navigation tunable.
-    nav.heading.imu_yaw_sign = config.imu.yaw_sign;
+    let mut nav = config.nav_settings();
     tracing::info!(name = %config.agent.name, "opening the devices");
     let Devices {
         servos,
@@ -127,14 +125,7 @@ fn run_with<C: Connector>(
         odometry,
     } = Devices::open(config).context("cannot start the agent")?;
     let clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
-    if nav.heading.bias_calibration_s > 0.0 {
-        nav.heading.gyro_bias_rps = calibrate_gyro_bias(&mut imu, clock.as_ref(), &nav)
-            .context("cannot start the agent")?;
-        tracing::info!(
-            bias_rps = nav.heading.gyro_bias_rps,
-            "gyro bias measured at standstill"
-        );
-    }
+    measure_gyro_bias(&mut imu, clock.as_ref(), &mut nav).context("cannot start the agent")?;
     let picture = picture_routine(config, servos.line())?;
     let nav_line = servos.line();
     let stack = NavStack::new(&nav, Pose::default(), imu, odometry, servos);

@@ -97,6 +97,14 @@ pub struct Config {
 }
 
 impl Config {
+    /// The navigation settings with the IMU's yaw sign: the IMU's mounting is a
+    /// property of the IMU section, not a navigation tunable.
+    pub fn nav_settings(&self) -> NavConfig {
+        let mut nav = self.nav.clone();
+        nav.heading.imu_yaw_sign = self.imu.yaw_sign;
+        nav
+    }
+
     /// Reads, parses and checks a config; relative device paths are joined to
     /// `device_dir` when given.
     pub fn load(path: &Path, device_dir: Option<&Path>) -> Result<Self, ConfigError> {

@@ -10,54 +10,17 @@ use std::time::Duration;
 use crate::nav::goal::{Plan, Waypoint as GoalWaypoint};
 use crate::nav::{Point, Pose};
 use crate::path::{self, CellClass, PlanGrid, PlanRequest, PlannedPath, PlannerConfig};
-use crate::perception::mapping::integrate_view;
+use crate::perception::mapping::{adjust_consecutive, integrate_view};
 use crate::perception::{
-    CellProbabilities, GridMap, MapConfig, MapError, MappingConfig, PanTilt, RunAdjustment,
-    StereoRig,
+    CellProbabilities, GridMap, MapConfig, MapError, MappingConfig, PanTilt, StereoRig,
 };
 
-/// Cells below the threshold a run of obstacle cells may skip and go on.
-const RUN_BRIDGE_CELLS: usize = 2;
-
-/// The consecutive-cell adjustment of thesis 6.2.3 as navigation applies it: up
-/// each image column from the bottom, the first obstacle cell is taken at its
-/// word and every cell further up the run is pulled towards `floor` by `decay`
-/// per cell. Unlike [`crate::perception::mapping::adjust_consecutive`], a run goes
-/// on across up to [`RUN_BRIDGE_CELLS`] cells the detector missed: its recall is
-/// far from 1 on an obstacle's side, and each miss would otherwise start a new run
-/// at full strength, an obstacle on the ground far behind the real one.
-pub fn weaken_runs(cells: &mut CellProbabilities, adjustment: &RunAdjustment) {
-    let RunAdjustment {
-        threshold,
-        decay,
-        floor,
-    } = *adjustment;
-    for col in 0..cells.cols {
-        let mut factor = 1.0f32;
-        let mut in_run = false;
-        let mut gap = 0;
-        for row in (0..cells.rows).rev() {
-            let p = &mut cells.probabilities[row * cells.cols + col];
-            if *p < threshold {
-                gap += 1;
-                if gap > RUN_BRIDGE_CELLS {
-                    in_run = false;
-                }
-                continue;
-            }
-            factor = if in_run {
-                factor * decay.powi(gap as i32 + 1)
-            } else {
-                1.0
-            };
-            in_run = true;
-            gap = 0;
-            if *p > floor {
-                *p = floor + (*p - floor) * factor;
-            }
-        }
-    }
-}
+/// Cells below the threshold a run of obstacle cells may skip and go on, in the
+/// consecutive-cell adjustment of thesis 6.2.3 as navigation applies it
+/// ([`adjust_consecutive`]): the detector's recall is far from 1 on an obstacle's
+/// side, and each miss would otherwise start a new run at full strength, an
+/// obstacle on the ground far behind the real one.
+pub(crate) const RUN_BRIDGE_CELLS: usize = 2;
 
 /// One camera's frame as the navigator maps it: the cells' obstacle probabilities
 /// and the believed pose the frame was taken from.
@@ -340,7 +303,11 @@ impl Navigator {
                         continue;
                     };
                     let view = &self.settings.rig.views(pose, self.settings.pan_tilt)[side];
-                    weaken_runs(&mut cells, &self.settings.mapping.adjustment);
+                    adjust_consecutive(
+                        &mut cells,
+                        &self.settings.mapping.adjustment,
+                        RUN_BRIDGE_CELLS,
+                    );
                     integrate_view(
                         &mut self.map,
                         view,

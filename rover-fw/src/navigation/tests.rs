@@ -10,6 +10,7 @@ use super::navigator::{
 };
 use crate::nav::{Point, Pose};
 use crate::path::PlannerConfig;
+use crate::perception::mapping::adjust_consecutive;
 use crate::perception::{
     CameraMount, CameraView, CellProbabilities, CellSize, MapConfig, MappingConfig, PanTilt,
     StereoRig,
@@ -379,7 +380,7 @@ fn a_run_goes_on_across_cells_the_detector_missed_and_only_its_foot_stays_an_obs
         decay: 0.3,
         floor: 0.3,
     };
-    super::navigator::weaken_runs(&mut cells, &adjustment);
+    adjust_consecutive(&mut cells, &adjustment, super::navigator::RUN_BRIDGE_CELLS);
     let p = &cells.probabilities;
     assert!((p[5] - 0.9).abs() < 1e-6, "the foot keeps its value: {p:?}");
     assert!(
@@ -392,7 +393,7 @@ fn a_run_goes_on_across_cells_the_detector_missed_and_only_its_foot_stays_an_obs
         rows: 5,
         ..cells.clone()
     };
-    super::navigator::weaken_runs(&mut far, &adjustment);
+    adjust_consecutive(&mut far, &adjustment, super::navigator::RUN_BRIDGE_CELLS);
     assert!(
         (far.probabilities[0] - 0.9).abs() < 1e-6,
         "{:?}",

@@ -61,8 +61,16 @@ impl Default for MappingConfig {
 }
 
 /// Weakens runs of obstacle cells up each image column (thesis 6.2.3). Rows are
-/// walked from the bottom of the image (nearest ground) up.
-pub fn adjust_consecutive(cells: &mut CellProbabilities, adjustment: &RunAdjustment) {
+/// walked from the bottom of the image (nearest ground) up: the first obstacle cell
+/// of a run is taken at its word and every cell further up the run is pulled towards
+/// `floor` by `decay` per cell. A run goes on across up to `bridge_cells` cells below
+/// the threshold (0: the thesis's rule, any such cell ends it); each cell skipped
+/// still counts one `decay`.
+pub fn adjust_consecutive(
+    cells: &mut CellProbabilities,
+    adjustment: &RunAdjustment,
+    bridge_cells: usize,
+) {
     let RunAdjustment {
         threshold,
         decay,
@@ -71,14 +79,23 @@ pub fn adjust_consecutive(cells: &mut CellProbabilities, adjustment: &RunAdjustm
     for col in 0..cells.cols {
         let mut factor = 1.0f32;
         let mut in_run = false;
+        let mut gap = 0;
         for row in (0..cells.rows).rev() {
             let p = &mut cells.probabilities[row * cells.cols + col];
             if *p < threshold {
-                in_run = false;
+                gap += 1;
+                if gap > bridge_cells {
+                    in_run = false;
+                }
                 continue;
             }
-            factor = if in_run { factor * decay } else { 1.0 };
+            factor = if in_run {
+                factor * decay.powi(gap as i32 + 1)
+            } else {
+                1.0
+            };
             in_run = true;
+            gap = 0;
             if *p > floor {
                 *p = floor + (*p - floor) * factor;
             }
@@ -170,7 +187,7 @@ pub fn integrate_frame(
     let mut updated = 0;
     for (view, cells) in views.iter().zip(frames) {
         let mut cells = cells.clone();
-        adjust_consecutive(&mut cells, &config.adjustment);
+        adjust_consecutive(&mut cells, &config.adjustment, 0);
         updated += integrate_view(map, view, &cells, config.max_range_m)?;
     }
     Ok(updated)
@@ -196,7 +213,7 @@ mod tests {
     fn a_run_of_obstacle_cells_is_weakened_beyond_its_nearest_cell() {
         // Rows top to bottom; the bottom three form a run, the top one a new run.
         let mut cells = column(&[0.9, 0.2, 0.9, 0.9, 0.9]);
-        adjust_consecutive(&mut cells, &RunAdjustment::default());
+        adjust_consecutive(&mut cells, &RunAdjustment::default(), 0);
         let p = &cells.probabilities;
         assert!(
             (p[4] - 0.9).abs() < 1e-6,
@@ -214,7 +231,7 @@ mod tests {
             ..RunAdjustment::default()
         };
         let mut same = column(&[0.9, 0.9]);
-        adjust_consecutive(&mut same, &off);
+        adjust_consecutive(&mut same, &off, 0);
         assert_eq!(same.probabilities, vec![0.9, 0.9]);
     }
 

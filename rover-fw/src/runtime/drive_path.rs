@@ -42,6 +42,23 @@ pub fn time_limit(config: &NavConfig, start: Point, goals: &[Point]) -> Duration
     Duration::from_secs_f64(3.0 * length / config.goal.cruise_speed_mps + 60.0)
 }
 
+/// Sets `config`'s gyro bias to the one measured now at standstill, when the config
+/// asks for a measurement (`heading.bias_calibration_s` above 0).
+pub fn measure_gyro_bias<I: ImuSource>(
+    imu: &mut I,
+    clock: &dyn Clock,
+    config: &mut NavConfig,
+) -> Result<(), DriveError> {
+    if config.heading.bias_calibration_s > 0.0 {
+        config.heading.gyro_bias_rps = calibrate_gyro_bias(imu, clock, config)?;
+        tracing::info!(
+            bias_rps = config.heading.gyro_bias_rps,
+            "gyro bias measured at standstill"
+        );
+    }
+    Ok(())
+}
+
 /// Measures the gyro yaw-rate bias (IMU axes) at standstill: the mean rate over
 /// `config.heading.bias_calibration_s`, sampled at the localisation rate.
 pub fn calibrate_gyro_bias<I: ImuSource>(
@@ -106,13 +123,7 @@ where
     A: DriveActuator + 'static,
 {
     let mut config = config.clone();
-    if config.heading.bias_calibration_s > 0.0 {
-        config.heading.gyro_bias_rps = calibrate_gyro_bias(&mut imu, clock.as_ref(), &config)?;
-        tracing::info!(
-            bias_rps = config.heading.gyro_bias_rps,
-            "gyro bias measured at standstill"
-        );
-    }
+    measure_gyro_bias(&mut imu, clock.as_ref(), &mut config)?;
     let start = Pose::default();
     let limit = clock.now() + time_limit(&config, start.position(), goals);
     let stack = NavStack::new(&config, start, imu, odometry, actuator);

@@ -56,9 +56,7 @@ pub(crate) fn destroy(
     q: usize,
     rng: &mut SplitMix64,
 ) -> Vec<usize> {
-    let planned: Vec<usize> = (0..sol.coalition.len())
-        .filter(|&t| sol.coalition[t] != 0)
-        .collect();
+    let planned = sol.planned_tasks();
     if planned.is_empty() || q == 0 {
         return Vec::new();
     }
@@ -118,9 +116,7 @@ pub(crate) fn near(
     q: usize,
     rng: &mut SplitMix64,
 ) -> Vec<usize> {
-    let planned: Vec<usize> = (0..sol.coalition.len())
-        .filter(|&t| sol.coalition[t] != 0)
-        .collect();
+    let planned = sol.planned_tasks();
     let at = ctx.model.tasks[seed].position;
     let chosen = related(&planned, q.min(planned.len()), rng, |t| {
         ctx.model.tasks[t].position.distance(at)

@@ -343,8 +343,9 @@ impl<'m> Lns<'m> {
                 // and take the reordered plan of the same value as it is: keeping it
                 // only when its [`lean_cost`] is no higher made thesis-24's 100 ms
                 // plans 0.5 % longer (150 seeds) and gained no task on thesis-100.
-                let lean = self.best.planned < self.ctx.plannable.len();
-                let kept = k != 0 && lean && alt.timing.value >= cand.timing.value - VALUE_EPS;
+                let kept = k != 0
+                    && self.best_leaves_tasks_out()
+                    && alt.timing.value >= cand.timing.value - VALUE_EPS;
                 if gained || kept {
                     cand = alt;
                 }
@@ -359,6 +360,11 @@ impl<'m> Lns<'m> {
         self.destroys.reward(d, score);
         self.repairs.reward(r, score);
         found
+    }
+
+    /// Whether the best plan leaves out a task that could be planned.
+    fn best_leaves_tasks_out(&self) -> bool {
+        self.best.planned < self.ctx.plannable.len()
     }
 
     /// Record-to-record acceptance by chain 0; the score, 0 if rejected or the same.
@@ -390,19 +396,19 @@ impl<'m> Lns<'m> {
     fn accept_annealing(&mut self, k: usize, cand: Solution) -> f64 {
         let chain = &self.chains[k];
         // Energy is worth saving only while the best plan leaves tasks out.
-        let lean = self.best.planned < self.ctx.plannable.len();
-        let (c, penalty) = if lean {
-            (
-                lean_cost as fn(&Context<'_>, &Solution) -> f64,
-                LEAN_VALUE_PENALTY,
-            )
+        let lean = self.best_leaves_tasks_out();
+        let penalty = if lean {
+            LEAN_VALUE_PENALTY
         } else {
-            (
-                time_cost as fn(&Context<'_>, &Solution) -> f64,
-                VALUE_PENALTY,
-            )
+            VALUE_PENALTY
         };
-        let c = |s: &Solution| c(&self.ctx, s);
+        let c = |s: &Solution| {
+            if lean {
+                lean_cost(&self.ctx, s)
+            } else {
+                cost(s)
+            }
+        };
         let scale = c(&self.best).max(1e-9);
         let lost = (chain.current.timing.value - cand.timing.value).max(0.0);
         let delta = c(&cand) - c(&chain.current) + penalty * scale * lost;
@@ -505,10 +511,10 @@ impl<'m> Lns<'m> {
     /// follow its new order, keeping each changed route's old order and stamp in
     /// `undo`.
     fn reorder(&mut self, sol: &mut Solution, m: usize) {
-        let old = sol.routes[m].clone();
-        if !shorten(&self.ctx, m, &mut sol.routes[m], &mut self.path) {
+        if !shorten(&self.ctx, m, &sol.routes[m], &mut self.path) {
             return;
         }
+        let old = std::mem::replace(&mut sol.routes[m], self.path[1..].to_vec());
         self.undo.push((m, old, sol.stamp[m]));
         sol.stamp[m] = new_stamp();
         let bit: AgentSet = 1 << m;
@@ -679,11 +685,6 @@ fn lean_cost(ctx: &Context<'_>, sol: &Solution) -> f64 {
         .map(|(tl, left)| tl.energy_left - left)
         .sum();
     spent + cost(sol)
-}
-
-/// [`cost`], in the form of [`lean_cost`].
-fn time_cost(_: &Context<'_>, sol: &Solution) -> f64 {
-    cost(sol)
 }
 
 /// Fisher-Yates.

@@ -16,14 +16,9 @@ const MAX_PASSES: usize = 6;
 /// Gain below which a move is not worth making, m.
 const MIN_GAIN_M: f64 = 1e-6;
 
-/// Reorders `route` (agent `m`'s) to travel less; true when it changed. `path` is
-/// scratch space.
-pub(crate) fn shorten(
-    ctx: &Context<'_>,
-    m: usize,
-    route: &mut [usize],
-    path: &mut Vec<usize>,
-) -> bool {
+/// Whether agent `m` can do `route` travelling less; when it can, the shorter order
+/// is left in `path[1..]` (`path[0]` is the agent's origin).
+pub(crate) fn shorten(ctx: &Context<'_>, m: usize, route: &[usize], path: &mut Vec<usize>) -> bool {
     if route.len() < 2 {
         return false;
     }
@@ -38,9 +33,6 @@ pub(crate) fn shorten(
         if !improved {
             break;
         }
-    }
-    if changed {
-        route.copy_from_slice(&path[1..]);
     }
     changed
 }

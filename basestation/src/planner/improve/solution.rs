@@ -155,9 +155,7 @@ impl<'m> Context<'m> {
     /// Steps are sorted by (start, topological order), the search's canonical order;
     /// the replay re-checks every coalition, prerequisite and energy budget.
     pub fn found(&self, sol: &Solution) -> Option<Found> {
-        let mut tasks: Vec<usize> = (0..self.model.tasks.len())
-            .filter(|&t| sol.coalition[t] != 0)
-            .collect();
+        let mut tasks = sol.planned_tasks();
         tasks.sort_by(|&a, &b| {
             sol.timing.start[a]
                 .total_cmp(&sol.timing.start[b])
@@ -280,6 +278,13 @@ impl Solution {
         }
         self.coalition[t] = 0;
         self.planned -= 1;
+    }
+
+    /// The planned tasks, in index order.
+    pub fn planned_tasks(&self) -> Vec<usize> {
+        (0..self.coalition.len())
+            .filter(|&t| self.coalition[t] != 0)
+            .collect()
     }
 
     /// Whether every task of `after` of `t` is planned or done before.
